@@ -1,0 +1,93 @@
+"""``envs.make(name) -> (env, params)`` for every named environment.
+
+Entries are lazy ``"module:attr"`` strings, so importing :mod:`envs` stays cheap and the
+MuJoCo stack is only imported when an MJX env is asked for. A factory returns either an
+:class:`envs.core.Environment` or a :class:`envs.tabular.TabularMDP` (wrapped in
+:class:`envs.tabular.TabularEnv`).
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+from typing import Any
+
+from envs.core import Environment
+
+_TABULAR = "envs.tabular"
+_CLASSIC = "envs.classic_control"
+_MJX = "envs.mjx"
+
+_REGISTRY: dict[str, str] = {
+    # Tabular problems (envs/tabular): each returns a TabularMDP.
+    "russell_norvig_4x3": f"{_TABULAR}:russell_norvig_4x3",
+    "sutton_barto_4x4": f"{_TABULAR}:sutton_barto_4x4",
+    "sutton_barto_5x5": f"{_TABULAR}:sutton_barto_5x5",
+    "lecture_gridworld": f"{_TABULAR}:lecture_gridworld",
+    "cliff_walking": f"{_TABULAR}:cliff_walking",
+    "CliffWalking-v1": f"{_TABULAR}:cliff_walking",
+    "windy_gridworld": f"{_TABULAR}:windy_gridworld",
+    "frozen_lake": f"{_TABULAR}:frozen_lake",
+    "FrozenLake-v1": f"{_TABULAR}:frozen_lake",
+    "FrozenLake8x8-v1": f"{_TABULAR}:frozen_lake_8x8",
+    "random_walk": f"{_TABULAR}:random_walk",
+    "chain": f"{_TABULAR}:chain",
+    "gamblers_problem": f"{_TABULAR}:gamblers_problem",
+    "six_state_decision": f"{_TABULAR}:six_state_decision",
+    "maximization_bias": f"{_TABULAR}:maximization_bias",
+    "garnet": f"{_TABULAR}:garnet_from_seed",
+    # Classic control (envs/classic_control), Gymnasium ids.
+    "CartPole-v1": f"{_CLASSIC}:CartPole",
+    "Acrobot-v1": f"{_CLASSIC}:Acrobot",
+    "MountainCar-v0": f"{_CLASSIC}:MountainCar",
+    "MountainCarContinuous-v0": f"{_CLASSIC}:MountainCarContinuous",
+    "Pendulum-v1": f"{_CLASSIC}:Pendulum",
+    # MJX locomotion (envs/mjx), brax's names.
+    "ant": f"{_MJX}:Ant",
+    "halfcheetah": f"{_MJX}:HalfCheetah",
+    "hopper": f"{_MJX}:Hopper",
+    "walker2d": f"{_MJX}:Walker2d",
+    "humanoid": f"{_MJX}:Humanoid",
+}
+
+
+def registered_names() -> list[str]:
+    """All names accepted by :func:`make`."""
+    return sorted(_REGISTRY)
+
+
+def _resolve(name: str) -> Any:
+    if name not in _REGISTRY:
+        close = difflib.get_close_matches(name, _REGISTRY, n=3)
+        hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        raise ValueError(
+            f"Unknown environment {name!r}.{hint} Known: {', '.join(registered_names())}"
+        )
+    module, attr = _REGISTRY[name].split(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def make(name: str, **kwargs: Any) -> tuple[Environment, Any]:
+    """Build a named environment: returns ``(env, env.default_params)``.
+
+    ``kwargs`` go to the factory (e.g. ``make("frozen_lake", is_slippery=False)``);
+    for tabular problems ``max_steps_in_episode`` sets the time limit of the
+    :class:`~envs.tabular.TabularEnv`.
+    """
+    factory = _resolve(name)
+    from envs.tabular.mdp import TabularMDP  # local: keeps the registry import-light
+
+    max_steps = kwargs.pop("max_steps_in_episode", None)
+    made = factory(**kwargs)
+    if isinstance(made, TabularMDP):
+        from envs.tabular.env import TabularEnv
+
+        made = TabularEnv(made) if max_steps is None else TabularEnv(made, max_steps)
+    elif max_steps is not None:
+        raise ValueError(f"max_steps_in_episode is only accepted by tabular problems, not {name!r}")
+    if not isinstance(made, Environment):
+        raise TypeError(f"Factory for {name!r} returned {type(made).__name__}, not an Environment")
+    return made, made.default_params
+
+
+__all__ = ["make", "registered_names"]
