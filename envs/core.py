@@ -38,7 +38,9 @@ class Environment(abc.ABC, Generic[TEnvState, TEnvParams]):
         """The default ``EnvParams`` pytree."""
 
     @abc.abstractmethod
-    def reset(self, key: jax.Array, params: TEnvParams | None = None) -> tuple[jax.Array, TEnvState]:
+    def reset(
+        self, key: jax.Array, params: TEnvParams | None = None
+    ) -> tuple[jax.Array, TEnvState]:
         """Sample an initial state: returns ``(obs, state)``."""
 
     @abc.abstractmethod

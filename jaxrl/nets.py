@@ -1,8 +1,11 @@
 """Network building blocks shared by every deep agent (flax.linen).
 
 Torsos map observations to features: :class:`MLP` for vectors, :class:`CNN` for images
-(``[H, W, C]``); :func:`torso_for` picks one from the observation shape. Heads (policies,
-values, Q functions) are built on top of a torso and live in this module too.
+(``[H, W, C]``); :func:`torso_for` picks one from the observation shape. Heads wrap a torso
+(passed as a submodule): :class:`CategoricalPolicy` and :class:`GaussianPolicy` return a
+distribution from :mod:`jaxrl.distributions`, :class:`ValueNet` returns ``V(s)``;
+:class:`ActorCritic` pairs a policy and a value network in one parameter tree, and
+:func:`actor_critic_for` builds one from the observation shape and the action space.
 """
 
 from __future__ import annotations
@@ -13,6 +16,9 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from envs.spaces import Box, Discrete, Space
+from jaxrl.distributions import Categorical, DiagGaussian
 
 Activation = Callable[[jax.Array], jax.Array]
 
@@ -72,4 +78,117 @@ def torso_for(
     raise ValueError(f"No torso for observation shape {obs_shape}: expected rank 0, 1 or 3")
 
 
-__all__ = ["CNN", "MLP", "torso_for"]
+ACTIVATIONS: dict[str, Activation] = {
+    "tanh": nn.tanh,
+    "relu": nn.relu,
+    "elu": nn.elu,
+    "silu": nn.silu,
+    "swish": nn.swish,
+    "gelu": nn.gelu,
+}
+
+
+def activation_fn(name: str) -> Activation:
+    """The activation called ``name`` (one of :data:`ACTIVATIONS`)."""
+    if name not in ACTIVATIONS:
+        raise ValueError(
+            f"activation must be one of {', '.join(map(repr, ACTIVATIONS))}; got {name!r}"
+        )
+    return ACTIVATIONS[name]
+
+
+class CategoricalPolicy(nn.Module):
+    """``obs [..., *obs_shape] -> Categorical(logits [..., num_actions])``."""
+
+    torso: nn.Module
+    num_actions: int
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> Categorical:
+        logits = nn.Dense(self.num_actions, kernel_init=_orthogonal(0.01))(self.torso(obs))
+        return Categorical(logits)
+
+
+class GaussianPolicy(nn.Module):
+    """``obs -> DiagGaussian(mean [..., action_dim], log_std)``, state-independent log-std.
+
+    ``log_std`` is one learned parameter vector ``[action_dim]`` (PPO's continuous policy,
+    Schulman et al. 2017), initialised to ``init_log_std`` and broadcast over the batch.
+    """
+
+    torso: nn.Module
+    action_dim: int
+    init_log_std: float = 0.0
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> DiagGaussian:
+        mean = nn.Dense(self.action_dim, kernel_init=_orthogonal(0.01))(self.torso(obs))
+        log_std = self.param(
+            "log_std", nn.initializers.constant(self.init_log_std), (self.action_dim,)
+        )
+        return DiagGaussian(mean, jnp.broadcast_to(log_std, mean.shape))
+
+
+class ValueNet(nn.Module):
+    """``obs [..., *obs_shape] -> V(obs) [...]``."""
+
+    torso: nn.Module
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        return nn.Dense(1, kernel_init=_orthogonal(1.0))(self.torso(obs))[..., 0]
+
+
+class ActorCritic(nn.Module):
+    """A policy and a value network (separate torsos) in one parameter tree."""
+
+    policy: nn.Module
+    value: nn.Module
+
+    def __call__(self, obs: jax.Array) -> tuple[Categorical | DiagGaussian, jax.Array]:
+        return self.policy(obs), self.value(obs)
+
+
+def policy_for(
+    action_space: Space,
+    obs_shape: tuple[int, ...],
+    hidden: Sequence[int] = (64, 64),
+    activation: Activation = nn.tanh,
+    init_log_std: float = 0.0,
+) -> nn.Module:
+    """:class:`CategoricalPolicy` for ``Discrete``, :class:`GaussianPolicy` for 1-D ``Box``."""
+    torso = torso_for(obs_shape, hidden, activation)
+    if isinstance(action_space, Discrete):
+        return CategoricalPolicy(torso, int(action_space.n))
+    if isinstance(action_space, Box) and len(action_space.shape) == 1:
+        return GaussianPolicy(torso, int(action_space.shape[0]), init_log_std)
+    raise ValueError(
+        f"No policy head for action space {action_space!r}: expected Discrete or a 1-D Box"
+    )
+
+
+def actor_critic_for(
+    action_space: Space,
+    obs_shape: tuple[int, ...],
+    hidden: Sequence[int] = (64, 64),
+    activation: Activation = nn.tanh,
+    init_log_std: float = 0.0,
+) -> ActorCritic:
+    """Policy from :func:`policy_for` plus a :class:`ValueNet`, each with its own torso."""
+    policy = policy_for(action_space, obs_shape, hidden, activation, init_log_std)
+    return ActorCritic(policy, ValueNet(torso_for(obs_shape, hidden, activation)))
+
+
+__all__ = [
+    "ACTIVATIONS",
+    "CNN",
+    "MLP",
+    "ActorCritic",
+    "CategoricalPolicy",
+    "GaussianPolicy",
+    "ValueNet",
+    "activation_fn",
+    "actor_critic_for",
+    "policy_for",
+    "torso_for",
+]

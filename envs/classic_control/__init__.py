@@ -7,13 +7,29 @@ Gymnasium 1.x (``CartPole-v1``, ``Acrobot-v1``, ``MountainCar-v0``,
 reported as ``truncated`` and never together with ``terminated``.
 """
 
+from envs.classic_control.acrobot import Acrobot, AcrobotParams, AcrobotState
 from envs.classic_control.cartpole import CartPole, CartPoleParams, CartPoleState
+from envs.classic_control.mountain_car import (
+    MountainCar,
+    MountainCarContinuous,
+    MountainCarContinuousParams,
+    MountainCarParams,
+    MountainCarState,
+)
 from envs.classic_control.pendulum import Pendulum, PendulumParams, PendulumState
 
 __all__ = [
+    "Acrobot",
+    "AcrobotParams",
+    "AcrobotState",
     "CartPole",
     "CartPoleParams",
     "CartPoleState",
+    "MountainCar",
+    "MountainCarContinuous",
+    "MountainCarContinuousParams",
+    "MountainCarParams",
+    "MountainCarState",
     "Pendulum",
     "PendulumParams",
     "PendulumState",

@@ -55,7 +55,9 @@ class Pendulum(Environment[PendulumState, PendulumParams]):
     ) -> tuple[jax.Array, PendulumState]:
         high = jnp.array([jnp.pi, 1.0], jnp.float32)
         theta, theta_dot = jax.random.uniform(key, (2,), jnp.float32, -high, high)
-        state = PendulumState(theta, theta_dot, jnp.zeros((), jnp.float32), jnp.zeros((), jnp.int32))
+        state = PendulumState(
+            theta, theta_dot, jnp.zeros((), jnp.float32), jnp.zeros((), jnp.int32)
+        )
         return self.get_obs(state), state
 
     def step(
@@ -79,9 +81,9 @@ class Pendulum(Environment[PendulumState, PendulumParams]):
 
     def get_obs(self, state: PendulumState) -> jax.Array:
         """``[cos th, sin th, th_dot]`` -> ``[3]`` float32."""
-        return jnp.stack(
-            [jnp.cos(state.theta), jnp.sin(state.theta), state.theta_dot]
-        ).astype(jnp.float32)
+        return jnp.stack([jnp.cos(state.theta), jnp.sin(state.theta), state.theta_dot]).astype(
+            jnp.float32
+        )
 
     def observation_space(self, params: PendulumParams | None = None) -> Box:
         p = self._params(params)

@@ -128,7 +128,9 @@ def make_mdp(
     if init.shape != (S,):
         _fail(f"init must have shape [S]={(S,)}, got {init.shape}")
     if not np.isfinite(init).all() or (init < 0).any() or init.sum() <= 0:
-        _fail("no valid initial distribution: init must be finite, non-negative, with positive mass")
+        _fail(
+            "no valid initial distribution: init must be finite, non-negative, with positive mass"
+        )
     if np.abs(init.sum() - 1.0) > ROW_SUM_TOL:
         _fail(f"init must sum to 1 (tol {ROW_SUM_TOL}), sums to {init.sum():.6g}")
 

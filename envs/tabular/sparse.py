@@ -82,8 +82,10 @@ def to_dense(sp: SparseMDP) -> TabularMDP:
     a_idx = jnp.arange(A)[None, :, None]
     P = jnp.zeros((S, A, S), sp.probs.dtype).at[s_idx, a_idx, sp.next_states].add(sp.probs)
     # Expected reward per (s, a, s') when several slots share a successor: prob-weighted mean.
-    pr = jnp.zeros((S, A, S), sp.probs.dtype).at[s_idx, a_idx, sp.next_states].add(
-        sp.probs * sp.rewards
+    pr = (
+        jnp.zeros((S, A, S), sp.probs.dtype)
+        .at[s_idx, a_idx, sp.next_states]
+        .add(sp.probs * sp.rewards)
     )
     R = jnp.where(P > 0, pr / jnp.where(P > 0, P, 1.0), 0.0)
     return TabularMDP(P=P, R=R, gamma=sp.gamma, terminal=sp.terminal, init=sp.init)

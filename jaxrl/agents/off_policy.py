@@ -1,0 +1,400 @@
+"""The collect-and-learn loop shared by every off-policy agent (DQN, DDPG, TD3, SAC).
+
+An agent supplies an :class:`OffPolicyAgent` (three pure functions: ``init``, ``explore``,
+``learn``); :func:`make_off_policy_train` wraps the env, owns the replay buffer and returns a
+:class:`~jaxrl.training.Trainer` whose ``update`` is one training iteration:
+
+1. ``train_frequency`` vectorised env steps (``num_envs`` transitions each). Until
+   ``learning_starts`` env steps have been taken, actions are uniform random; afterwards they
+   come from ``agent.explore``. Every transition ``(obs, action, reward, final_obs,
+   terminated)`` goes to the buffer, where ``final_obs`` is the observation the step reached
+   *before* the auto-reset, so time-limit truncations bootstrap correctly and only true
+   terminals cut the bootstrap.
+2. Once ``learning_starts`` env steps are in the buffer, ``grad_updates_per_step`` calls of
+   ``agent.learn`` on fresh uniform minibatches of ``batch_size``. With ``train_frequency=1``
+   this is brax's SAC loop (one env step of ``num_envs`` envs, then ``grad_updates_per_step``
+   SGD steps); with ``train_frequency=10, grad_updates_per_step=1`` it is CleanRL's DQN loop.
+
+Rewards are multiplied by ``reward_scaling`` and observations normalised by running
+statistics (``normalize_observations``, :mod:`jaxrl.running_stats`) when a minibatch is
+drawn; the buffer keeps raw values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import optax
+
+from envs.core import Environment
+from envs.spaces import Box, Discrete
+from envs.wrappers import AutoReset, EpisodeStatistics, RescaleAction, VecEnv
+from jaxrl.config import check_choice, check_positive_int, check_range
+from jaxrl.qnets import ACTIVATIONS
+from jaxrl.replay import ReplayBuffer, Transition, add_batch, init_buffer, sample
+from jaxrl.running_stats import RunningStats, init_stats, normalize, update_stats
+from jaxrl.training import Trainer
+
+Metrics = dict[str, jax.Array]
+
+
+@dataclasses.dataclass(frozen=True)
+class OffPolicyConfig:
+    """Fields shared by every off-policy agent (agents subclass it and add their own).
+
+    Structural (Python values): ``num_envs``, ``total_timesteps``, ``batch_size``,
+    ``buffer_size``, ``learning_starts``, ``train_frequency``, ``grad_updates_per_step``,
+    ``normalize_observations``, ``hidden_sizes``, ``activation``. Numeric (may be traced in a
+    sweep): ``learning_rate``, ``gamma``, ``tau``, ``reward_scaling``, ``max_grad_norm``.
+    """
+
+    num_envs: int = 1
+    total_timesteps: int = 100_000
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    tau: float = 0.005  # Polyak coefficient of target updates (1.0 = hard copy)
+    batch_size: int = 256
+    buffer_size: int = 100_000
+    learning_starts: int = 5_000  # env steps of uniform-random actions before learning
+    train_frequency: int = 1  # vectorised env steps per training iteration
+    grad_updates_per_step: int = 1  # gradient updates per training iteration
+    reward_scaling: float = 1.0
+    normalize_observations: bool = False
+    max_grad_norm: float | None = None  # global-norm gradient clipping (None: off)
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    activation: str = "relu"
+
+    def __post_init__(self):
+        for name in (
+            "num_envs",
+            "total_timesteps",
+            "batch_size",
+            "buffer_size",
+            "train_frequency",
+            "grad_updates_per_step",
+        ):
+            check_positive_int(name, getattr(self, name))
+        check_positive_int("learning_starts", self.learning_starts, allow_zero=True)
+        if self.buffer_size < self.batch_size:
+            raise ValueError(
+                f"buffer_size ({self.buffer_size}) must be >= batch_size ({self.batch_size})"
+            )
+        if self.buffer_size < self.num_envs:
+            raise ValueError(
+                f"buffer_size ({self.buffer_size}) must be >= num_envs ({self.num_envs}): "
+                "one env step adds num_envs transitions"
+            )
+        if self.total_timesteps < self.steps_per_update:
+            raise ValueError(
+                f"total_timesteps ({self.total_timesteps}) must be >= num_envs * "
+                f"train_frequency ({self.steps_per_update}), the env steps of one update"
+            )
+        check_range("learning_rate", self.learning_rate, 0.0, low_open=True)
+        check_range("gamma", self.gamma, 0.0, 1.0)
+        check_range("tau", self.tau, 0.0, 1.0, low_open=True)
+        check_range("reward_scaling", self.reward_scaling, 0.0, low_open=True)
+        if self.max_grad_norm is not None:
+            check_range("max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
+        if not isinstance(self.normalize_observations, bool):
+            raise ValueError(
+                f"normalize_observations must be a bool, got {self.normalize_observations!r}"
+            )
+        hidden = self.hidden_sizes
+        if not isinstance(hidden, tuple) or not hidden:
+            raise ValueError(f"hidden_sizes must be a non-empty tuple of ints, got {hidden!r}")
+        for width in hidden:
+            check_positive_int("hidden_sizes", width)
+        check_choice("activation", self.activation, tuple(ACTIVATIONS))
+
+    @property
+    def steps_per_update(self) -> int:
+        """Env steps (transitions) collected per training iteration."""
+        return self.num_envs * self.train_frequency
+
+    @property
+    def num_updates(self) -> int:
+        """Training iterations: ``total_timesteps // steps_per_update``."""
+        return self.total_timesteps // self.steps_per_update
+
+
+class OffPolicyAgent(NamedTuple):
+    """What an agent plugs into the shared loop (all pure, jittable).
+
+    ``init(key) -> learner``: the agent's state (params, targets, optimizer states, counters).
+    ``explore(learner, obs [N, *obs_shape], key, env_steps) -> (action [N, ...], metrics)``:
+    exploration actions (continuous ones in ``[-1, 1]``); ``env_steps`` drives schedules.
+    ``learn(learner, batch, key) -> (learner, metrics)``: one gradient update on a
+    :class:`~jaxrl.replay.Transition` minibatch (leaves ``[batch_size, ...]``, observations
+    already normalised, rewards already scaled).
+    """
+
+    init: Callable[[jax.Array], Any]
+    explore: Callable[[Any, jax.Array, jax.Array, jax.Array], tuple[jax.Array, Metrics]]
+    learn: Callable[[Any, Transition, jax.Array], tuple[Any, Metrics]]
+
+
+@flax.struct.dataclass
+class OffPolicyCarry:
+    """Everything a run carries; ``learner`` holds the agent's trained parameters."""
+
+    learner: Any  # agent-specific state (see each agent's docs)
+    buffer: ReplayBuffer  # leaves [buffer_size, ...]
+    env_state: Any  # vectorised env state, leaves [N, ...]
+    obs: jax.Array  # [N, *obs_shape] current raw observations
+    obs_stats: RunningStats  # running observation statistics (unused unless normalising)
+    key: jax.Array
+    env_steps: jax.Array  # [] int32 transitions collected so far
+
+
+class _Context(NamedTuple):
+    """Static pieces bound into the loop functions with ``functools.partial``."""
+
+    config: OffPolicyConfig
+    env: Environment  # the wrapped, vectorised env
+    env_params: Any
+    agent: OffPolicyAgent
+    action_space: Discrete | Box  # per-env space the agent acts in ([-1, 1] boxes)
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def bootstrap_target(
+    r_t: jax.Array, terminated_t: jax.Array, v_t: jax.Array, gamma: jax.Array | float
+) -> jax.Array:
+    """One-step TD target ``r_t + gamma (1 - terminated_t) v_t`` (any matching shapes).
+
+    ``v_t`` is the value of the *next* observation (``final_obs``); truncated steps keep the
+    bootstrap, true terminals drop it.
+    """
+    return r_t + gamma * (1.0 - terminated_t.astype(jnp.float32)) * v_t
+
+
+def make_optimizer(
+    learning_rate: jax.Array | float, max_grad_norm: jax.Array | float | None
+) -> optax.GradientTransformation:
+    """Adam, optionally behind global-norm clipping (``max_grad_norm=None``: no clipping)."""
+    adam = optax.adam(learning_rate)
+    if max_grad_norm is None:
+        return adam
+    return optax.chain(optax.clip_by_global_norm(max_grad_norm), adam)
+
+
+def check_action_space(env: Environment, env_params: Any, agent: str, kind: type) -> Any:
+    """The base env's action space; ``ValueError`` unless it is a ``kind`` space."""
+    space = env.action_space(env_params)
+    if not isinstance(space, kind):
+        need = "discrete (Discrete)" if kind is Discrete else "continuous (Box)"
+        raise ValueError(
+            f"{agent} needs a {need} action space, but {env.name} has {type(space).__name__}"
+        )
+    return space
+
+
+def wrap_env(env: Environment, num_envs: int) -> VecEnv:
+    """``VecEnv(EpisodeStatistics(AutoReset(env')), num_envs)``, ``env' = RescaleAction(env)``
+    for ``Box`` actions (agents act in ``[-1, 1]``)."""
+    if isinstance(env.action_space(env.default_params), Box):
+        env = RescaleAction(env, -1.0, 1.0)
+    return VecEnv(EpisodeStatistics(AutoReset(env)), num_envs)
+
+
+def _random_actions(space: Discrete | Box, key: jax.Array, num: int) -> jax.Array:
+    if isinstance(space, Discrete):
+        return jax.random.randint(key, (num,), 0, space.n, dtype=jnp.int32)
+    return jax.random.uniform(key, (num,) + tuple(space.shape), jnp.float32, -1.0, 1.0)
+
+
+def _normalize_obs(ctx: _Context, stats: RunningStats, obs: jax.Array) -> jax.Array:
+    return normalize(stats, obs) if ctx.config.normalize_observations else obs
+
+
+def _prepare_batch(ctx: _Context, stats: RunningStats, batch: Transition) -> Transition:
+    return batch._replace(
+        obs=_normalize_obs(ctx, stats, batch.obs),
+        next_obs=_normalize_obs(ctx, stats, batch.next_obs),
+        reward=batch.reward * ctx.config.reward_scaling,
+    )
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+def _init(ctx: _Context, key: jax.Array) -> OffPolicyCarry:
+    key_env, key_learner, key_run = jax.random.split(key, 3)
+    obs, env_state = ctx.env.reset(key_env, ctx.env_params)
+    if isinstance(ctx.action_space, Discrete):
+        action = jnp.zeros((), jnp.int32)
+    else:
+        action = jnp.zeros(tuple(ctx.action_space.shape), jnp.float32)
+    example = Transition(
+        obs=obs[0],
+        action=action,
+        reward=jnp.zeros((), jnp.float32),
+        next_obs=obs[0],
+        terminated=jnp.zeros((), bool),
+    )
+    return OffPolicyCarry(
+        learner=ctx.agent.init(key_learner),
+        buffer=init_buffer(example, ctx.config.buffer_size),
+        env_state=env_state,
+        obs=obs,
+        obs_stats=init_stats(tuple(obs.shape[1:])),
+        key=key_run,
+        env_steps=jnp.zeros((), jnp.int32),
+    )
+
+
+def _collect_step(
+    ctx: _Context, carry: OffPolicyCarry, _: Any
+) -> tuple[OffPolicyCarry, tuple[jax.Array, jax.Array, jax.Array, Metrics]]:
+    """One vectorised env step: act, step, store the ``num_envs`` transitions."""
+    cfg = ctx.config
+    key, key_act, key_random, key_env = jax.random.split(carry.key, 4)
+    obs_in = _normalize_obs(ctx, carry.obs_stats, carry.obs)
+    action, explore_metrics = ctx.agent.explore(carry.learner, obs_in, key_act, carry.env_steps)
+    random_action = _random_actions(ctx.action_space, key_random, cfg.num_envs)
+    action = jnp.where(carry.env_steps < cfg.learning_starts, random_action, action)
+    obs, env_state, reward, terminated, truncated, info = ctx.env.step(
+        key_env, carry.env_state, action, ctx.env_params
+    )
+    transition = Transition(
+        obs=carry.obs,
+        action=action,
+        reward=reward.astype(jnp.float32),
+        next_obs=info["final_obs"],
+        terminated=terminated,
+    )
+    obs_stats = carry.obs_stats
+    if cfg.normalize_observations:
+        obs_stats = update_stats(obs_stats, carry.obs)
+    carry = carry.replace(
+        buffer=add_batch(carry.buffer, transition),
+        env_state=env_state,
+        obs=obs,
+        obs_stats=obs_stats,
+        key=key,
+        env_steps=carry.env_steps + cfg.num_envs,
+    )
+    done = jnp.logical_or(terminated, truncated)
+    return_sum = jnp.sum(jnp.where(done, info["episode_return"], 0.0))
+    length_sum = jnp.sum(jnp.where(done, info["episode_length"], 0)).astype(jnp.float32)
+    return carry, (return_sum, length_sum, jnp.sum(done), explore_metrics)
+
+
+def _learn_steps(ctx: _Context, carry: OffPolicyCarry, key: jax.Array) -> tuple[Any, Metrics]:
+    """``grad_updates_per_step`` agent updates on fresh minibatches; metrics averaged."""
+
+    def grad_step(learner: Any, step_key: jax.Array) -> tuple[Any, Metrics]:
+        key_sample, key_learn = jax.random.split(step_key)
+        batch = sample(carry.buffer, key_sample, ctx.config.batch_size)
+        batch = _prepare_batch(ctx, carry.obs_stats, batch)
+        return ctx.agent.learn(learner, batch, key_learn)
+
+    keys = jax.random.split(key, ctx.config.grad_updates_per_step)
+    learner, metrics = jax.lax.scan(grad_step, carry.learner, keys)
+    return learner, jax.tree.map(lambda m: jnp.mean(m, axis=0), metrics)
+
+
+def _update(ctx: _Context, carry: OffPolicyCarry) -> tuple[OffPolicyCarry, Metrics]:
+    cfg = ctx.config
+    carry, (return_sum, length_sum, num_done, explore_metrics) = jax.lax.scan(
+        functools.partial(_collect_step, ctx), carry, None, length=cfg.train_frequency
+    )
+    key, key_learn = jax.random.split(carry.key)
+    carry = carry.replace(key=key)
+    learn = functools.partial(_learn_steps, ctx)
+    metric_shapes = jax.eval_shape(learn, carry, key_learn)[1]
+
+    def skip(c: OffPolicyCarry, _: jax.Array) -> tuple[Any, Metrics]:
+        return c.learner, jax.tree.map(lambda s: jnp.full(s.shape, jnp.nan, s.dtype), metric_shapes)
+
+    learning = carry.env_steps >= cfg.learning_starts
+    learner, learn_metrics = jax.lax.cond(learning, learn, skip, carry, key_learn)
+    carry = carry.replace(learner=learner)
+
+    episodes = jnp.sum(num_done)
+    denom = jnp.maximum(episodes, 1).astype(jnp.float32)
+    metrics = {
+        "env_steps": carry.env_steps,
+        "episode_return": jnp.where(episodes > 0, jnp.sum(return_sum) / denom, jnp.nan),
+        "episode_length": jnp.where(episodes > 0, jnp.sum(length_sum) / denom, jnp.nan),
+        "episodes": episodes,
+        **jax.tree.map(lambda m: m[-1], explore_metrics),
+        **learn_metrics,
+    }
+    return carry, metrics
+
+
+def make_off_policy_train(
+    config: OffPolicyConfig, env: Environment, env_params: Any, agent: OffPolicyAgent
+) -> Trainer:
+    """The :class:`~jaxrl.training.Trainer` of ``agent`` on the base env ``env``."""
+    venv = wrap_env(env, config.num_envs)
+    ctx = _Context(config, venv, env_params, agent, venv.action_space(env_params))
+    return Trainer(
+        init=functools.partial(_init, ctx),
+        update=functools.partial(_update, ctx),
+        num_updates=config.num_updates,
+    )
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+def make_act(
+    config: OffPolicyConfig,
+    env: Environment,
+    env_params: Any,
+    policy_params: Callable[[Any], Any],
+    select: Callable[[Any, jax.Array, jax.Array | None], jax.Array],
+) -> Callable[[Any, jax.Array, jax.Array | None], jax.Array]:
+    """Evaluation policy ``act(params_or_carry, obs, key=None) -> action`` on the base env.
+
+    ``select(params, obs, key)`` picks actions from (normalised) observations; continuous
+    actions in ``[-1, 1]`` are mapped to the base env's ``Box``. Pass the
+    :class:`OffPolicyCarry` (``policy_params(carry.learner)`` gives the params; its running
+    statistics normalise ``obs``) or the bare params (only without ``normalize_observations``).
+    ``obs`` is ``[*obs_shape]`` or batched ``[B, *obs_shape]``.
+    """
+    space = env.action_space(env_params)
+
+    def act(params_or_carry: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
+        if isinstance(params_or_carry, OffPolicyCarry):
+            params = policy_params(params_or_carry.learner)
+            if config.normalize_observations:
+                obs = normalize(params_or_carry.obs_stats, obs)
+        elif config.normalize_observations:
+            raise ValueError(
+                "normalize_observations=True: pass the training carry (it holds the running "
+                "observation statistics), not bare params"
+            )
+        else:
+            params = params_or_carry
+        action = select(params, obs, key)
+        if isinstance(space, Box):
+            low = jnp.asarray(space.low, jnp.float32)
+            high = jnp.asarray(space.high, jnp.float32)
+            action = low + (jnp.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (high - low)
+        return action
+
+    return act
+
+
+__all__ = [
+    "OffPolicyAgent",
+    "OffPolicyCarry",
+    "OffPolicyConfig",
+    "bootstrap_target",
+    "check_action_space",
+    "make_act",
+    "make_off_policy_train",
+    "make_optimizer",
+    "wrap_env",
+]
