@@ -1,0 +1,278 @@
+"""Proximal Policy Optimization (Schulman et al. 2017) with GAE, as a pure :class:`Trainer`.
+
+One update = collect ``num_unrolls * unroll_length`` steps in each of ``num_envs`` envs,
+compute GAE advantages over that whole sequence (bootstrapping truncated steps from
+``V(final_obs)``, never terminated ones), then ``update_epochs`` passes of
+``num_minibatches`` shuffled minibatches of the clipped surrogate + value loss - entropy
+bonus, with per-minibatch advantage normalisation, global-norm gradient clipping and Adam
+(optionally with a linearly annealed learning rate). Discrete action spaces get a
+categorical policy, 1-D ``Box`` ones a Gaussian with state-independent log-std whose
+samples are clipped to the bounds when stepping the env.
+
+Data parallelism: with ``pmean_axis="d"`` the trainer expects to run under a
+``vmap``/``shard_map`` axis ``"d"`` in which every replica gets the *same* key and steps its
+own ``num_envs`` envs (``num_envs`` and ``total_timesteps`` are per replica); gradients,
+advantage statistics and observation statistics are averaged over the axis, so all
+replicas hold identical parameters. ``env_steps`` then counts every replica's steps.
+
+The carry is a :class:`~jaxrl.agents.rollout.ActorCriticState`; trained parameters are
+``carry.params`` (with ``carry.obs_stats`` when observations are normalised).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from envs.core import Environment
+from jaxrl.agents.rollout import (
+    ActorCriticState,
+    Batch,
+    act_with,
+    build_actor_critic,
+    check_actor_critic_config,
+    check_actor_critic_env,
+    collect_gae_batch,
+    init_actor_critic,
+    make_optimizer,
+    make_vec_env,
+    pmean,
+    psum,
+)
+from jaxrl.config import check_divisible, check_positive_int, check_range
+from jaxrl.losses import normalize_advantages, ppo_clip_loss, value_loss
+from jaxrl.training import Trainer
+
+# brax.training.agents.ppo.train argument names -> PPOConfig fields.
+_BRAX_ALIASES = {
+    "num_timesteps": "total_timesteps",
+    "discounting": "gamma",
+    "entropy_cost": "ent_coef",
+    "clipping_epsilon": "clip_eps",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyperparameters. Defaults: purejaxrl's CartPole settings (about 500 in 500k steps).
+
+    Structural: ``num_envs, unroll_length, num_unrolls, num_minibatches, update_epochs,
+    total_timesteps, normalize_observations, hidden_sizes, activation, anneal_lr,
+    normalize_advantages, pmean_axis``. Numeric (may be traced for sweeps): the rest.
+    """
+
+    num_envs: int = 4
+    unroll_length: int = 128  # steps per env per unroll
+    num_unrolls: int = 1  # sequential unrolls per update (brax's batch arithmetic)
+    num_minibatches: int = 4
+    update_epochs: int = 4
+    total_timesteps: int = 500_000  # per replica when pmean_axis is set
+    learning_rate: float = 2.5e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_eps: float = 0.2
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    reward_scaling: float = 1.0  # rewards are multiplied by this for learning
+    normalize_observations: bool = False
+    hidden_sizes: tuple[int, ...] = (64, 64)  # policy and value torsos (separate)
+    activation: str = "tanh"
+    anneal_lr: bool = True  # linear decay to 0 over the run
+    normalize_advantages: bool = True  # per minibatch
+    init_log_std: float | None = None  # Gaussian policies only (default 0.0)
+    pmean_axis: str | None = None  # data-parallel axis name (see module docstring)
+
+    def __post_init__(self):
+        check_actor_critic_config(self)
+        for name in ("num_unrolls", "num_minibatches", "update_epochs"):
+            check_positive_int(name, getattr(self, name))
+        check_divisible(
+            "num_envs * unroll_length * num_unrolls / num_minibatches",
+            self.batch_size,
+            self.num_minibatches,
+            "transitions per update (num_envs * unroll_length * num_unrolls)",
+        )
+        check_range("clip_eps", self.clip_eps, 0.0, low_open=True)
+        if self.total_timesteps < self.batch_size:
+            raise ValueError(
+                f"total_timesteps ({self.total_timesteps}) must be at least one update's "
+                f"transitions, num_envs * unroll_length * num_unrolls = {self.batch_size}"
+            )
+
+    @property
+    def rollout_length(self) -> int:
+        """Steps per env per update."""
+        return self.unroll_length * self.num_unrolls
+
+    @property
+    def batch_size(self) -> int:
+        """Transitions per update (per replica)."""
+        return self.num_envs * self.rollout_length
+
+    @property
+    def minibatch_size(self) -> int:
+        return self.batch_size // self.num_minibatches
+
+    @property
+    def num_updates(self) -> int:
+        return self.total_timesteps // self.batch_size
+
+    @classmethod
+    def from_brax(
+        cls,
+        num_envs: int,
+        batch_size: int,
+        unroll_length: int,
+        num_minibatches: int,
+        num_updates_per_batch: int,
+        **rest: Any,
+    ) -> PPOConfig:
+        """A config from brax's PPO arguments.
+
+        brax collects ``batch_size * num_minibatches`` unrolls of ``unroll_length`` per
+        update (``batch_size * unroll_length * num_minibatches`` env steps), i.e.
+        ``num_unrolls = batch_size * num_minibatches / num_envs`` sequential unrolls;
+        ``num_updates_per_batch`` is ``update_epochs``. ``rest`` takes PPOConfig fields or
+        brax's names (``num_timesteps``, ``discounting``, ``entropy_cost``,
+        ``clipping_epsilon``). Unlike brax, GAE runs over all unrolls of an env at once and
+        minibatches are shuffled transitions (same sizes).
+        """
+        for name, value in (("num_envs", num_envs), ("batch_size", batch_size)):
+            check_positive_int(name, value)
+        check_positive_int("num_minibatches", num_minibatches)
+        check_divisible(
+            "batch_size * num_minibatches / num_envs",
+            batch_size * num_minibatches,
+            num_envs,
+            "brax's unrolls per update (batch_size * num_minibatches)",
+        )
+        kwargs = {}
+        for name, value in rest.items():
+            field = _BRAX_ALIASES.get(name, name)
+            if field in kwargs:
+                raise ValueError(f"{field} given twice (as {name!r} and its alias)")
+            kwargs[field] = value
+        return cls(
+            num_envs=num_envs,
+            unroll_length=unroll_length,
+            num_unrolls=batch_size * num_minibatches // num_envs,
+            num_minibatches=num_minibatches,
+            update_epochs=num_updates_per_batch,
+            **kwargs,
+        )
+
+
+def ppo_loss(
+    params: Any, network: Any, batch: Batch, config: PPOConfig
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Clipped surrogate + ``vf_coef`` * value loss - ``ent_coef`` * entropy, on a minibatch."""
+    dist, value = network.apply(params, batch.obs)
+    log_prob = dist.log_prob(batch.action)
+    advantage = batch.advantage
+    if config.normalize_advantages:
+        advantage = normalize_advantages(advantage, axis_name=config.pmean_axis)
+    pg_loss, aux = ppo_clip_loss(log_prob, batch.log_prob, advantage, config.clip_eps)
+    v_loss = value_loss(value, batch.target)
+    entropy = jnp.mean(dist.entropy())
+    loss = pg_loss + config.vf_coef * v_loss - config.ent_coef * entropy
+    return loss, {"policy_loss": pg_loss, "value_loss": v_loss, "entropy": entropy, **aux}
+
+
+def sgd_epochs(
+    key: jax.Array,
+    params: Any,
+    opt_state: Any,
+    batch: Batch,
+    network: Any,
+    optimizer: optax.GradientTransformation,
+    config: PPOConfig,
+) -> tuple[Any, Any, dict[str, jax.Array]]:
+    """``update_epochs`` shuffled passes of ``num_minibatches`` gradient steps each."""
+    grad_fn = jax.grad(ppo_loss, has_aux=True)
+
+    def minibatch_step(carry, minibatch):
+        params, opt_state = carry
+        grads, metrics = grad_fn(params, network, minibatch, config)
+        grads = pmean(grads, config.pmean_axis)
+        updates, opt_state = optimizer.update(grads, opt_state, params)
+        return (optax.apply_updates(params, updates), opt_state), metrics
+
+    def epoch(carry, key):
+        perm = jax.random.permutation(key, config.batch_size)
+        shape = (config.num_minibatches, config.minibatch_size)
+        minibatches = jax.tree.map(lambda x: x[perm].reshape(shape + x.shape[1:]), batch)
+        return jax.lax.scan(minibatch_step, carry, minibatches)
+
+    keys = jax.random.split(key, config.update_epochs)
+    (params, opt_state), metrics = jax.lax.scan(epoch, (params, opt_state), keys)
+    return params, opt_state, jax.tree.map(jnp.mean, metrics)
+
+
+def ppo_update(
+    state: ActorCriticState,
+    network: Any,
+    optimizer: optax.GradientTransformation,
+    vec_env: Any,
+    env_params: Any,
+    config: PPOConfig,
+) -> tuple[ActorCriticState, dict[str, jax.Array]]:
+    """One PPO iteration: rollout, GAE, then the minibatch epochs."""
+    key, key_rollout, key_sgd = jax.random.split(state.key, 3)
+    state, batch, episode_return = collect_gae_batch(
+        key_rollout,
+        state,
+        network,
+        vec_env,
+        env_params,
+        length=config.rollout_length,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        reward_scaling=config.reward_scaling,
+        normalize_observations=config.normalize_observations,
+        axis_name=config.pmean_axis,
+    )
+    params, opt_state, metrics = sgd_epochs(
+        key_sgd, state.params, state.opt_state, batch, network, optimizer, config
+    )
+    update_step = state.update_step + 1
+    state = state.replace(params=params, opt_state=opt_state, key=key, update_step=update_step)
+    steps = psum(config.batch_size, config.pmean_axis)
+    metrics = {
+        **pmean(metrics, config.pmean_axis),
+        "env_steps": update_step * steps,
+        "episode_return": episode_return,
+    }
+    return state, metrics
+
+
+def make_train(config: PPOConfig, env: Environment, env_params: Any = None) -> Trainer:
+    """PPO on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv)."""
+    env_params = env.default_params if env_params is None else env_params
+    obs_space, act_space = check_actor_critic_env(config, env, env_params, "PPO")
+    network = build_actor_critic(config, obs_space, act_space)
+    optimizer = make_optimizer(config, config.num_minibatches * config.update_epochs)
+    vec_env = make_vec_env(env, config.num_envs)
+
+    def init(key: jax.Array) -> ActorCriticState:
+        return init_actor_critic(key, network, optimizer, vec_env, env_params, config.pmean_axis)
+
+    def update(state: ActorCriticState) -> tuple[ActorCriticState, dict[str, jax.Array]]:
+        return ppo_update(state, network, optimizer, vec_env, env_params, config)
+
+    return Trainer(init=init, update=update, num_updates=config.num_updates)
+
+
+def make_policy(config: PPOConfig, env: Environment, env_params: Any = None):
+    """``act(carry_or_params, obs, key=None) -> action``; greedy when ``key`` is None."""
+    env_params = env.default_params if env_params is None else env_params
+    obs_space, act_space = check_actor_critic_env(config, env, env_params, "PPO")
+    network = build_actor_critic(config, obs_space, act_space)
+    return act_with(network, act_space, obs_space, config.normalize_observations)
+
+
+__all__ = ["PPOConfig", "make_policy", "make_train"]

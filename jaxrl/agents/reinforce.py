@@ -1,0 +1,256 @@
+"""REINFORCE (Williams 1992), with or without a learned state-value baseline.
+
+The Monte-Carlo policy gradient of Sutton & Barto section 13.3/13.4:
+
+    theta <- theta + alpha^theta gamma^t (G_t - b(S_t)) grad log pi(A_t | S_t, theta)
+    w     <- w + alpha^w (G_t - v(S_t, w)) grad v(S_t, w)             (baseline only)
+
+on full episodes. Vectorised with fixed shapes: every update resets all ``num_envs`` envs,
+runs ``max_episode_steps`` steps, and keeps only each env's FIRST episode (steps after its
+end are masked out), so ``t`` is the time since the episode started and every update
+learns from exactly ``num_envs`` fresh on-policy episodes, averaging their gradients (one
+Adam step each for the policy and the baseline per update). The masked tail is simulated
+but never learned from; ``env_steps`` counts only the steps inside the episodes.
+
+Episode ends: terminated -> ``G`` stops; truncated by the env's time limit -> ``G``
+bootstraps from ``v(final_obs)`` with a baseline and stops (treats it as terminal, which
+biases towards short horizons) without one. An episode still running after
+``max_episode_steps`` is cut the same way, so set ``max_episode_steps`` to at least the
+env's time limit (CartPole-v1: 500).
+
+The carry is a :class:`ReinforceState`; trained parameters are ``carry.policy_params``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import optax
+
+from envs.core import Environment
+from envs.spaces import Discrete
+from jaxrl.agents.rollout import (
+    check_spaces,
+    encode_obs,
+    encoded_obs_shape,
+    env_action,
+    episode_return_mean,
+    make_vec_env,
+    pmean,
+    psum,
+    replica_key,
+    reset,
+    rollout,
+)
+from jaxrl.config import check_choice, check_positive_int, check_range
+from jaxrl.losses import (
+    entropy_loss,
+    normalize_advantages,
+    policy_gradient_loss,
+    value_loss,
+)
+from jaxrl.nets import ACTIVATIONS, ValueNet, activation_fn, policy_for, torso_for
+from jaxrl.returns import discounted_returns
+from jaxrl.training import Trainer
+
+
+@dataclasses.dataclass(frozen=True)
+class ReinforceConfig:
+    """REINFORCE hyperparameters.
+
+    Structural: ``num_envs, max_episode_steps, total_episodes, baseline,
+    normalize_advantages, hidden_sizes, activation, pmean_axis``. Numeric (may be traced):
+    ``learning_rate, value_learning_rate, gamma, ent_coef, max_grad_norm, init_log_std``.
+    """
+
+    num_envs: int = 16  # episodes per update
+    max_episode_steps: int = 500  # steps simulated per episode (>= the env's time limit)
+    total_episodes: int = 3200  # per replica when pmean_axis is set
+    learning_rate: float = 1e-3  # policy step size (alpha^theta)
+    value_learning_rate: float = 1e-3  # baseline step size (alpha^w)
+    gamma: float = 0.99
+    baseline: bool = True  # learned v(s, w) baseline
+    discount_weighting: bool = True  # the gamma^t factor of the episodic gradient
+    normalize_advantages: bool = False  # standardise G_t - b(S_t) over the batch
+    ent_coef: float = 0.0
+    max_grad_norm: float = 10.0  # global-norm clipping of each gradient
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    init_log_std: float | None = None  # Gaussian policies only (default 0.0)
+    pmean_axis: str | None = None  # data-parallel axis (see jaxrl.agents.ppo)
+
+    def __post_init__(self):
+        check_positive_int("num_envs", self.num_envs)
+        check_positive_int("max_episode_steps", self.max_episode_steps)
+        check_positive_int("total_episodes", self.total_episodes)
+        if self.total_episodes < self.num_envs:
+            raise ValueError(
+                f"total_episodes ({self.total_episodes}) must be at least num_envs "
+                f"({self.num_envs}), the episodes of one update"
+            )
+        check_range("learning_rate", self.learning_rate, 0.0, low_open=True)
+        check_range("value_learning_rate", self.value_learning_rate, 0.0, low_open=True)
+        check_range("gamma", self.gamma, 0.0, 1.0)
+        check_range("ent_coef", self.ent_coef, 0.0)
+        check_range("max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
+        check_choice("activation", self.activation, tuple(ACTIVATIONS))
+        if not isinstance(self.hidden_sizes, tuple) or not self.hidden_sizes:
+            raise ValueError(f"hidden_sizes must be a non-empty tuple, got {self.hidden_sizes!r}")
+        for width in self.hidden_sizes:
+            check_positive_int("hidden_sizes entries", width)
+        if self.init_log_std is not None:
+            check_range("init_log_std", self.init_log_std, -20.0, 5.0)
+
+    @property
+    def num_updates(self) -> int:
+        return self.total_episodes // self.num_envs
+
+
+@flax.struct.dataclass
+class ReinforceState:
+    policy_params: Any
+    policy_opt_state: Any
+    value_params: Any  # None without a baseline
+    value_opt_state: Any  # None without a baseline
+    key: jax.Array
+    update_step: jax.Array  # [] int32
+    env_steps: jax.Array  # [] int32 steps inside the learned-from episodes (all replicas)
+
+
+def _networks(config: ReinforceConfig, env: Environment, env_params: Any):
+    obs_space, act_space = check_spaces(env, env_params, "REINFORCE")
+    if config.init_log_std is not None and isinstance(act_space, Discrete):
+        raise ValueError(
+            f"init_log_std is for continuous (Box) action spaces; {env.name} has {act_space!r}"
+        )
+    shape = encoded_obs_shape(obs_space)
+    act = activation_fn(config.activation)
+    init_log_std = 0.0 if config.init_log_std is None else config.init_log_std
+    policy = policy_for(act_space, shape, config.hidden_sizes, act, init_log_std)
+    value = ValueNet(torso_for(shape, config.hidden_sizes, act))
+    return obs_space, act_space, policy, value
+
+
+def _optimizer(config: ReinforceConfig, learning_rate: Any) -> optax.GradientTransformation:
+    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(learning_rate))
+
+
+def first_episode_mask(done: jax.Array) -> jax.Array:
+    """``[T, N]`` true up to and including each column's first ``done``."""
+    done = done.astype(jnp.int32)
+    return (jnp.cumsum(done, axis=0) - done) == 0
+
+
+def make_train(config: ReinforceConfig, env: Environment, env_params: Any = None) -> Trainer:
+    """REINFORCE on the base env ``env`` (wrapped with AutoReset/EpisodeStatistics/VecEnv)."""
+    env_params = env.default_params if env_params is None else env_params
+    _, _, policy, value = _networks(config, env, env_params)
+    policy_opt = _optimizer(config, config.learning_rate)
+    value_opt = _optimizer(config, config.value_learning_rate)
+    vec_env = make_vec_env(env, config.num_envs)
+    axis = config.pmean_axis
+
+    def init(key: jax.Array) -> ReinforceState:
+        key_policy, key_value, key_env, key_run = jax.random.split(key, 4)
+        _, obs = reset(key_env, vec_env, env_params)
+        policy_params = policy.init(key_policy, obs[0])
+        value_params = value.init(key_value, obs[0]) if config.baseline else None
+        return ReinforceState(
+            policy_params=policy_params,
+            policy_opt_state=policy_opt.init(policy_params),
+            value_params=value_params,
+            value_opt_state=value_opt.init(value_params) if config.baseline else None,
+            key=replica_key(key_run, axis),
+            update_step=jnp.zeros((), jnp.int32),
+            env_steps=jnp.zeros((), jnp.int32),
+        )
+
+    def update(state: ReinforceState) -> tuple[ReinforceState, dict[str, jax.Array]]:
+        key, key_reset, key_rollout = jax.random.split(state.key, 3)
+        env_state, obs = reset(key_reset, vec_env, env_params)
+
+        def act(key, obs):
+            return policy.apply(state.policy_params, obs).sample_and_log_prob(key)
+
+        _, _, traj = rollout(
+            key_rollout, vec_env, env_params, env_state, obs, act, config.max_episode_steps
+        )
+        alive = first_episode_mask(traj.done)  # [T, N]
+        if config.baseline:
+            baseline = value.apply(state.value_params, traj.obs)
+            next_value = value.apply(state.value_params, traj.final_obs)
+        else:
+            baseline = next_value = jnp.zeros_like(traj.reward)
+        returns_fn = jax.vmap(discounted_returns, in_axes=(1, 1, 1, 1, None), out_axes=1)
+        returns = returns_fn(traj.reward, next_value, traj.terminated, traj.truncated, config.gamma)
+        advantage = returns - baseline
+        if config.normalize_advantages:
+            advantage = normalize_advantages(advantage, alive, axis)
+        if config.discount_weighting:
+            t = jnp.arange(config.max_episode_steps, dtype=jnp.float32)[:, None]
+            advantage = config.gamma**t * advantage
+
+        def policy_loss(params):
+            dist = policy.apply(params, traj.obs)
+            pg = policy_gradient_loss(dist.log_prob(traj.action), advantage, alive)
+            entropy = -entropy_loss(dist.entropy(), alive)
+            return pg - config.ent_coef * entropy, (pg, entropy)
+
+        grads, (pg, entropy) = jax.grad(policy_loss, has_aux=True)(state.policy_params)
+        updates, policy_opt_state = policy_opt.update(
+            pmean(grads, axis), state.policy_opt_state, state.policy_params
+        )
+        state = state.replace(
+            policy_params=optax.apply_updates(state.policy_params, updates),
+            policy_opt_state=policy_opt_state,
+        )
+        metrics = {"policy_loss": pg, "entropy": entropy}
+        if config.baseline:
+
+            def baseline_loss(params):
+                return value_loss(value.apply(params, traj.obs), returns, alive)
+
+            v_loss, grads = jax.value_and_grad(baseline_loss)(state.value_params)
+            updates, value_opt_state = value_opt.update(
+                pmean(grads, axis), state.value_opt_state, state.value_params
+            )
+            state = state.replace(
+                value_params=optax.apply_updates(state.value_params, updates),
+                value_opt_state=value_opt_state,
+            )
+            metrics["value_loss"] = v_loss
+        steps = psum(jnp.sum(alive.astype(jnp.int32)), axis)
+        state = state.replace(
+            key=key, update_step=state.update_step + 1, env_steps=state.env_steps + steps
+        )
+        ended = jnp.logical_and(traj.done, alive)
+        metrics = {
+            **pmean(metrics, axis),
+            "env_steps": state.env_steps,
+            "episode_return": episode_return_mean(traj.episode_return, ended, axis),
+            "episode_length": pmean(jnp.mean(jnp.sum(alive, axis=0).astype(jnp.float32)), axis),
+        }
+        return state, metrics
+
+    return Trainer(init=init, update=update, num_updates=config.num_updates)
+
+
+def make_policy(config: ReinforceConfig, env: Environment, env_params: Any = None):
+    """``act(carry_or_policy_params, obs, key=None) -> action``; greedy when ``key`` is None."""
+    env_params = env.default_params if env_params is None else env_params
+    obs_space, act_space, policy, _ = _networks(config, env, env_params)
+
+    def act(params_or_carry: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
+        if isinstance(params_or_carry, ReinforceState):
+            params_or_carry = params_or_carry.policy_params
+        dist = policy.apply(params_or_carry, encode_obs(obs_space, obs))
+        return env_action(act_space, dist.mode() if key is None else dist.sample(key))
+
+    return act
+
+
+__all__ = ["ReinforceConfig", "ReinforceState", "first_episode_mask", "make_policy", "make_train"]
