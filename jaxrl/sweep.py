@@ -19,10 +19,12 @@ Typical use with a learner's config::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import math
+import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -183,6 +185,48 @@ def _make_batched(fn: SweepFn, base_seed: int) -> Callable:
     return jax.jit(jax.vmap(one))
 
 
+def batch_sharding(devices: Sequence[jax.Device] | None = None) -> NamedSharding:
+    """Sharding of a batch's leading axis over ``devices`` (default: all, every process)."""
+    return NamedSharding(_mesh(devices), PartitionSpec(BATCH_AXIS))
+
+
+def put_global(x: np.ndarray, sharding: NamedSharding) -> jax.Array:
+    """A host array (the same on every process) as a global array sharded on its leading axis."""
+    x = np.asarray(x)
+    return jax.make_array_from_callback(x.shape, sharding, lambda index: x[index])
+
+
+def to_host(x: Any) -> np.ndarray:
+    """A (possibly multi-process) array as a NumPy array holding every process's shards."""
+    if isinstance(x, jax.Array) and not x.is_fully_addressable:
+        from jax.experimental import multihost_utils
+
+        return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+    return np.asarray(x)
+
+
+class ChunkInputs(NamedTuple):
+    """The inputs of one chunk, padded to ``plan.chunk_size`` by repeating its first run."""
+
+    seeds: jax.Array  # [chunk_size] int32 seed index k of each run
+    hparams: dict[str, jax.Array]  # {name: [chunk_size]}
+    valid: jax.Array  # [chunk_size] bool, False on padding
+    num_valid: int  # real runs (the first num_valid entries)
+
+
+def chunk_inputs(plan: SweepPlan, chunk: int, sharding: NamedSharding) -> ChunkInputs:
+    """Seeds, hyperparameters and padding mask of ``chunk``, sharded over the batch axis."""
+    seeds, hparams = plan.flat_inputs()
+    sl = dict(plan.chunk_slices())[chunk]
+    n = sl.stop - sl.start
+    pad = np.concatenate([np.arange(sl.start, sl.stop), np.full(plan.chunk_size - n, sl.start)])
+    valid = np.arange(plan.chunk_size) < n
+    put = lambda x: put_global(x[pad], sharding)  # noqa: E731
+    return ChunkInputs(
+        put(seeds), {k: put(v) for k, v in hparams.items()}, put_global(valid, sharding), n
+    )
+
+
 def plan_sweep(
     fn: SweepFn,
     grid: Mapping[str, Sequence[float]] | None,
@@ -211,7 +255,9 @@ def plan_sweep(
             {k: jnp.asarray(v[:n_dev]) for k, v in hparams.items()},
         )
         per_run = _bytes_per_run(_make_batched(fn, base_seed), example)
-        dev = _mesh(devices).devices.ravel()[0]
+        dev = next(
+            d for d in _mesh(devices).devices.ravel() if d.process_index == jax.process_index()
+        )
         fit = int(memory_fraction * _device_memory(dev) * n_dev // per_run)
         chunk_size = max(1, min(plan.total, fit))
     elif chunk_size < 1:
@@ -228,16 +274,10 @@ def run_chunk(
     _batched: Callable | None = None,
 ) -> Any:
     """Run one chunk (padded to ``plan.chunk_size`` so every chunk shares one compilation)."""
-    seeds, hparams = plan.flat_inputs()
-    sl = dict(plan.chunk_slices())[chunk]
-    n = sl.stop - sl.start
-    pad = np.concatenate([np.arange(sl.start, sl.stop), np.full(plan.chunk_size - n, sl.start)])
-    mesh = _mesh(devices)
-    sharding = NamedSharding(mesh, PartitionSpec(BATCH_AXIS))
-    put = lambda x: jax.device_put(jnp.asarray(x[pad]), sharding)  # noqa: E731
+    seeds, hparams, _, n = chunk_inputs(plan, chunk, batch_sharding(devices))
     batched = _batched or _make_batched(fn, plan.base_seed)
-    out = batched(put(seeds), {k: put(v) for k, v in hparams.items()})
-    return jax.tree.map(lambda x: np.asarray(x)[:n], out)
+    out = batched(seeds, hparams)
+    return jax.tree.map(lambda x: to_host(x)[:n], out)
 
 
 def run_sweep(
@@ -277,12 +317,230 @@ def run_sweep(
     return SweepResult(values=values, axes=plan.axes, coords=coords)
 
 
+# (updates_done, mean env_steps per run, mean episode_return) -> None, called from the program.
+ProgressFn = Callable[[Any, Any, Any], None]
+
+
+def _batch_summary(metrics: dict[str, jax.Array], valid: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Mean ``env_steps`` and NaN-ignoring mean ``episode_return`` over the real runs ``[B]``."""
+    w = valid.astype(jnp.float32)
+    steps = metrics.get("env_steps", jnp.zeros_like(w)).astype(jnp.float32)
+    steps = (w * steps).sum() / w.sum()
+    ret = metrics.get("episode_return", jnp.full_like(w, jnp.nan)).astype(jnp.float32)
+    ok = valid & ~jnp.isnan(ret)
+    count = ok.sum()
+    ret = jnp.where(count > 0, jnp.where(ok, ret, 0.0).sum() / jnp.maximum(count, 1), jnp.nan)
+    return steps, ret
+
+
+class SegmentedSweep:
+    """A sweep's batch as one carry, trained ``K`` updates per jitted call.
+
+    Same flattening, keys, chunks, padding and sharding as :func:`run_sweep`: the chunk's
+    carry (every leaf ``[chunk_size, ...]``, sharded over the batch axis) comes from
+    ``init``, ``run`` advances it by any number of updates (metrics ``[chunk_size, K]``), and
+    ``finalize`` gives what ``jit(vmap(trainer))`` would have returned. Any segmentation gives
+    the fused result (the :class:`~jaxrl.training.Trainer` contract), so the carry can be
+    checkpointed between calls and resumed.
+
+    The updates are a ``lax.scan`` *outside* the ``vmap`` over runs, so ``progress`` (called
+    through ``jax.debug.callback`` under ``lax.cond`` every ``progress_interval`` updates and
+    after the last) fires once per update for the whole batch, with batch means. Programs
+    with host callbacks are never written to JAX's persistent compilation cache; with
+    ``progress_interval=0`` (report from the host between calls) they are.
+
+        seg = SegmentedSweep(make_trainer, config, grid, num_seeds=8)
+        inputs = seg.inputs(chunk=0)
+        carry = seg.init(inputs)
+        carry, m1 = seg.run(carry, inputs, start=0, length=10)
+        carry, m2 = seg.run(carry, inputs, start=10, length=seg.num_updates - 10)
+    """
+
+    def __init__(
+        self,
+        make_trainer: Callable[[Any], Any],
+        base_config: Any,
+        grid: Mapping[str, Sequence[float]] | None = None,
+        num_seeds: int = 1,
+        base_seed: int = 0,
+        chunk_size: int | None = None,
+        devices: Sequence[jax.Device] | None = None,
+        progress: ProgressFn | None = None,
+        progress_interval: int = 0,
+    ):
+        if progress_interval < 0:
+            raise ValueError(f"progress_interval must be >= 0, got {progress_interval}")
+        self.make_trainer = make_trainer
+        self.base_config = base_config
+        fn = config_fn(make_trainer, base_config)
+        # chunk_size=None: start with the whole batch in one chunk; fit_chunk_size() shrinks it
+        # from the memory analysis of the real program (no extra compilation when it fits).
+        self._auto_chunk = chunk_size is None
+        self._devices = devices
+        self.plan = plan_sweep(fn, grid, num_seeds, base_seed, chunk_size or 1 << 62, devices)
+        self.sharding = batch_sharding(devices)
+        self.progress = progress
+        self.progress_interval = progress_interval if progress is not None else 0
+        counts = {
+            make_trainer(dataclasses.replace(base_config, **p)).num_updates
+            for p in _points(self.plan.grid)
+        }
+        if len(counts) != 1:
+            raise ValueError(
+                f"Every grid point must have the same num_updates, got {sorted(counts)}"
+            )
+        self.num_updates: int = counts.pop()
+        self.lower_seconds: dict[str, float] = {}  # tracing + lowering, per program
+        self.compile_seconds: dict[str, float] = {}  # XLA compilation (or cache load)
+        self._compiled: dict[str, Any] = {}
+
+    # -- the per-run pieces, vmapped over the batch ------------------------------------
+    def _trainer(self, hparams: dict[str, jax.Array]) -> Any:
+        return self.make_trainer(dataclasses.replace(self.base_config, **hparams))
+
+    def _init(self, seeds: jax.Array, hparams: dict[str, jax.Array]) -> Any:
+        def one(seed, h):
+            return self._trainer(h).init(
+                jax.random.fold_in(jax.random.key(self.plan.base_seed), seed)
+            )
+
+        return jax.vmap(one)(seeds, hparams)
+
+    def _scan(self, carry, hparams, valid, start, length: int):
+        update = jax.vmap(lambda c, h: self._trainer(h).update(c))
+        interval, total = self.progress_interval, self.num_updates
+
+        def body(c, i):
+            c, m = update(c, hparams)
+            if interval:
+                done = i + 1
+                fire = (done % interval == 0) | (done == total)
+
+                def report():
+                    jax.debug.callback(self.progress, done, *_batch_summary(m, valid))
+
+                jax.lax.cond(fire, report, lambda: None)
+            return c, m
+
+        carry, metrics = jax.lax.scan(body, carry, start + jnp.arange(length, dtype=jnp.int32))
+        return carry, jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), metrics)
+
+    def _fused(self, seeds, hparams, valid):
+        return self._scan(
+            self._init(seeds, hparams), hparams, valid, jnp.int32(0), self.num_updates
+        )
+
+    def _finalize(self, carry, metrics, hparams):
+        return jax.vmap(lambda c, m, h: self._trainer(h).finalize(c, m))(carry, metrics, hparams)
+
+    def _compile(self, name: str, fn: Callable, *args) -> Any:
+        """Lower and compile ``fn`` for ``args`` (arrays or shapes) once per ``name``, timed."""
+        if name not in self._compiled:
+            jitted = jax.jit(fn, out_shardings=self.sharding)
+            t0 = time.perf_counter()
+            lowered = jitted.lower(*args)
+            t1 = time.perf_counter()
+            self._compiled[name] = lowered.compile()
+            self.lower_seconds[name] = self.lower_seconds.get(name, 0.0) + t1 - t0
+            self.compile_seconds[name] = (
+                self.compile_seconds.get(name, 0.0) + time.perf_counter() - t1
+            )
+        return self._compiled[name]
+
+    def _call(self, name: str, fn: Callable, *args):
+        return self._compile(name, fn, *args)(*args)
+
+    def _abstract_inputs(self) -> ChunkInputs:
+        c, sh = self.plan.chunk_size, self.sharding
+        _, hparams = self.plan.flat_inputs()
+        spec = lambda dtype: jax.ShapeDtypeStruct((c,), dtype, sharding=sh)  # noqa: E731
+        return ChunkInputs(
+            spec(jnp.int32), {k: spec(v.dtype) for k, v in hparams.items()}, spec(bool), c
+        )
+
+    def fit_chunk_size(self, segment_updates: int | None, memory_fraction: float = 0.5) -> int:
+        """With ``chunk_size=None``, shrink the chunk until the program that will run (a
+        segment of ``segment_updates``, or the fused run when ``None``) fits
+        ``memory_fraction`` of the free device memory, from XLA's memory analysis. Compiles
+        that program (kept for the run); returns the chunk size."""
+        n_dev = self.sharding.mesh.devices.size
+        for _ in range(8):
+            inputs = self._abstract_inputs()
+            if segment_updates is None:
+                name, fn, args = "fused", self._fused, (inputs.seeds, inputs.hparams, inputs.valid)
+            else:
+                name = f"segment{segment_updates}"
+                fn = functools.partial(self._scan, length=segment_updates)
+                carry = self.abstract_carry(inputs)
+                args = (carry, inputs.hparams, inputs.valid, jax.ShapeDtypeStruct((), jnp.int32))
+            compiled = self._compile(name, fn, *args)
+            if not self._auto_chunk or self.plan.chunk_size <= n_dev:
+                break
+            try:
+                stats = compiled.memory_analysis()
+                need = stats.temp_size_in_bytes + stats.output_size_in_bytes
+                need += stats.argument_size_in_bytes
+            except Exception:  # no memory analysis on this backend: keep the chunk
+                break
+            local = [d for d in self.sharding.mesh.devices.ravel()
+                     if d.process_index == jax.process_index()]  # fmt: skip
+            free = memory_fraction * _device_memory(local[0])
+            if need <= free or need <= 0:
+                break
+            per_run = need * n_dev / self.plan.chunk_size
+            fit = _round_up(max(1, int(free * n_dev // per_run)), n_dev)
+            fit = min(fit, self.plan.chunk_size // 2)
+            self.plan = dataclasses.replace(self.plan, chunk_size=max(n_dev, fit))
+            self._compiled.clear()
+        self._auto_chunk = False
+        return self.plan.chunk_size
+
+    # -- public API ------------------------------------------------------------------------
+    def inputs(self, chunk: int) -> ChunkInputs:
+        return chunk_inputs(self.plan, chunk, self.sharding)
+
+    def init(self, inputs: ChunkInputs) -> Any:
+        """The chunk's initial carry (leaves ``[chunk_size, ...]``)."""
+        return self._call("init", self._init, inputs.seeds, inputs.hparams)
+
+    def run(self, carry: Any, inputs: ChunkInputs, start: int, length: int) -> tuple[Any, dict]:
+        """Updates ``start .. start + length - 1``: ``(carry, metrics [chunk_size, length])``."""
+        if length < 1 or start < 0 or start + length > self.num_updates:
+            raise ValueError(f"Updates {start}..{start + length} are outside 0..{self.num_updates}")
+        fn = functools.partial(self._scan, length=length)
+        return self._call(
+            f"segment{length}", fn, carry, inputs.hparams, inputs.valid, jnp.int32(start)
+        )
+
+    def run_fused(self, inputs: ChunkInputs) -> tuple[Any, dict]:
+        """The whole chunk in one call: ``init`` and all ``num_updates`` updates."""
+        return self._call("fused", self._fused, inputs.seeds, inputs.hparams, inputs.valid)
+
+    def finalize(self, carry: Any, metrics: dict, inputs: ChunkInputs) -> Any:
+        """Each run's ``trainer.finalize(carry, metrics)``; metrics ``[chunk_size, num_updates]``."""
+        return self._call("finalize", self._finalize, carry, metrics, inputs.hparams)
+
+    def abstract_carry(self, inputs: ChunkInputs) -> Any:
+        """Shapes, dtypes and shardings of the chunk's carry (e.g. a restore target)."""
+        shapes = jax.eval_shape(self._init, inputs.seeds, inputs.hparams)
+        return jax.tree.map(
+            lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=self.sharding), shapes
+        )
+
+
 __all__ = [
+    "ChunkInputs",
+    "ProgressFn",
+    "SegmentedSweep",
     "SweepPlan",
     "SweepResult",
     "config_fn",
     "plan_sweep",
     "run_chunk",
+    "batch_sharding",
+    "chunk_inputs",
+    "put_global",
     "run_sweep",
+    "to_host",
     "validate_grid",
 ]

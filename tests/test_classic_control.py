@@ -13,6 +13,7 @@ import pytest
 
 import envs
 from envs.classic_control import CartPole, CartPoleParams, CartPoleState, Pendulum
+from envs.classic_control.acrobot import wrap
 
 ENV_IDS = [
     "CartPole-v1",
@@ -30,26 +31,25 @@ def compiled(env_id: str):
     return env, params, jax.jit(env.step), jax.jit(env.reset)
 
 
-def gym_state(env_id: str, s) -> np.ndarray:
-    """Our state as Gymnasium's ``env.unwrapped.state`` (float64)."""
-    fields = {
-        "CartPole-v1": ("x", "x_dot", "theta", "theta_dot"),
-        "Acrobot-v1": ("theta1", "theta2", "dtheta1", "dtheta2"),
-        "Pendulum-v1": ("theta", "theta_dot"),
-    }.get(env_id, ("position", "velocity"))
-    return np.array([getattr(s, f) for f in fields], np.float64)
+STATE_FIELDS = {
+    "CartPole-v1": ("x", "x_dot", "theta", "theta_dot"),
+    "Acrobot-v1": ("theta1", "theta2", "dtheta1", "dtheta2"),
+    "MountainCar-v0": ("position", "velocity"),
+    "MountainCarContinuous-v0": ("position", "velocity"),
+    "Pendulum-v1": ("theta", "theta_dot"),
+}
 
 
-def policy(env_id: str, s, rng: np.random.Generator, smart: bool):
+def policy(env_id: str, s: np.ndarray, rng: np.random.Generator, smart: bool):
     """Random actions, or (smart) a heuristic that reaches the other kind of episode end."""
     if env_id == "CartPole-v1":  # balance -> reaches the 500-step limit
-        return int(s.theta + 0.5 * s.theta_dot > 0) if smart else int(rng.integers(2))
+        return int(s[2] + 0.5 * s[3] > 0) if smart else int(rng.integers(2))
     if env_id == "Acrobot-v1":  # pump energy -> reaches the goal
-        return (2 if s.dtheta2 > 0 else 0) if smart else int(rng.integers(3))
+        return (2 if s[3] > 0 else 0) if smart else int(rng.integers(3))
     if env_id == "MountainCar-v0":
-        return (2 if s.velocity > 0 else 0) if smart else int(rng.integers(3))
+        return (2 if s[1] > 0 else 0) if smart else int(rng.integers(3))
     if env_id == "MountainCarContinuous-v0":  # |a| > 1 exercises clipping and the a^2 cost
-        a = (1.2 if s.velocity > 0 else -1.2) if smart else rng.uniform(-1.5, 1.5)
+        a = (1.2 if s[1] > 0 else -1.2) if smart else rng.uniform(-1.5, 1.5)
         return np.array([a], np.float32)
     return rng.uniform(-3.0, 3.0, (1,)).astype(np.float32)  # Pendulum: beyond max_torque
 
@@ -64,37 +64,58 @@ SCHEDULE = {
 }
 
 
+def gymnasium_transitions(env_id: str):
+    """Step Gymnasium (with its TimeLimit) through the SCHEDULE's episodes.
+
+    Before every step the state is rounded to float32 and written back to
+    ``env.unwrapped.state``, so our float32 env can start from exactly the same state.
+    Returns per-step arrays: start state, steps taken before, action, Gymnasium's results and
+    its next state.
+    """
+    reference = gym.make(env_id)
+    rng = np.random.default_rng(0)
+    smart_schedule, _ = SCHEDULE[env_id]
+    rows = []
+    for episode, smart in enumerate(smart_schedule):
+        reference.reset(seed=episode)
+        for t in range(reference.spec.max_episode_steps):
+            state = np.asarray(reference.unwrapped.state, np.float32)
+            reference.unwrapped.state = state.astype(np.float64)
+            action = policy(env_id, state, rng, smart)
+            obs, reward, term, trunc, _ = reference.step(action)
+            next_state = np.asarray(reference.unwrapped.state, np.float64)
+            rows.append((state, t, action, obs, reward, term, trunc, next_state))
+            if term or trunc:
+                break
+    return [np.stack(column) for column in zip(*rows, strict=True)]
+
+
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_matches_gymnasium_side_by_side(env_id):
-    env, params, step, reset = compiled(env_id)
-    reference = gym.make(env_id)  # with Gymnasium's TimeLimit wrapper
-    limit = reference.spec.max_episode_steps
+    env, params, _, _ = compiled(env_id)
+    limit = gym.spec(env_id).max_episode_steps
     assert int(params.max_steps_in_episode) == limit
-    rng = np.random.default_rng(0)
-    smart_schedule, required = SCHEDULE[env_id]
-    ends = set()
-    for episode, smart in enumerate(smart_schedule):
-        obs, state = reset(jax.random.key(episode))
-        reference.reset(seed=episode)
-        for t in range(limit):
-            reference.unwrapped.state = gym_state(env_id, state)
-            action = policy(env_id, state, rng, smart)
-            ref_obs, ref_reward, ref_term, ref_trunc, _ = reference.step(action)
-            obs, state, reward, term, trunc, info = step(
-                jax.random.key(t), state, jnp.asarray(action), params
-            )
-            assert obs.dtype == jnp.float32 and reward.dtype == jnp.float32
-            np.testing.assert_allclose(obs, ref_obs, rtol=RTOL, atol=ATOL, err_msg=f"t={t}")
-            np.testing.assert_allclose(reward, ref_reward, rtol=RTOL, atol=ATOL)
-            assert bool(term) == ref_term, t
-            assert bool(trunc) == (ref_trunc and not ref_term), t  # never both
-            assert int(state.time) == t + 1
-            if term or trunc:
-                ends.add("terminated" if term else "truncated")
-                if trunc:
-                    assert t + 1 == limit
-                break
-    assert required <= ends, f"episodes ended by {ends}, expected {required}"
+    transitions = gymnasium_transitions(env_id)
+    states, times, actions, ref_obs, ref_reward, ref_term, ref_trunc, ref_next = transitions
+    _, template = env.reset(jax.random.key(0), params)
+    fields = dict(zip(STATE_FIELDS[env_id], states.T, strict=True))
+    batch = jax.vmap(lambda f, t: template.replace(**f, time=t))(fields, times.astype(np.int32))
+    keys = jax.random.split(jax.random.key(1), len(times))
+    obs, new, reward, term, trunc, info = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))(
+        keys, batch, jnp.asarray(actions), params
+    )
+    assert obs.dtype == jnp.float32 and reward.dtype == jnp.float32
+    np.testing.assert_allclose(obs, ref_obs, rtol=RTOL, atol=ATOL)
+    np.testing.assert_allclose(reward, ref_reward, rtol=RTOL, atol=ATOL)
+    np.testing.assert_array_equal(term, ref_term)
+    np.testing.assert_array_equal(trunc, ref_trunc & ~ref_term)  # never both
+    for field, ref in zip(STATE_FIELDS[env_id], ref_next.T, strict=True):
+        np.testing.assert_allclose(getattr(new, field), ref, rtol=RTOL, atol=ATOL, err_msg=field)
+    np.testing.assert_array_equal(new.time, times + 1)
+    np.testing.assert_array_equal(np.asarray(trunc), ~ref_term & (times + 1 == limit))
+    ends = {"terminated"} if ref_term.any() else set()
+    ends |= {"truncated"} if (ref_trunc & ~ref_term).any() else set()
+    assert SCHEDULE[env_id][1] <= ends, f"episodes ended by {ends}"
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -127,7 +148,7 @@ RESET_BOUNDS = {
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_reset_distribution(env_id):
     env, params, _, _ = compiled(env_id)
-    obs, state = jax.vmap(env.reset, in_axes=(0, None))(
+    obs, state = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(
         jax.random.split(jax.random.key(0), 2000), params
     )
     assert obs.shape == (2000, *env.observation_space(params).shape)
@@ -145,20 +166,20 @@ def test_reset_distribution(env_id):
         assert v.min() >= -1.0 and v.max() <= 1.0 and v.min() < -0.98 and v.max() > 0.98
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+# Eager (op-by-op) execution compiles every primitive separately, which is slow on CPU, so the
+# jit-vs-eager check runs on one discrete and one continuous env; all five are jitted elsewhere.
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "Pendulum-v1"])
 def test_jit_matches_no_jit(env_id):
     env, params, step, reset = compiled(env_id)
-    obs_j, state_j = reset(jax.random.key(3))
-    obs_n, state_n = env.reset(jax.random.key(3), params)
-    np.testing.assert_allclose(obs_j, obs_n, rtol=1e-6, atol=1e-7)
-    action_keys = jax.random.split(jax.random.key(4), 8)
-    for k in action_keys:
-        action = env.action_space(params).sample(k)
-        out_j = step(k, state_j, action, params)
-        out_n = env.step(k, state_n, action, params)
-        for a, b in zip(out_j[:5], out_n[:5], strict=True):
-            np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
-        state_j, state_n = out_j[1], out_n[1]
+    _, state = reset(jax.random.key(3))
+    key = jax.random.key(4)
+    action = env.action_space(params).sample(key)
+    out_jit = step(key, state, action, params)
+    out_eager = env.step(key, state, action, params)
+    leaves_jit, leaves_eager = jax.tree.leaves(out_jit), jax.tree.leaves(out_eager)
+    assert len(leaves_jit) == len(leaves_eager)
+    for a, b in zip(leaves_jit, leaves_eager, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7)
 
 
 # One physics constant per env whose change must change the next observation.
@@ -206,6 +227,14 @@ def test_time_limit_lives_in_params_and_vmaps():
     term, trunc = jax.jit(jax.vmap(rollout))(batch)
     assert not np.any(term)
     np.testing.assert_array_equal(np.argmax(np.asarray(trunc), axis=1), [2, 4])  # steps 3 and 5
+
+
+def test_acrobot_wrap_matches_gymnasium():
+    from gymnasium.envs.classic_control.acrobot import wrap as gym_wrap
+
+    x = np.array([-10.0, -4.0, -3.0, 0.0, 3.0, 4.0, 7.0, 10.0, 20.0], np.float32)
+    expected = [gym_wrap(float(v), -math.pi, math.pi) for v in x]
+    np.testing.assert_allclose(wrap(jnp.asarray(x), -math.pi, math.pi), expected, atol=2e-6)
 
 
 def test_cartpole_hand_computed_step():

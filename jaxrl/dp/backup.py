@@ -123,7 +123,9 @@ def check_policy(model: Model, policy: jax.Array, what: str = "policy") -> jax.A
         if is_concrete(policy):
             p = np.asarray(policy)
             if (p < 0).any() or (p >= A).any():
-                raise ValueError(f"{what}: actions must be in [0, {A}), got min {p.min()} max {p.max()}")
+                raise ValueError(
+                    f"{what}: actions must be in [0, {A}), got min {p.min()} max {p.max()}"
+                )
         return policy
     if jnp.issubdtype(policy.dtype, jnp.floating):
         if policy.shape != (S, A):
@@ -144,7 +146,9 @@ def check_policy(model: Model, policy: jax.Array, what: str = "policy") -> jax.A
                     f"{what}: rows must sum to 1 (tol {POLICY_SUM_TOL}); row {s} sums to {sums[s]:.6g}"
                 )
         return policy
-    raise ValueError(f"{what}: dtype must be integer ([S] actions) or float ([S, A]), got {policy.dtype}")
+    raise ValueError(
+        f"{what}: dtype must be integer ([S] actions) or float ([S, A]), got {policy.dtype}"
+    )
 
 
 def uniform_policy(model: Model) -> jax.Array:

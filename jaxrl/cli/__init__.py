@@ -1,0 +1,141 @@
+"""The ``jaxrl`` command (also ``python -m jaxrl``): train, sweep, bench, plot, list.
+
+    jaxrl train --algo ppo --env CartPole-v1 --num-seeds 8 --grid learning_rate=1e-3,3e-4
+    jaxrl train --resume runs/ppo-CartPole-v1-20250101-120000
+    jaxrl plot runs/ppo-CartPole-v1-20250101-120000
+    jaxrl train --config runs/ppo-CartPole-v1-20250101-120000/config.yaml  # the same run again
+
+Bad input (unknown fields, wrong types, invalid values, damaged or mismatched checkpoints)
+ends with a one-line message naming the problem and exit status 2; ``JAXRL_DEBUG=1`` shows
+the traceback instead.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Annotated
+
+import tyro
+
+USAGE = """usage: jaxrl {train,sweep,bench,plot,list} [OPTIONS]
+
+commands:
+  train   train an algorithm on an environment: seeds x a grid of hyperparameters, in
+          segments with checkpoints (--resume RUN_DIR continues), into a run directory
+  sweep   the same as train (give the grid with --grid FIELD=V1,V2,...)
+  bench   time the train workflow (segments, progress, checkpoints) against the fully
+          fused jit(vmap(trainer)) program
+  plot    learning curves (95% bootstrap bands) and aggregate bars of run directories
+  list    environments and algorithms
+
+`jaxrl train --help` lists the run options; `jaxrl train --algo NAME --help` adds every
+field of that algorithm's config with its default and meaning."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PlotArgs:
+    """Learning curves and aggregate bar charts of one or several run directories."""
+
+    run_dirs: Annotated[tuple[Path, ...], tyro.conf.Positional]  # run directories
+    out: Path | None = (
+        None  # output folder (default: RUN_DIR/plots for one run, ./plots for several)
+    )
+    metric: str = "episode_return"  # metric to plot
+    x: str = "env_steps"  # x axis column
+    smooth: int | None = None  # moving-average window over updates (default: 1/50 of the run)
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchArgs:
+    """Extra options of `jaxrl bench` (the rest are `jaxrl train`'s)."""
+
+    repeats: int = 3  # timed runs per mode (after compilation)
+
+
+def _list() -> int:
+    import envs
+    from jaxrl.algorithms import algorithm_names, get_algorithm
+
+    print("environments:")
+    for name in envs.registered_names():
+        print(f"  {name}")
+    print("algorithms:")
+    for name in algorithm_names():
+        try:
+            algo = get_algorithm(name)
+            doc = (algo.module.__doc__ or "").strip().splitlines()
+            print(f"  {name:10s} {algo.config_cls.__name__:16s} {doc[0] if doc else ''}")
+        except Exception as exc:  # a learner that fails to import is reported, not fatal
+            print(f"  {name:10s} (unavailable: {type(exc).__name__}: {exc})")
+    return 0
+
+
+def _plot(argv: Sequence[str]) -> int:
+    args = tyro.cli(PlotArgs, args=list(argv), prog="jaxrl plot")
+    from jaxrl.plotting import plot_runs
+
+    for path in plot_runs(args.run_dirs, args.out, args.metric, args.x, args.smooth):
+        print(path)
+    return 0
+
+
+def _train(argv: Sequence[str], command: str) -> int:
+    from jaxrl.cli.args import parse_train
+
+    req = parse_train(argv, command)
+    from jaxrl.cli.train import setup_jax, train
+
+    setup_jax(req.options)
+    train(req)
+    return 0
+
+
+def _bench(argv: Sequence[str]) -> int:
+    from jaxrl.cli.args import parse_train
+    from jaxrl.cli.bench import format_rows, time_fused, time_workflow
+    from jaxrl.cli.train import setup_jax
+
+    req = parse_train(argv, "bench", extra=BenchArgs)
+    setup_jax(req.options)
+    repeats = req.extra.repeats
+    rows = [time_fused(req, repeats), time_workflow(req, repeats)]
+    print(format_rows(rows))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``jaxrl`` command line; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(USAGE)
+        return 0 if argv else 2
+    command, rest = argv[0], argv[1:]
+    commands = {
+        "train": lambda: _train(rest, "train"),
+        "sweep": lambda: _train(rest, "sweep"),
+        "bench": lambda: _bench(rest),
+        "plot": lambda: _plot(rest),
+        "list": _list,
+    }
+    if command not in commands:
+        print(f"jaxrl: unknown command {command!r}\n\n{USAGE}", file=sys.stderr)
+        return 2
+    try:
+        return commands[command]()
+    except SystemExit as exc:  # tyro's --help and parse errors
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    except (ValueError, FileNotFoundError) as exc:
+        if os.environ.get("JAXRL_DEBUG"):
+            raise
+        print(f"jaxrl {command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"jaxrl {command}: interrupted", file=sys.stderr)
+        return 130
+
+
+__all__ = ["main"]

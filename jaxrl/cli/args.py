@@ -1,0 +1,364 @@
+"""Parsing of ``jaxrl train`` / ``sweep`` / ``bench``: run options plus the algorithm's config.
+
+Values come, lowest precedence first, from the config dataclass's defaults, a YAML/TOML run
+file (``--config FILE``, or ``RUN_DIR/config.yaml`` with ``--resume RUN_DIR``), then the
+command line. tyro builds the parser from :class:`RunOptions` and the algorithm's frozen
+config class (help text from their field comments/docstrings); the config's own
+``__post_init__`` checks reject invalid values with the field's name.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import re
+import types
+import typing
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import tyro
+import yaml
+
+from jaxrl.algorithms import algorithm_names, get_algorithm
+from jaxrl.runs import RunDir, RunSpec, diff_specs, load_config_file, plain
+from jaxrl.sweep import validate_grid
+
+Append = tyro.conf.UseAppendAction
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOptions:
+    """Run options. Values come from the algorithm's defaults, then --config FILE, then flags."""
+
+    algo: str = ""  # learner: tabular, reinforce, a2c, ppo, dqn, ddpg, td3, sac (`jaxrl list`)
+    env: str = ""  # environment name (`jaxrl list`)
+    env_kwargs: Annotated[tuple[str, ...], Append] = ()  # KEY=VALUE for envs.make (YAML values)
+    config: Path | None = None  # YAML/TOML run file, e.g. RUN_DIR/config.yaml; flags override it
+    num_seeds: int = 1  # seeds per configuration
+    seed: int = 0  # base seed: run k uses fold_in(key(seed), k) at every grid point
+    grid: Annotated[tuple[str, ...], Append] = ()  # FIELD=V1,V2,... over a numeric field
+    run_dir: Path | None = None  # output directory (default: runs/ALGO-ENV-TIME)
+    resume: Path | None = None  # continue the run in this directory from its last checkpoint
+    overwrite: bool = False  # replace an existing run directory
+    segment_updates: int | None = None  # updates per jitted call (default: about 1/20 of the run)
+    fused: bool = False  # one call per chunk: fastest, no checkpoints inside a chunk
+    chunk_size: int | None = None  # runs per call (default: as many as fit the device memory)
+    progress: bool = True  # progress bar / log lines on stderr
+    progress_interval: int | None = (
+        None  # in-program progress every N updates (0: between calls only; default 0, fused: 1/100 of the run)
+    )
+    tensorboard: bool = (
+        False  # also write TensorBoard scalars to RUN_DIR/tensorboard (tensorboardX)
+    )
+    compile_cache: bool = (
+        True  # JAX persistent compilation cache ($JAXRL_CACHE_DIR or ~/.cache/jaxrl/jax)
+    )
+    checkpoint_every: int = 1  # checkpoint every N segments
+    keep_checkpoints: int = 3  # keep the last N checkpoints
+    save_final: bool = True  # save each chunk's final carry (trained parameters) in RUN_DIR/final
+    plots: bool = True  # draw learning curves and aggregate bars at the end
+    coordinator_address: str | None = None  # multi-host: HOST:PORT of process 0
+    num_processes: int | None = None  # multi-host: number of processes
+    process_id: int | None = None  # multi-host: this process's index
+
+
+# RunOptions fields that are part of the RunSpec (config.yaml) rather than runtime choices.
+SPEC_OPTIONS = ("algo", "env", "num_seeds", "seed", "segment_updates", "fused", "chunk_size")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainRequest:
+    spec: RunSpec
+    config: Any  # the algorithm's config instance
+    options: RunOptions
+    run_dir: Path
+    resume: bool
+    extra: Any = None  # the command's own options (e.g. `jaxrl bench --repeats`)
+
+
+# -- values from files and flags ---------------------------------------------------------
+
+
+def _type_name(hint: Any) -> str:
+    return getattr(hint, "__name__", None) or str(hint).replace("typing.", "")
+
+
+def coerce(name: str, value: Any, hint: Any) -> Any:
+    """Check a value read from a file against a field's type hint; lists become tuples."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is Annotated:
+        return coerce(name, value, args[0])
+    if hint is Any or hint is object or isinstance(hint, typing.TypeVar):
+        return value
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return coerce(name, value, arg)
+            except ValueError:
+                pass
+        raise ValueError(f"{name} must be {_type_name(hint)}, got {value!r}")
+    if origin is Literal:
+        if value not in args:
+            raise ValueError(f"{name} must be one of {', '.join(map(repr, args))}, got {value!r}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{name} must be true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{name} must be an int, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, str):  # PyYAML reads 1e-3 (no dot) as a string
+            try:
+                return float(value)
+            except ValueError:
+                pass
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{name} must be a number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{name} must be a string, got {value!r}")
+        return value
+    if origin in (tuple, list, Sequence):
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"{name} must be a list, got {value!r}")
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(args) != len(value):
+                raise ValueError(f"{name} must have {len(args)} entries, got {value!r}")
+            return tuple(
+                coerce(f"{name}[{i}]", v, a)
+                for i, (v, a) in enumerate(zip(value, args, strict=True))
+            )
+        item = args[0] if args else Any
+        out = [coerce(f"{name}[{i}]", v, item) for i, v in enumerate(value)]
+        return tuple(out) if origin is not list else out
+    return value
+
+
+def config_fields(config_cls: type) -> dict[str, Any]:
+    """``{field: type hint}`` of the settable fields of a config dataclass."""
+    hints = typing.get_type_hints(config_cls, include_extras=True)
+    return {f.name: hints.get(f.name, Any) for f in dataclasses.fields(config_cls) if f.init}
+
+
+def config_from_dict(config_cls: type, values: Mapping[str, Any], source: str) -> Any:
+    """Build ``config_cls`` from file values; unknown fields and wrong types name the field."""
+    fields = config_fields(config_cls)
+    unknown = [k for k in values if k not in fields]
+    if unknown:
+        import difflib
+
+        hints = [difflib.get_close_matches(k, fields, n=1) for k in unknown]
+        near = "".join(f" (did you mean {h[0]!r}?)" for h in hints if h)
+        raise ValueError(
+            f"{source}: unknown {config_cls.__name__} field(s) {', '.join(map(repr, unknown))}"
+            f"{near}; fields: {', '.join(fields)}"
+        )
+    kwargs = {k: coerce(k, v, fields[k]) for k, v in values.items()}
+    try:
+        return config_cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{source}: {exc}") from None
+
+
+def config_to_dict(config: Any) -> dict[str, Any]:
+    out = {}
+    for name in config_fields(type(config)):
+        try:
+            out[name] = plain(getattr(config, name))
+        except ValueError:
+            raise ValueError(
+                f"Config field {name} holds {type(getattr(config, name)).__name__}, which a "
+                "run config (YAML) cannot store; set it in Python instead"
+            ) from None
+    return out
+
+
+def _number(field: str, token: str, integer: bool) -> float | int:
+    try:
+        value = float(token)
+    except ValueError:
+        raise ValueError(f"--grid {field}: {token!r} is not a number") from None
+    if integer:
+        if not value.is_integer():
+            raise ValueError(f"--grid {field}: {token!r} is not an integer (the field is an int)")
+        return int(value)
+    return value
+
+
+def parse_grid(
+    entries: Sequence[str], base: Mapping[str, Any], config: Any
+) -> dict[str, tuple[float, ...]]:
+    """``FIELD=V1,V2,...`` entries (merged over ``base``) as ``{field: values}``, validated."""
+    grid = {}
+    raw = {k: [str(v) for v in (vs if isinstance(vs, (list, tuple)) else [vs])]
+           for k, vs in base.items()}  # fmt: skip
+    for entry in entries:
+        name, sep, values = entry.partition("=")
+        if not sep or not values.strip():
+            raise ValueError(f"--grid expects FIELD=V1,V2,..., got {entry!r}")
+        raw[name.strip().replace("-", "_")] = [v.strip() for v in values.split(",") if v.strip()]
+    for name, tokens in raw.items():
+        default = getattr(config, name, None)
+        integer = isinstance(default, int) and not isinstance(default, bool)
+        grid[name] = tuple(_number(name, t, integer) for t in tokens)
+    validate_grid(config, grid)
+    return grid
+
+
+def parse_env_kwargs(entries: Sequence[str], base: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for entry in entries:
+        key, sep, value = entry.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--env-kwargs expects KEY=VALUE, got {entry!r}")
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError:
+            out[key.strip()] = value
+    return out
+
+
+def default_run_dir(algo: str, env: str) -> Path:
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path("runs") / re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{algo}-{env}-{stamp}")
+    path, i = base, 1
+    while path.exists():
+        path, i = base.with_name(f"{base.name}-{i}"), i + 1
+    return path
+
+
+# -- the parser --------------------------------------------------------------------------
+
+
+def _pre_parse(argv: Sequence[str]) -> argparse.Namespace:
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--algo")
+    pre.add_argument("--config", type=Path)
+    pre.add_argument("--resume", type=Path)
+    pre.add_argument("-h", "--help", action="store_true")
+    return pre.parse_known_args(list(argv))[0]
+
+
+def _tyro_parser(config_cls: type | None, algo: str, extra: type | None = None):
+    fields = [("run", Annotated[RunOptions, tyro.conf.OmitArgPrefixes], None)]
+    if extra is not None:
+        fields.append(("extra", Annotated[extra, tyro.conf.OmitArgPrefixes], None))
+    if config_cls is not None:
+        clash = set(config_fields(config_cls)) & {f.name for f in dataclasses.fields(RunOptions)}
+        marker = () if clash else (tyro.conf.OmitArgPrefixes,)
+        hint = Annotated[(config_cls, *marker, tyro.conf.arg(name=algo))]
+        fields.append(("config", hint, None))
+    return dataclasses.make_dataclass("Args", [(n, t) for n, t, _ in fields], frozen=True)
+
+
+def parse_train(
+    argv: Sequence[str], command: str = "train", extra: type | None = None
+) -> TrainRequest:
+    """Parse ``jaxrl train`` arguments into a validated :class:`TrainRequest`.
+
+    ``--help`` prints the help and exits (``SystemExit(0)``); bad flags exit with tyro's
+    message (``SystemExit(2)``); invalid values from files raise ``ValueError``.
+    """
+    pre = _pre_parse(argv)
+    if pre.config is not None and pre.resume is not None:
+        raise ValueError("Give either --config FILE or --resume RUN_DIR, not both")
+    file: dict[str, Any] = {}
+    source = "command line"
+    if pre.resume is not None:
+        file, source = RunDir(pre.resume).read_spec(), str(RunDir(pre.resume).config)
+    elif pre.config is not None:
+        file, source = load_config_file(pre.config), str(pre.config)
+    algo_name = pre.algo or file.get("algo") or ""
+    prog = f"jaxrl {command}"
+    if not algo_name:
+        names = ", ".join(algorithm_names())
+        if pre.help:
+            tyro.cli(
+                _tyro_parser(None, "", extra),
+                args=["--help"],
+                prog=prog,
+                description=f"Add --algo NAME to --help to list the algorithm's fields ({names}).",
+            )
+        raise ValueError(f"--algo is required (one of {names}, or set 'algo:' in --config)")
+    algo = get_algorithm(algo_name)
+    cfg_default = config_from_dict(algo.config_cls, file.get("config") or {}, source)
+    run_default = RunOptions(
+        **{k: file[k] for k in SPEC_OPTIONS if file.get(k) is not None},
+        **({"resume": pre.resume} if pre.resume is not None else {}),
+    )
+    for key in ("num_seeds", "seed", "segment_updates", "chunk_size", "fused", "env", "algo"):
+        hint = typing.get_type_hints(RunOptions)[key]
+        coerce(f"{source}: {key}", getattr(run_default, key), hint)
+    Args = _tyro_parser(algo.config_cls, algo_name, extra)
+    defaults = (run_default, extra()) if extra is not None else (run_default,)
+    args = tyro.cli(
+        Args,
+        args=list(argv),
+        prog=prog,
+        default=Args(*defaults, cfg_default),
+        description=f"Train {algo_name} ({algo.config_cls.__name__}); run options, then the "
+        "algorithm's fields.",
+    )
+    opts, config = args.run, args.config
+    if opts.algo != algo_name:
+        raise ValueError(f"--algo {opts.algo!r} disagrees with {source} (algo: {algo_name!r})")
+    if not opts.env:
+        raise ValueError("--env is required (see `jaxrl list`)")
+    _check_options(opts)
+    grid = parse_grid(opts.grid, file.get("grid") or {}, config)
+    env_kwargs = parse_env_kwargs(opts.env_kwargs, file.get("env_kwargs") or {})
+    spec = RunSpec(
+        algo=algo_name,
+        env=opts.env,
+        env_kwargs=env_kwargs,
+        num_seeds=opts.num_seeds,
+        seed=opts.seed,
+        grid=grid,
+        segment_updates=None if opts.fused else opts.segment_updates,
+        fused=opts.fused,
+        chunk_size=opts.chunk_size,
+        config=config_to_dict(config),
+    )
+    if pre.resume is not None:
+        stored = {k: file.get(k) for k in spec.to_dict()}
+        changed = diff_specs(stored, spec.to_dict())
+        if changed:
+            raise ValueError(
+                f"--resume continues {pre.resume} as configured; these differ from its "
+                f"config.yaml: {'; '.join(changed)}"
+            )
+        run_dir = pre.resume
+    else:
+        run_dir = opts.run_dir or default_run_dir(algo_name, opts.env)
+    extra_args = args.extra if extra is not None else None
+    return TrainRequest(spec, config, opts, Path(run_dir), pre.resume is not None, extra_args)
+
+
+def _check_options(opts: RunOptions) -> None:
+    from jaxrl.config import check_positive_int
+
+    check_positive_int("--num-seeds", opts.num_seeds)
+    check_positive_int("--seed", opts.seed, allow_zero=True)
+    check_positive_int("--checkpoint-every", opts.checkpoint_every)
+    check_positive_int("--keep-checkpoints", opts.keep_checkpoints)
+    for name in ("segment_updates", "chunk_size"):
+        if getattr(opts, name) is not None:
+            check_positive_int(f"--{name.replace('_', '-')}", getattr(opts, name))
+    if opts.progress_interval is not None:
+        check_positive_int("--progress-interval", opts.progress_interval, allow_zero=True)
+    if opts.fused and opts.segment_updates is not None:
+        raise ValueError("--fused runs each chunk in one call; drop --segment-updates")
+
+
+__all__ = ["RunOptions", "TrainRequest", "coerce", "config_from_dict", "parse_train"]

@@ -1,0 +1,104 @@
+"""Timing of the run workflow against the fully fused program (``jaxrl bench``).
+
+* ``fused``: ``jit(vmap(trainer))`` over the batch, nothing else (the speed ceiling).
+* ``workflow``: the ``jaxrl train`` driver (segments, pipelined host work, progress,
+  checkpoints, metrics) in a scratch run directory; its ``train_s`` excludes compilation.
+
+Both report steady-state seconds (median of ``repeats`` runs, compilation excluded) and env
+steps per second over all runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jaxrl.cli.args import TrainRequest
+
+
+def time_fused(req: TrainRequest, repeats: int = 3) -> dict[str, Any]:
+    """Compile once, then time ``repeats`` calls of ``jit(vmap(trainer))`` per chunk."""
+    import jax
+
+    from jaxrl.cli.train import build_sweep
+    from jaxrl.sweep import _make_batched, config_fn
+
+    seg = build_sweep(req.spec, req.config)
+    fn = config_fn(seg.make_trainer, seg.base_config)
+    batched = _make_batched(fn, req.spec.seed)
+    inputs = [seg.inputs(c) for c, _ in seg.plan.chunk_slices()]
+    t0 = time.perf_counter()
+    compiled = batched.lower(inputs[0].seeds, inputs[0].hparams).compile()
+    compile_s = time.perf_counter() - t0
+    times, steps = [], 0.0
+    for _ in range(repeats):
+        t = time.perf_counter()
+        outs = [compiled(x.seeds, x.hparams) for x in inputs]
+        jax.block_until_ready(outs)
+        times.append(time.perf_counter() - t)
+    for x, out in zip(inputs, outs, strict=True):
+        metrics = out[1] if isinstance(out, tuple) and isinstance(out[1], dict) else {}
+        if "env_steps" in metrics:
+            steps += float(np.asarray(metrics["env_steps"])[: x.num_valid, -1].sum())
+    return _row("fused jit(vmap(trainer))", compile_s, times, steps)
+
+
+def time_workflow(req: TrainRequest, repeats: int = 3, **overrides: Any) -> dict[str, Any]:
+    """Run the ``jaxrl train`` driver ``repeats`` times in scratch run directories."""
+    from jaxrl.cli.train import Driver
+
+    opts = dataclasses.replace(req.options, plots=False, overwrite=True, **overrides)
+    times, ckpt, compile_s, steps, summary = [], [], [], 0.0, {}
+    with tempfile.TemporaryDirectory(prefix="jaxrl-bench-") as tmp:
+        for i in range(repeats):
+            run = dataclasses.replace(
+                req, options=opts, run_dir=Path(tmp) / f"run{i}", resume=False
+            )
+            summary = Driver(run, verbose=False).run()
+            times.append(summary["timing"]["train_s"])
+            ckpt.append(summary["timing"]["checkpoint_s"])
+            compile_s.append(summary["timing"]["compile_total_s"])
+            steps = summary["env_steps"]
+    k = summary.get("segment_updates")
+    name = "workflow fused" if k is None else f"workflow K={k}"
+    if opts.progress:
+        name += f" progress/{summary.get('progress_interval') or 'segment'}"
+    row = _row(name, compile_s[0], times, steps)
+    row["checkpoint_s"] = statistics.median(ckpt)
+    return row
+
+
+def _row(name: str, compile_s: float, times: list[float], steps: float) -> dict[str, Any]:
+    t = statistics.median(times)
+    return {
+        "mode": name,
+        "compile_s": compile_s,
+        "run_s": t,
+        "run_s_all": times,
+        "env_steps": steps,
+        "env_steps_per_s": steps / t if t > 0 and steps == steps else float("nan"),
+    }
+
+
+def format_rows(rows: list[dict[str, Any]]) -> str:
+    base = rows[0]["run_s"]
+    lines = [
+        "| mode | compile s | run s | env steps/s | overhead vs first |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        over = 100.0 * (r["run_s"] / base - 1.0)
+        lines.append(
+            f"| {r['mode']} | {r['compile_s']:.2f} | {r['run_s']:.3f} | "
+            f"{r['env_steps_per_s']:.4g} | {over:+.1f}% |"
+        )
+    return "\n".join(lines)
+
+
+__all__ = ["format_rows", "time_fused", "time_workflow"]

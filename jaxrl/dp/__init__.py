@@ -1,0 +1,53 @@
+"""Dynamic programming on tabular MDPs: evaluation, control, finite horizon.
+
+Every function takes one dense :class:`envs.tabular.TabularMDP` or sparse
+:class:`envs.tabular.SparseMDP` (same code path), is pure and jittable, and vmaps over a stacked
+batch of MDPs (``envs.tabular.stack``), over policies and over ``gamma``
+(``jax.vmap(lambda g: value_iteration(mdp.replace(gamma=g)))``). Input checks run before
+tracing and raise ``ValueError`` naming the problem.
+
+Backups: :func:`q_values`, :func:`greedy_policy`, :func:`policy_chain`.
+Evaluation: :func:`policy_evaluation`, :func:`policy_evaluation_exact`,
+:func:`markov_chain_values`.
+Control: :func:`value_iteration`, :func:`policy_iteration`, :func:`modified_policy_iteration`
+(all return a :class:`DPResult`). Finite horizon: :func:`finite_horizon_values`.
+"""
+
+from jaxrl.dp.backup import (
+    expected_next,
+    greedy_policy,
+    policy_chain,
+    q_values,
+    uniform_policy,
+)
+from jaxrl.dp.control import (
+    DPResult,
+    modified_policy_iteration,
+    policy_iteration,
+    value_iteration,
+)
+from jaxrl.dp.evaluation import (
+    EvaluationResult,
+    markov_chain_values,
+    policy_evaluation,
+    policy_evaluation_exact,
+)
+from jaxrl.dp.finite_horizon import FiniteHorizonResult, finite_horizon_values
+
+__all__ = [
+    "DPResult",
+    "EvaluationResult",
+    "FiniteHorizonResult",
+    "expected_next",
+    "finite_horizon_values",
+    "greedy_policy",
+    "markov_chain_values",
+    "modified_policy_iteration",
+    "policy_chain",
+    "policy_evaluation",
+    "policy_evaluation_exact",
+    "policy_iteration",
+    "q_values",
+    "uniform_policy",
+    "value_iteration",
+]

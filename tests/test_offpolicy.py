@@ -1,0 +1,345 @@
+"""Off-policy agents: TD targets, the shared loop, batch/segment invariance, config errors,
+and cheap learning tests (DQN on CartPole, SAC on Pendulum)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs.core import Environment
+from envs.spaces import Box, Discrete
+from jaxrl.agents import ddpg, dqn, sac, td3
+from jaxrl.agents.off_policy import bootstrap_target
+from jaxrl.replay import Transition
+
+# --------------------------------------------------------------------------- a toy env
+
+
+@flax.struct.dataclass
+class CountState:
+    t: jax.Array  # [] int32
+
+
+@flax.struct.dataclass
+class CountParams:
+    max_steps: int = 3
+
+
+class CountEnv(Environment):
+    """obs = [t, 1]; reward = t + 1 (so each transition is identifiable); action 1 (or a
+    continuous action > 0) terminates; otherwise the episode is truncated at ``max_steps``."""
+
+    def __init__(self, continuous: bool = False):
+        self.continuous = continuous
+
+    @property
+    def default_params(self):
+        return CountParams()
+
+    def reset(self, key, params=None):
+        state = CountState(jnp.zeros((), jnp.int32))
+        return self._obs(state), state
+
+    def step(self, key, state, action, params=None):
+        p = self._params(params)
+        quit_ = action[0] > 0.0 if self.continuous else action == 1
+        new = CountState(state.t + 1)
+        truncated = (new.t >= p.max_steps) & ~quit_
+        reward = new.t.astype(jnp.float32)
+        return self._obs(new), new, reward, quit_, truncated, {}
+
+    def _obs(self, state):
+        return jnp.stack([state.t.astype(jnp.float32), jnp.ones((), jnp.float32)])
+
+    def observation_space(self, params=None):
+        return Box(-jnp.inf, jnp.inf, (2,), jnp.float32)
+
+    def action_space(self, params=None):
+        return Box(-2.0, 2.0, (1,), jnp.float32) if self.continuous else Discrete(2)
+
+
+TINY = dict(
+    num_envs=2,
+    batch_size=8,
+    buffer_size=16,
+    learning_starts=8,
+    train_frequency=2,
+    hidden_sizes=(16,),
+)
+
+
+# --------------------------------------------------------------------------- TD targets
+
+
+def test_q_learning_targets_hand_computed():
+    r = jnp.array([1.0, 1.0, -2.0])
+    terminated = jnp.array([True, False, False])  # row 1: truncated or mid-episode: bootstrap
+    q_target = jnp.array([[1.0, 2.0], [3.0, 5.0], [4.0, -1.0]])
+    q_online = jnp.array([[0.0, 9.0], [7.0, 0.0], [0.0, 1.0]])
+    gamma = 0.9
+    plain = jax.vmap(dqn.q_learning_target, in_axes=(0, 0, 0, None))(r, terminated, q_target, gamma)
+    np.testing.assert_allclose(plain, [1.0, 1.0 + 0.9 * 5.0, -2.0 + 0.9 * 4.0], rtol=1e-6)
+    double = jax.jit(jax.vmap(dqn.double_q_learning_target, in_axes=(0, 0, 0, 0, None)))(
+        r, terminated, q_target, q_online, gamma
+    )
+    # argmax of the online net picks a=1, a=0, a=1 -> target-net values 2 (cut), 3, -1.
+    np.testing.assert_allclose(double, [1.0, 1.0 + 0.9 * 3.0, -2.0 - 0.9], rtol=1e-6)
+    np.testing.assert_allclose(bootstrap_target(r, terminated, jnp.array([7.0, 7.0, 0.0]), 0.5),
+                               [1.0, 4.5, -2.0])
+
+
+def test_td_losses():
+    td = jnp.array([0.5, -2.0])
+    np.testing.assert_allclose(dqn.td_loss(td, "mse"), (0.25 + 4.0) / 2)
+    np.testing.assert_allclose(dqn.td_loss(td, "huber"), (0.125 + 1.5) / 2)
+
+
+def test_linear_schedule():
+    t = jnp.array([0, 50, 100, 200])
+    np.testing.assert_allclose(dqn.linear_schedule(1.0, 0.1, 100.0, t), [1.0, 0.55, 0.1, 0.1], rtol=1e-6)
+
+
+# --------------------------------------------------------------------------- the shared loop
+
+AGENTS = {
+    "dqn": (dqn, dqn.DQNConfig, False, {"gamma": 0.5}),
+    "ddpg": (ddpg, ddpg.DDPGConfig, True, {}),
+    "td3": (td3, td3.TD3Config, True, {}),
+    "sac": (sac, sac.SACConfig, True, {"normalize_observations": True}),
+}
+
+
+@pytest.fixture(scope="module", params=list(AGENTS))
+def tiny_runs(request):
+    """Each agent on the toy env, 6 updates (the 16-slot buffer wraps): a vmapped batch of
+    two seeds, seed 1 alone (fused), and seed 1 segmented as init + 3 + 3 updates."""
+    module, config_cls, continuous, extra = AGENTS[request.param]
+    env = CountEnv(continuous)
+    config = config_cls(**TINY, total_timesteps=24, **extra)
+    trainer = module.make_train(config, env, env.default_params)
+    keys = jax.random.split(jax.random.key(7), 2)
+    batched = jax.jit(jax.vmap(trainer))(keys)
+    fused = jax.jit(trainer)(keys[1])
+    run3 = jax.jit(lambda c: trainer.run(c, 3))
+    carry, m1 = run3(jax.jit(trainer.init)(keys[1]))
+    carry, m2 = run3(carry)
+    segmented = (carry, jax.tree.map(lambda a, b: jnp.concatenate([a, b]), m1, m2))
+    return request.param, module, config, env, batched, fused, segmented
+
+
+def _numeric(tree):
+    return jax.tree.map(
+        lambda x: jax.random.key_data(x) if jnp.issubdtype(x.dtype, jax.dtypes.prng_key) else x,
+        tree,
+    )
+
+
+def _leaves_equal(a, b, exact=True):
+    for x, y in zip(jax.tree.leaves(_numeric(a)), jax.tree.leaves(_numeric(b)), strict=True):
+        if exact:
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+        else:
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+
+
+def test_vmapped_seed_equals_single_seed(tiny_runs):
+    _, _, _, _, (batched_carry, batched_metrics), fused, _ = tiny_runs
+    assert batched_metrics["env_steps"].shape == (2, 6)
+    assert np.isfinite(np.asarray(batched_metrics["q_mean"])[:, -1]).all()  # it learned
+    _leaves_equal(jax.tree.map(lambda x: x[1], (batched_carry, batched_metrics)), fused, False)
+
+
+def test_segmented_run_equals_fused_run(tiny_runs):
+    _, _, _, _, _, fused, segmented = tiny_runs
+    _leaves_equal(segmented, fused, exact=True)
+
+
+def test_buffer_stores_final_obs_and_terminated_not_truncated(tiny_runs):
+    name, _, _, _, _, (carry, metrics), _ = tiny_runs
+    data = jax.tree.map(np.asarray, carry.buffer.data)
+    assert int(carry.buffer.size) == 16 and int(carry.buffer.pos) == 24 % 16
+    obs, act, rew, nxt, term = data
+    # next_obs is the obs the step reached (t + 1), never the auto-reset obs (t = 0) ...
+    np.testing.assert_array_equal(nxt[:, 0], obs[:, 0] + 1)
+    np.testing.assert_array_equal(rew, obs[:, 0] + 1)
+    # ... terminated only where the agent quit; the time limit (t + 1 == 3) is not terminal.
+    quit_ = act[:, 0] > 0 if act.ndim == 2 else act == 1
+    np.testing.assert_array_equal(term, quit_)
+    truncated = (nxt[:, 0] == 3) & ~quit_
+    assert not term[truncated].any()
+    if act.ndim == 2:  # continuous agents act in [-1, 1] (RescaleAction maps it to [-2, 2])
+        assert np.all(np.abs(act) <= 1.0)
+    # Reward t + 1 per step: an episode of length L returns L (L + 1) / 2.
+    ret, length = np.asarray(metrics["episode_return"]), np.asarray(metrics["episode_length"])
+    single = np.asarray(metrics["episodes"]) == 1
+    assert single.any()
+    np.testing.assert_allclose(ret[single], length[single] * (length[single] + 1) / 2)
+    assert np.isnan(ret[np.asarray(metrics["episodes"]) == 0]).all()
+    np.testing.assert_array_equal(np.asarray(metrics["env_steps"]), 4 * np.arange(1, 7))
+    # learning starts once 8 env steps are in the buffer: update 2 on
+    loss = np.asarray(metrics["loss" if name == "dqn" else "critic_loss"])
+    assert np.isnan(loss[0]) and np.isfinite(loss[1:]).all()
+
+
+def test_policy_acts_in_base_env_space(tiny_runs):
+    _, module, config, env, _, (carry, _), _ = tiny_runs
+    act = jax.jit(module.make_policy(config, env, env.default_params))
+    obs = jnp.array([[0.0, 1.0], [1.0, 1.0], [2.0, 1.0]])
+    greedy, explore = act(carry, obs), act(carry, obs, jax.random.key(0))
+    space = env.action_space(env.default_params)
+    assert greedy.shape == explore.shape == (3, *space.shape)
+    assert all(bool(space.contains(a)) for a in list(greedy) + list(explore))
+
+
+def test_dqn_loss_is_td_error_of_hand_computed_target(tiny_runs):
+    """One DQN update on a fixed batch: the reported loss equals the MSE against
+    r + gamma (1 - terminated) max Q_target(s')."""
+    name, _, config, env, _, (carry, _), _ = tiny_runs
+    if name != "dqn":
+        pytest.skip("DQN only")
+    batch = Transition(
+        obs=jnp.array([[0.0, 1.0], [1.0, 1.0], [2.0, 1.0]]),
+        action=jnp.array([0, 1, 0]),
+        reward=jnp.array([1.0, 2.0, 3.0]),
+        next_obs=jnp.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0]]),
+        terminated=jnp.array([False, True, False]),  # row 2 is a truncation: bootstraps
+    )
+    qnet = dqn._network(config, env, env.default_params)
+    optimizer = dqn.make_optimizer(1e-3, None)
+    state = carry.learner
+    learn = jax.jit(lambda s, b: dqn._learn(config, qnet, optimizer, s, b, None))
+    _, m = learn(state, batch)
+    q = np.asarray(qnet.apply(state.params, batch.obs))
+    q_next = np.asarray(qnet.apply(state.target_params, batch.next_obs))
+    target = np.array([1.0, 2.0, 3.0]) + 0.5 * np.array([1, 0, 1]) * q_next.max(-1)
+    want = np.mean((q[np.arange(3), [0, 1, 0]] - target) ** 2)
+    np.testing.assert_allclose(m["loss"], want, rtol=1e-5)
+
+
+def test_vmap_over_numeric_config_fields():
+    """learning_rate, gamma and epsilon may be tracers; lane i equals the concrete run."""
+    env, params = envs.make("CartPole-v1")
+    base = dqn.DQNConfig(**TINY, total_timesteps=16)
+    grid = {"learning_rate": jnp.array([1e-3, 1e-2]), "gamma": jnp.array([0.9, 0.99]),
+            "end_e": jnp.array([0.1, 0.0])}
+
+    def run(lr, gamma, end_e):
+        config = dataclasses.replace(base, learning_rate=lr, gamma=gamma, end_e=end_e)
+        return dqn.make_train(config, env, params)(jax.random.key(0))[0].learner.params
+
+    swept = jax.jit(jax.vmap(run))(*grid.values())
+    single = jax.jit(run)(*(v[1] for v in grid.values()))
+    _leaves_equal(jax.tree.map(lambda x: x[1], swept), single, exact=False)
+
+
+# --------------------------------------------------------------------------- config errors
+
+
+@pytest.mark.parametrize(
+    ("cls", "kwargs", "field"),
+    [
+        (dqn.DQNConfig, {"buffer_size": 64, "batch_size": 128}, "buffer_size"),
+        (sac.SACConfig, {"gamma": 1.5}, "gamma"),
+        (td3.TD3Config, {"learning_rate": -1.0}, "learning_rate"),
+        (ddpg.DDPGConfig, {"tau": 0.0}, "tau"),
+        (dqn.DQNConfig, {"start_e": 2.0}, "start_e"),
+        (dqn.DQNConfig, {"exploration_fraction": 0.0}, "exploration_fraction"),
+        (dqn.DQNConfig, {"loss": "l1"}, "loss"),
+        (dqn.DQNConfig, {"target_update_period": 0}, "target_update_period"),
+        (sac.SACConfig, {"activation": "swish"}, "activation"),
+        (sac.SACConfig, {"num_envs": 0}, "num_envs"),
+        (sac.SACConfig, {"init_alpha": 0.0}, "init_alpha"),
+        (td3.TD3Config, {"policy_delay": 0}, "policy_delay"),
+        (td3.TD3Config, {"noise_clip": -0.1}, "noise_clip"),
+        (sac.SACConfig, {"total_timesteps": 4, "num_envs": 8}, "total_timesteps"),
+        (sac.SACConfig, {"hidden_sizes": (64, 0)}, "hidden_sizes"),
+        (sac.SACConfig, {"learning_starts": -1}, "learning_starts"),
+    ],
+)
+def test_bad_config_raises_naming_field(cls, kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        cls(**kwargs)
+
+
+def test_wrong_action_space_raises():
+    cartpole, cp_params = envs.make("CartPole-v1")
+    pendulum, pe_params = envs.make("Pendulum-v1")
+    for module, config in [(sac, sac.SACConfig()), (td3, td3.TD3Config()),
+                           (ddpg, ddpg.DDPGConfig())]:
+        with pytest.raises(ValueError, match="continuous"):
+            module.make_train(config, cartpole, cp_params)
+    with pytest.raises(ValueError, match="discrete"):
+        dqn.make_train(dqn.DQNConfig(), pendulum, pe_params)
+    with pytest.raises(ValueError, match="carry"):
+        sac.make_policy(sac.SACConfig(normalize_observations=True), pendulum, pe_params)(
+            {}, jnp.zeros(3)
+        )
+
+
+# --------------------------------------------------------------------------- learning
+
+
+def _greedy_return(act, carry, env, params, key, num_episodes, max_steps):
+    """Mean undiscounted return of ``act`` (greedy) over episodes of the base env."""
+
+    def episode(key):
+        obs, state = env.reset(key, params)
+
+        def body(c, key):
+            obs, state, ret, alive = c
+            obs, state, r, term, trunc, _ = env.step(key, state, act(carry, obs), params)
+            ret = ret + r * alive
+            return (obs, state, ret, alive & ~(term | trunc)), None
+
+        init = (obs, state, jnp.zeros(()), jnp.ones((), bool))
+        (_, _, ret, _), _ = jax.lax.scan(body, init, jax.random.split(key, max_steps))
+        return ret
+
+    return jax.jit(jax.vmap(episode))(jax.random.split(key, num_episodes))
+
+
+@pytest.mark.slow
+def test_dqn_learns_cartpole():
+    env, params = envs.make("CartPole-v1")
+    config = dqn.DQNConfig(
+        num_envs=4,
+        total_timesteps=60_000,
+        learning_rate=1e-3,
+        buffer_size=20_000,
+        learning_starts=2_000,
+        train_frequency=1,
+        exploration_fraction=0.2,
+        target_update_period=100,
+        hidden_sizes=(64, 64),
+    )
+    trainer = dqn.make_train(config, env, params)
+    carry, metrics = jax.jit(jax.vmap(trainer))(jax.random.split(jax.random.key(0), 2))
+    act = dqn.make_policy(config, env, params)
+    for seed in range(2):
+        learned = jax.tree.map(lambda x, s=seed: x[s], carry)
+        ret = _greedy_return(act, learned, env, params, jax.random.key(seed), 8, 500)
+        assert float(jnp.mean(ret)) >= 195.0, (seed, np.asarray(ret))
+
+
+@pytest.mark.slow
+def test_sac_improves_on_pendulum():
+    env, params = envs.make("Pendulum-v1")
+    config = sac.SACConfig(
+        total_timesteps=6_000,
+        learning_starts=1_000,
+        batch_size=64,
+        hidden_sizes=(64, 64),
+        learning_rate=1e-3,
+    )
+    trainer = sac.make_train(config, env, params)
+    carry, metrics = jax.jit(trainer)(jax.random.key(0))
+    act = sac.make_policy(config, env, params)
+    ret = _greedy_return(act, carry, env, params, jax.random.key(1), 8, 200)
+    random_policy_return = -1200.0  # Pendulum-v1 random actions score about -1200
+    assert float(jnp.mean(ret)) > -500.0 > random_policy_return, np.asarray(ret)
