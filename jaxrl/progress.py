@@ -59,6 +59,7 @@ class Progress:
         self._t0: float | None = None
         self._steps0 = 0.0
         self._last_log = 0.0
+        self._logged_final = False
         self.log_every_s = log_every_s
         use_bar = self.stream.isatty() if bar is None else bar
         self._bar = None
@@ -113,8 +114,12 @@ class Progress:
             self._bar.refresh()
             return
         now = time.perf_counter()
-        if done < self.total and now - self._last_log < self.log_every_s:
+        final = done >= self.total
+        if (final and self._logged_final) or (
+            not final and now - self._last_log < self.log_every_s
+        ):
             return
+        self._logged_final = final
         self._last_log = now
         eta = ""
         if self._t0 is not None and 0 < done < self.total:

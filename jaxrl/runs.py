@@ -181,9 +181,8 @@ def load_config_file(path: str | os.PathLike) -> dict[str, Any]:
         else:
             data = yaml.safe_load(path.read_text())
     except Exception as exc:
-        raise ValueError(
-            f"Config file {path} is not valid {path.suffix[1:] or 'YAML'}: {exc}"
-        ) from None
+        kind = "TOML" if path.suffix == ".toml" else "YAML"
+        raise ValueError(f"Config file {path} is not valid {kind}: {exc}") from None
     data = {} if data is None else data
     if not isinstance(data, dict):
         raise ValueError(f"Config file {path} must hold a mapping, got {type(data).__name__}")
@@ -296,10 +295,12 @@ def tidy_metrics(
 
 
 def _format_column(x: np.ndarray) -> list[str]:
+    """Shortest strings that read back as the same values (float32 stays float32-exact)."""
     if np.issubdtype(x.dtype, np.integer) or x.dtype == bool:
         return [str(v) for v in x.astype(np.int64).tolist()]
-    digits = 9 if x.dtype == np.float32 else 17
-    return [f"{v:.{digits}g}" for v in x.astype(np.float64).tolist()]
+    if x.dtype == np.float32:
+        return [str(v) for v in x]
+    return [repr(v) for v in x.astype(np.float64).tolist()]
 
 
 def to_csv(columns: Mapping[str, np.ndarray]) -> str:

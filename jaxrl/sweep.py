@@ -18,8 +18,10 @@ Typical use with a learner's config::
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
+import hashlib
 import itertools
 import math
 import time
@@ -317,6 +319,31 @@ def run_sweep(
     return SweepResult(values=values, axes=plan.axes, coords=coords)
 
 
+class _LRU:
+    """A small least-recently-used map (``None`` keys are not stored)."""
+
+    def __init__(self, size: int):
+        self.size, self.items = size, collections.OrderedDict()
+
+    def get(self, key):
+        if key in self.items:
+            self.items.move_to_end(key)
+            return self.items[key]
+        return None
+
+    def put(self, key, value) -> None:
+        if key is None:
+            return
+        self.items[key] = value
+        while len(self.items) > self.size:
+            self.items.popitem(last=False)
+
+
+# Compiled programs without host callbacks, by content (HLO text, pytrees, sharding): building
+# the same sweep again in this process (a resume, a benchmark, a notebook) compiles nothing.
+# Programs with progress callbacks embed them, so they are not shared.
+_EXECUTABLES = _LRU(32)
+
 # (updates_done, mean env_steps per run, mean episode_return) -> None, called from the program.
 ProgressFn = Callable[[Any, Any, Any], None]
 
@@ -440,7 +467,15 @@ class SegmentedSweep:
             t0 = time.perf_counter()
             lowered = jitted.lower(*args)
             t1 = time.perf_counter()
-            self._compiled[name] = lowered.compile()
+            key = None
+            if not self.progress_interval or not name.startswith(("segment", "fused")):
+                text = f"{lowered.as_text()}{lowered.in_tree}{lowered.out_tree}{self.sharding}"
+                key = hashlib.sha256(text.encode()).hexdigest()
+            compiled = _EXECUTABLES.get(key) if key else None
+            if compiled is None:
+                compiled = lowered.compile()
+                _EXECUTABLES.put(key, compiled)
+            self._compiled[name] = compiled
             self.lower_seconds[name] = self.lower_seconds.get(name, 0.0) + t1 - t0
             self.compile_seconds[name] = (
                 self.compile_seconds.get(name, 0.0) + time.perf_counter() - t1

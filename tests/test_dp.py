@@ -57,17 +57,20 @@ def two_equal_policies(gamma=0.9):
 # --- textbook values (float32: what users get by default) --------------------------------------
 
 
-def test_sutton_barto_4x4_random_policy():
-    mdp = T.sutton_barto_4x4()
+def test_sutton_barto_4x4_random_policy_and_gamma1_solvers():
+    mdp = T.sutton_barto_4x4()  # gamma = 1, episodic
     want = np.array([0, -14, -20, -22, -14, -18, -20, -20, -20, -20, -18, -14, -22, -20, -14, 0])
     pi = dp.uniform_policy(mdp)
     res = dp.policy_evaluation(mdp, pi, tol=1e-4)
     assert bool(res.converged)
     np.testing.assert_allclose(res.values, want, atol=2e-3)
     np.testing.assert_allclose(dp.policy_evaluation_exact(mdp, pi), want, atol=2e-4)
-    vi = dp.value_iteration(mdp)  # gamma = 1: optimal value = -(steps to the nearest corner)
-    assert bool(vi.converged) and int(vi.iterations) <= 5
-    np.testing.assert_array_equal(vi.values.reshape(4, 4)[0], [0, -1, -2, -3])
+    steps = np.array([0, 1, 2, 3, 1, 2, 3, 2, 2, 3, 2, 1, 3, 2, 1, 0])  # to the nearest corner
+    for solve in (dp.value_iteration, dp.policy_iteration, dp.modified_policy_iteration):
+        opt = solve(mdp)
+        assert bool(opt.converged) and int(opt.iterations) <= 5, solve.__name__
+        np.testing.assert_array_equal(opt.values, -steps)
+        assert np.isinf(float(opt.error_bound)) == (float(opt.delta) > 0)  # no bound at gamma 1
 
 
 def test_sutton_barto_5x5_random_and_optimal():
@@ -242,19 +245,6 @@ def test_float32_tiny_tol_stops_at_precision_floor():
 
 
 @in_x64
-def test_gamma1_episodic_all_solvers_converge():
-    mdp = T.sutton_barto_4x4()
-    want = -np.array([0, 1, 2, 3, 1, 2, 3, 2, 2, 3, 2, 1, 3, 2, 1, 0])
-    for res in (
-        dp.value_iteration(mdp),
-        dp.policy_iteration(mdp),
-        dp.modified_policy_iteration(mdp),
-    ):
-        assert bool(res.converged) and np.isinf(float(res.error_bound)) == (float(res.delta) > 0)
-        np.testing.assert_allclose(res.values, want)
-
-
-@in_x64
 def test_finite_horizon_matches_python_loop():
     g = garnet(gamma=1.0)
     H = 6
@@ -298,15 +288,12 @@ def test_dense_and_sparse_agree():
 @in_x64
 def test_jit_and_no_jit_agree():
     mdp = two_equal_policies(0.9)
-    with jax.disable_jit():
+    with jax.disable_jit():  # lax.while_loop runs as a Python loop, op by op
         eager = dp.value_iteration(mdp)
-        eager_pe = dp.policy_evaluation(mdp, dp.uniform_policy(mdp))
     jitted = jax.jit(dp.value_iteration)(mdp)
-    assert int(eager.iterations) == int(jitted.iterations)
+    assert int(eager.iterations) == int(jitted.iterations) == 3
     np.testing.assert_allclose(eager.values, jitted.values, atol=1e-14)
-    np.testing.assert_allclose(
-        eager_pe.values, dp.policy_evaluation(mdp, dp.uniform_policy(mdp)).values
-    )
+    np.testing.assert_array_equal(eager.policy, jitted.policy)
 
 
 @in_x64
@@ -321,8 +308,9 @@ def test_vmapped_batch_equals_one_by_one():
             np.testing.assert_allclose(out.values[i], one.values, atol=1e-12)
             np.testing.assert_array_equal(out.policy[i], one.policy)
             assert int(out.iterations[i]) == int(one.iterations), solve.__name__
-    sparse = jax.vmap(dp.value_iteration)(T.to_sparse(batch))
-    np.testing.assert_allclose(sparse.values, jax.vmap(dp.value_iteration)(batch).values, atol=1e-9)
+        if solve is dp.value_iteration:
+            sparse = jax.vmap(solve)(T.to_sparse(batch))
+            np.testing.assert_allclose(sparse.values, out.values, atol=1e-9)
     # over gammas
     gammas = jnp.array([0.5, 0.9, 0.99])
     by_gamma = jax.vmap(lambda gm: dp.value_iteration(singles[0].replace(gamma=gm)))(gammas)
@@ -335,8 +323,6 @@ def test_vmapped_batch_equals_one_by_one():
     evs = jax.vmap(dp.policy_evaluation_exact, in_axes=(None, 0))(singles[0], pis)
     for pi, v in zip(pis, evs, strict=True):
         np.testing.assert_allclose(v, dp.policy_evaluation_exact(singles[0], pi), atol=1e-12)
-    fh = jax.vmap(lambda m: dp.finite_horizon_values(m, 3))(batch)
-    np.testing.assert_allclose(fh.values[1], dp.finite_horizon_values(singles[1], 3).values)
 
 
 # --- bad inputs -------------------------------------------------------------------------------

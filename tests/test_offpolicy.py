@@ -90,8 +90,9 @@ def test_q_learning_targets_hand_computed():
     )
     # argmax of the online net picks a=1, a=0, a=1 -> target-net values 2 (cut), 3, -1.
     np.testing.assert_allclose(double, [1.0, 1.0 + 0.9 * 3.0, -2.0 - 0.9], rtol=1e-6)
-    np.testing.assert_allclose(bootstrap_target(r, terminated, jnp.array([7.0, 7.0, 0.0]), 0.5),
-                               [1.0, 4.5, -2.0])
+    np.testing.assert_allclose(
+        bootstrap_target(r, terminated, jnp.array([7.0, 7.0, 0.0]), 0.5), [1.0, 4.5, -2.0]
+    )
 
 
 def test_td_losses():
@@ -102,7 +103,9 @@ def test_td_losses():
 
 def test_linear_schedule():
     t = jnp.array([0, 50, 100, 200])
-    np.testing.assert_allclose(dqn.linear_schedule(1.0, 0.1, 100.0, t), [1.0, 0.55, 0.1, 0.1], rtol=1e-6)
+    np.testing.assert_allclose(
+        dqn.linear_schedule(1.0, 0.1, 100.0, t), [1.0, 0.55, 0.1, 0.1], rtol=1e-6
+    )
 
 
 # --------------------------------------------------------------------------- the shared loop
@@ -226,8 +229,11 @@ def test_vmap_over_numeric_config_fields():
     """learning_rate, gamma and epsilon may be tracers; lane i equals the concrete run."""
     env, params = envs.make("CartPole-v1")
     base = dqn.DQNConfig(**TINY, total_timesteps=16)
-    grid = {"learning_rate": jnp.array([1e-3, 1e-2]), "gamma": jnp.array([0.9, 0.99]),
-            "end_e": jnp.array([0.1, 0.0])}
+    grid = {
+        "learning_rate": jnp.array([1e-3, 1e-2]),
+        "gamma": jnp.array([0.9, 0.99]),
+        "end_e": jnp.array([0.1, 0.0]),
+    }
 
     def run(lr, gamma, end_e):
         config = dataclasses.replace(base, learning_rate=lr, gamma=gamma, end_e=end_e)
@@ -270,8 +276,11 @@ def test_bad_config_raises_naming_field(cls, kwargs, field):
 def test_wrong_action_space_raises():
     cartpole, cp_params = envs.make("CartPole-v1")
     pendulum, pe_params = envs.make("Pendulum-v1")
-    for module, config in [(sac, sac.SACConfig()), (td3, td3.TD3Config()),
-                           (ddpg, ddpg.DDPGConfig())]:
+    for module, config in [
+        (sac, sac.SACConfig()),
+        (td3, td3.TD3Config()),
+        (ddpg, ddpg.DDPGConfig()),
+    ]:
         with pytest.raises(ValueError, match="continuous"):
             module.make_train(config, cartpole, cp_params)
     with pytest.raises(ValueError, match="discrete"):

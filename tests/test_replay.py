@@ -71,7 +71,9 @@ def test_add_matches_python_ring_buffer_with_wraparound(use_jit):
 def test_partial_fill_keeps_empty_slots_and_size():
     buffer = add_batch(init_buffer(_example(), 10), _transitions(1, 4))
     assert int(buffer.size) == 4 and int(buffer.pos) == 4
-    np.testing.assert_array_equal(np.asarray(buffer.data.reward), [0.5, 1, 1.5, 2, 0, 0, 0, 0, 0, 0])
+    np.testing.assert_array_equal(
+        np.asarray(buffer.data.reward), [0.5, 1, 1.5, 2, 0, 0, 0, 0, 0, 0]
+    )
 
 
 def test_sample_is_uniform_over_filled_slots_only():

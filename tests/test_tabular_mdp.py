@@ -25,7 +25,11 @@ from envs.tabular import (
     to_sparse,
 )
 
-gym = pytest.importorskip("gymnasium")
+try:
+    import gymnasium as gym
+except ImportError:  # optional (jaxrl[dev]); only the side-by-side tests need it
+    gym = None
+needs_gym = pytest.mark.skipif(gym is None, reason="gymnasium is not installed")
 
 # chi-square critical values at p = 1e-4 (df -> value); seeds are fixed, so this is a
 # regression check with a wide margin rather than a flaky statistical test.
@@ -177,7 +181,8 @@ def test_to_sparse_to_dense_round_trip():
     with pytest.raises(ValueError, match="num_successors"):
         to_sparse(m, num_successors=1)
     wide = to_sparse(m, num_successors=6)
-    np.testing.assert_allclose(to_dense(wide).P, m.P, atol=1e-7)
+    np.testing.assert_array_equal(wide.probs[..., : sp.num_successors], sp.probs)
+    np.testing.assert_array_equal(wide.probs[..., sp.num_successors :], 0.0)
     # batched: to_sparse of a stack == stack of to_sparse (same K)
     m2 = make_mdp(*random_dense(1), 0.5)
     k = max(to_sparse(m).num_successors, to_sparse(m2).num_successors)
@@ -252,8 +257,7 @@ def test_tabular_env_truncates_at_time_limit():
 
 
 def test_tabular_env_vmaps_over_a_batch_of_mdps():
-    keys = jax.random.split(jax.random.key(1), 3)
-    mdps = [garnet(k, *GARNET) for k in keys]
+    mdps = [make_mdp(*random_dense(seed), 0.9) for seed in range(3)]
     env = TabularEnv(mdps[0], max_steps_in_episode=7)
     params = env.params_for(stack(mdps))
     assert params.max_steps_in_episode.shape == (3,)
@@ -363,6 +367,7 @@ def ours(env_id, kw):
     return frozen_lake(**kw, gamma=1.0) if env_id.startswith("Frozen") else cliff_walking(**kw)
 
 
+@needs_gym
 @pytest.mark.parametrize("env_id, kw", GYM_CASES)
 def test_toy_text_models_equal_gymnasium(env_id, kw):
     mine = ours(env_id, kw)
@@ -374,6 +379,7 @@ def test_toy_text_models_equal_gymnasium(env_id, kw):
         assert np.flatnonzero(mine.init).tolist() == [36]
 
 
+@needs_gym
 @pytest.mark.parametrize("env_id, kw", [c for c in GYM_CASES if not c[1]["is_slippery"]])
 def test_tabular_env_steps_like_gymnasium(env_id, kw):
     reference = gym.make(env_id, **kw).unwrapped
@@ -408,9 +414,15 @@ class _FakeEnv:
                   2: {0: [(1.0, 0, 5.0, False)]}}  # fmt: skip
 
 
-def test_from_gymnasium_errors_and_conventions():
+@needs_gym
+def test_from_gymnasium_rejects_envs_without_a_model():
     with pytest.raises(ValueError, match="no explicit model"):
         from_gymnasium(gym.make("CartPole-v1"))
+
+
+def test_from_gymnasium_errors_and_conventions():
+    with pytest.raises(ValueError, match="no explicit model"):
+        from_gymnasium(object())
     with pytest.raises(ValueError, match="entered both"):
         from_gymnasium(_FakeEnv(consistent=False))
     m = from_gymnasium(_FakeEnv(consistent=True), gamma=0.5)

@@ -369,7 +369,9 @@ TABULAR_NAMES = sorted(n for n, target in _REGISTRY.items() if target.startswith
 def test_every_tabular_registry_name_builds():
     assert len(TABULAR_NAMES) >= 16
     for name in TABULAR_NAMES:
-        env, params = envs.make(name)
+        # the garnet entry at the small test size (its default size compiles another program)
+        kwargs = dict(num_states=8, num_actions=2, branching=3) if name == "garnet" else {}
+        env, params = envs.make(name, **kwargs)
         assert isinstance(env, TabularEnv), name
         assert env.observation_space(params).n == env.num_states > 1
         assert env.action_space(params).n == env.num_actions >= 1

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import importlib
 import re
 import types
 import typing
@@ -22,7 +23,7 @@ from typing import Annotated, Any, Literal
 import tyro
 import yaml
 
-from jaxrl.algorithms import algorithm_names, get_algorithm
+from jaxrl.algorithms import Algorithm, algorithm_names, get_algorithm
 from jaxrl.runs import RunDir, RunSpec, diff_specs, load_config_file, plain
 from jaxrl.sweep import validate_grid
 
@@ -60,6 +61,9 @@ class RunOptions:
     keep_checkpoints: int = 3  # keep the last N checkpoints
     save_final: bool = True  # save each chunk's final carry (trained parameters) in RUN_DIR/final
     plots: bool = True  # draw learning curves and aggregate bars at the end
+    stop_after: int | None = (
+        None  # stop (checkpointed) after N segments (fused: chunks); --resume continues
+    )
     coordinator_address: str | None = None  # multi-host: HOST:PORT of process 0
     num_processes: int | None = None  # multi-host: number of processes
     process_id: int | None = None  # multi-host: this process's index
@@ -238,6 +242,28 @@ def default_run_dir(algo: str, env: str) -> Path:
     return path
 
 
+def resolve_algorithm(name: str) -> Algorithm:
+    """A registered algorithm, or ``package.module``: any module with one ``*Config``
+    dataclass and ``make_train(config, env, env_params) -> Trainer`` (your own learner)."""
+    if name in algorithm_names() or "." not in name:
+        return get_algorithm(name)
+    try:
+        module = importlib.import_module(name)
+    except ImportError as exc:
+        raise ValueError(f"--algo {name!r}: cannot import it ({exc})") from None
+    configs = [
+        v
+        for k, v in vars(module).items()
+        if k.endswith("Config") and dataclasses.is_dataclass(v) and v.__module__ == name
+    ]
+    if len(configs) != 1 or not callable(getattr(module, "make_train", None)):
+        raise ValueError(
+            f"--algo {name!r}: a learner module needs exactly one *Config dataclass and "
+            "make_train(config, env, env_params)"
+        )
+    return Algorithm(name, configs[0], module.make_train, module)
+
+
 # -- the parser --------------------------------------------------------------------------
 
 
@@ -291,7 +317,7 @@ def parse_train(
                 description=f"Add --algo NAME to --help to list the algorithm's fields ({names}).",
             )
         raise ValueError(f"--algo is required (one of {names}, or set 'algo:' in --config)")
-    algo = get_algorithm(algo_name)
+    algo = resolve_algorithm(algo_name)
     cfg_default = config_from_dict(algo.config_cls, file.get("config") or {}, source)
     run_default = RunOptions(
         **{k: file[k] for k in SPEC_OPTIONS if file.get(k) is not None},
@@ -355,6 +381,8 @@ def _check_options(opts: RunOptions) -> None:
     for name in ("segment_updates", "chunk_size"):
         if getattr(opts, name) is not None:
             check_positive_int(f"--{name.replace('_', '-')}", getattr(opts, name))
+    if opts.stop_after is not None:
+        check_positive_int("--stop-after", opts.stop_after)
     if opts.progress_interval is not None:
         check_positive_int("--progress-interval", opts.progress_interval, allow_zero=True)
     if opts.fused and opts.segment_updates is not None:

@@ -51,7 +51,8 @@ def setup_jax(opts: RunOptions) -> str | None:
             process_id=opts.process_id,
         )
     if not opts.compile_cache:
-        jax.config.update("jax_enable_compilation_cache", False)
+        if jax.config.jax_compilation_cache_dir:  # set through JAX's own variables
+            jax.config.update("jax_enable_compilation_cache", False)
         return None
     path = jax.config.jax_compilation_cache_dir or str(compile_cache_dir())
     Path(path).mkdir(parents=True, exist_ok=True)
@@ -73,10 +74,10 @@ def make_env(name: str, kwargs: dict[str, Any]):
 
 
 def build_sweep(spec, config, progress=None, progress_interval: int = 0):
-    from jaxrl.algorithms import get_algorithm
+    from jaxrl.cli.args import resolve_algorithm
     from jaxrl.sweep import SegmentedSweep
 
-    algo = get_algorithm(spec.algo)
+    algo = resolve_algorithm(spec.algo)
     env, env_params = make_env(spec.env, spec.env_kwargs)
     return SegmentedSweep(
         lambda cfg: algo.make_train(cfg, env, env_params),
@@ -99,6 +100,10 @@ def _labels(grid: dict[str, tuple]) -> list[str]:
 
     points = list(itertools.product(*grid.values()))
     return [",".join(f"{n}={v:g}" for n, v in zip(grid, p, strict=True)) or "all" for p in points]
+
+
+class _Stopped(Exception):
+    """--stop-after reached (the run is checkpointed)."""
 
 
 class _Forward:
@@ -129,6 +134,7 @@ class Driver:
         self.seg = build_sweep(self.spec, req.config, self.forward if self.opts.progress else None)
         self.timing = {"checkpoint_s": 0.0, "train_s": 0.0}
         self.train_start: float | None = None
+        self.units_done = 0  # segments (fused: chunks) run by this launch, for --stop-after
 
     # -- setup -----------------------------------------------------------------------------
     def _resolve(self):
@@ -141,6 +147,8 @@ class Driver:
             interval = max(1, u // 100) if spec.fused else 0
         seg.progress_interval = interval if opts.progress else 0
         stored_chunk = spec.chunk_size
+        if self.req.resume:  # check the checkpoints before compiling anything
+            self._check_checkpoint(dataclasses.replace(spec, segment_updates=k).fingerprint())
         chunk = seg.fit_chunk_size(k)
         if self.req.resume and stored_chunk is not None and chunk != stored_chunk:
             raise ValueError(
@@ -150,26 +158,45 @@ class Driver:
         self.spec = dataclasses.replace(spec, segment_updates=k, chunk_size=chunk)
         self.fingerprint = self.spec.fingerprint()
 
-    def _prepare_dir(self):
+    def _check_checkpoint(self, fingerprint: str) -> None:
+        from jaxrl.checkpoint import Checkpointer, CheckpointError
+
+        if self.spec.fused or not self.rd.checkpoints.is_dir():
+            return
+        ckpt = Checkpointer(self.rd.checkpoints, None)
+        step = ckpt.latest_step()
+        meta = ckpt.read_meta(step) if step is not None else {}
+        ckpt.close()
+        if step is not None and meta.get("fingerprint") != fingerprint:
+            raise CheckpointError(
+                f"Checkpoint {self.rd.checkpoints / str(step)} was written by a different run "
+                f"configuration (fingerprint {meta.get('fingerprint')}, this run {fingerprint}); "
+                "start a new run directory"
+            )
+
+    def _check_dir(self):
+        rd = self.rd
+        if self.req.resume or not (rd.path.exists() and any(rd.path.iterdir())):
+            return
+        if not self.opts.overwrite:
+            raise ValueError(
+                f"Run directory {rd.path} already exists: continue it with --resume "
+                f"{rd.path}, replace it with --overwrite, or pick another --run-dir"
+            )
+        if not rd.config.is_file():
+            raise ValueError(f"--overwrite refuses to delete {rd.path}: not a run directory")
+
+    def _write_dir(self):
         from jaxrl.runs import environment_info, write_json
 
         rd = self.rd
-        if self.req.resume:
+        if self.req.resume or not self.main:
             return
-        if rd.path.exists() and any(rd.path.iterdir()):
-            if not self.opts.overwrite:
-                raise ValueError(
-                    f"Run directory {rd.path} already exists: continue it with --resume "
-                    f"{rd.path}, replace it with --overwrite, or pick another --run-dir"
-                )
-            if not rd.config.is_file():
-                raise ValueError(f"--overwrite refuses to delete {rd.path}: not a run directory")
-            if self.main:
-                shutil.rmtree(rd.path)
-        if self.main:
-            rd.path.mkdir(parents=True, exist_ok=True)
-            rd.write_spec(self.spec)
-            write_json(rd.environment, environment_info())
+        if rd.path.exists():
+            shutil.rmtree(rd.path)
+        rd.path.mkdir(parents=True)
+        rd.write_spec(self.spec)
+        write_json(rd.environment, environment_info())
 
     # -- the run ---------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -177,8 +204,9 @@ class Driver:
         from jaxrl.progress import Progress, TensorBoardLogger
 
         t_begin = time.perf_counter()
+        self._check_dir()
         self._resolve()
-        self._prepare_dir()
+        self._write_dir()
         seg, plan = self.seg, self.seg.plan
         runs = [sl.stop - sl.start for _, sl in plan.chunk_slices()]
         self.progress = (
@@ -208,6 +236,17 @@ class Driver:
                         self.progress.finish_chunk()
                     continue
                 results[c] = self._run_chunk(c, sl)
+                self.units_done += int(self.spec.fused)
+                if self.stopping() and c < plan.num_chunks - 1:
+                    raise _Stopped
+        except _Stopped:
+            if self.main and self.verbose:
+                print(
+                    f"Stopped after {self.opts.stop_after} "
+                    f"{'chunk' if self.spec.fused else 'segment'}(s) (--stop-after); continue "
+                    f"with: jaxrl train --resume {self.rd.path}"
+                )
+            return {"complete": False, "run_dir": str(self.rd.path)}
         finally:
             if self.progress:
                 self.progress.close()
@@ -230,12 +269,15 @@ class Driver:
             )
         return data
 
+    def stopping(self) -> bool:
+        return self.opts.stop_after is not None and self.units_done >= self.opts.stop_after
+
     def _mark_train_start(self):
         if self.train_start is None:
             self.train_start = time.time()
 
     def _run_chunk(self, c: int, sl: slice) -> dict[str, np.ndarray]:
-        from jaxrl.checkpoint import CheckpointError, save_tree
+        from jaxrl.checkpoint import save_tree
         from jaxrl.runs import save_npz
         from jaxrl.sweep import to_host
 
@@ -256,13 +298,8 @@ class Driver:
             carry, history, start = None, {}, 0
             step = self.ckpt.latest_step()
             if step is not None:
+                self._check_checkpoint(self.fingerprint)
                 meta = self.ckpt.read_meta(step)
-                if meta.get("fingerprint") != self.fingerprint:
-                    raise CheckpointError(
-                        f"Checkpoint {self.ckpt.directory / str(step)} was written by a "
-                        f"different run configuration (fingerprint {meta.get('fingerprint')}, "
-                        f"this run {self.fingerprint}); start a new run directory"
-                    )
                 if meta.get("chunk") == c:
                     carry, history, meta = self.ckpt.restore(seg.abstract_carry(inputs), step)
                     start = int(meta["updates_done"])
@@ -314,12 +351,15 @@ class Driver:
             self.progress.report(done, steps, last)
         if self.tb:
             self.tb.log(host, self.config_ids, s)
+        self.units_done += 1
         index = done // self.spec.segment_updates
-        if index % self.opts.checkpoint_every == 0 or done == u:
+        if index % self.opts.checkpoint_every == 0 or done == u or self.stopping():
             t = time.perf_counter()
             meta = {"chunk": c, "updates_done": done, "fingerprint": self.fingerprint}
             self.ckpt.save(c * u + done, carry, history, meta)
             self.timing["checkpoint_s"] += time.perf_counter() - t
+        if self.stopping() and done < u:
+            raise _Stopped
 
     def _compile_total(self) -> float:
         return sum(self.seg.lower_seconds.values()) + sum(self.seg.compile_seconds.values())

@@ -78,6 +78,11 @@ def q_values(model: Model, v: jax.Array) -> jax.Array:
     """
     check_model(model)
     _check_values(model, v)
+    return _q_values(model, jnp.asarray(v, model.gamma.dtype))
+
+
+@jax.jit
+def _q_values(model: Model, v: jax.Array) -> jax.Array:
     return q_from(model, model.expected_reward(), v)
 
 

@@ -36,7 +36,7 @@ class TabularConfig:
       algorithm: ``"td0"`` / ``"mc"`` (prediction of ``policy``), ``"sarsa"``,
         ``"q_learning"``, ``"expected_sarsa"``, ``"double_q_learning"`` or ``"model_based"``
         (certainty equivalence: count-based model, planned with :mod:`jaxrl.dp` after every
-        step).
+        episode; see :mod:`jaxrl.tabular.model_based`).
       num_episodes: training episodes (one ``Trainer`` update each).
       max_episode_steps: an episode that reaches this many steps without terminating is
         truncated (bootstrapped through), on top of the env's own time limit.
@@ -51,7 +51,8 @@ class TabularConfig:
       policy: the policy evaluated by ``td0`` / ``mc``: ``[S, A]`` probabilities or ``[S]``
         integer actions (``None``: uniform random). Not part of equality/hash.
       mc_first_visit: first-visit instead of every-visit Monte Carlo.
-      planning_sweeps: value-iteration sweeps (warm-started) after each step, ``model_based``.
+      planning_sweeps: ``model_based``: value-iteration sweeps (warm-started) at the end of
+        every episode (step mode: every update).
       num_steps: when set, train by steps instead of episodes: a continuing stream with
         auto-reset, ``num_steps`` env steps per run in updates of ``steps_per_update`` steps
         (fixed-length ``lax.scan``; the fast mode for large batches on accelerators).
@@ -76,7 +77,7 @@ class TabularConfig:
     q_init_scale: float = 1e-3
     policy: Any = dataclasses.field(default=None, compare=False)
     mc_first_visit: bool = False
-    planning_sweeps: int = 5
+    planning_sweeps: int = 25
     num_steps: int | None = None
     steps_per_update: int = 1000
     scan_unroll: int = 1

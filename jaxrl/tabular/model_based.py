@@ -2,10 +2,12 @@
 
 The learner keeps visit counts ``N(s, a, s')``, reward sums and the set of states seen to
 terminate. Its model is the maximum-likelihood MDP ``P(s'|s, a) = N(s, a, s') / N(s, a)``,
-``r(s, a) = sum R / N(s, a)``. After every real step it plans on that estimate with
-``planning_sweeps`` Bellman optimality backups (:func:`jaxrl.dp.backup.q_from`), warm-started
-from the current ``q``. Pairs never tried keep their initial value (``q_init``), so zero or
-optimistic initial values drive systematic exploration when rewards are negative.
+``r(s, a) = sum R / N(s, a)``. After every real step it backs up the pair just tried on the
+model (:func:`backup_pair`, ``O(S)``); at the end of every episode (step mode: every update)
+it plans on the whole estimate with ``planning_sweeps`` value-iteration sweeps
+(:func:`jaxrl.dp.backup.q_from`), warm-started from the current ``q``. Pairs never tried keep
+their initial value (``q_init``), so zero or optimistic initial values drive systematic
+exploration when rewards are negative.
 """
 
 from __future__ import annotations
@@ -68,7 +70,10 @@ def estimated_mdp(model: CountModel, gamma: jax.Array) -> tuple[TabularMDP, jax.
 
 
 def plan(model: CountModel, q: jax.Array, gamma: jax.Array, num_sweeps: int) -> jax.Array:
-    """``num_sweeps`` value-iteration backups ``q <- r + gamma P max_a q`` on visited pairs."""
+    """``num_sweeps`` value-iteration backups ``q <- r + gamma P max_a q`` on visited pairs.
+
+    Warm-started from ``q``; unvisited pairs keep their values. Terminal states count as 0.
+    """
     mdp, r, visited = estimated_mdp(model, gamma)
 
     def sweep(_, q):
@@ -77,4 +82,16 @@ def plan(model: CountModel, q: jax.Array, gamma: jax.Array, num_sweeps: int) -> 
     return jax.lax.fori_loop(0, num_sweeps, sweep, q)
 
 
-__all__ = ["CountModel", "estimated_mdp", "init_model", "plan", "update_model"]
+def backup_pair(model: CountModel, q: jax.Array, s, a, gamma, active=True) -> jax.Array:
+    """Back up one visited pair on the model: ``q[s, a] = r(s, a) + gamma E[max_a' q(s', a')]``.
+
+    ``O(S)`` work: what the learner does after each real step between full plans.
+    """
+    counts = model.counts[s, a]  # [S]
+    n = jnp.maximum(jnp.sum(counts), 1.0)
+    v = jnp.where(model.terminal, 0.0, jnp.max(q, axis=-1))
+    target = model.reward_sum[s, a] / n + gamma * jnp.dot(counts, v) / n
+    return q.at[s, a].set(jnp.where(active, target, q[s, a]))
+
+
+__all__ = ["CountModel", "backup_pair", "estimated_mdp", "init_model", "plan", "update_model"]

@@ -191,7 +191,7 @@ def learn(
         model = model_based.update_model(
             tables.model, s, a, tr.reward, tr.terminated, tr.obs, active
         )
-        q = jnp.where(active, model_based.plan(model, q, spec.gamma, cfg.planning_sweeps), q)
+        q = model_based.backup_pair(model, q, s, a, spec.gamma, active)
         return tables.replace(q=q, n=n, model=model)
     raise AssertionError(alg)  # unreachable: the config validates the name
 
@@ -275,6 +275,14 @@ def _episode_chunk(spec: Spec, key: jax.Array, ep: _Episode) -> _Episode:
     return jax.lax.fori_loop(0, spec.config.episode_chunk, lambda _, e: step(e), ep, unroll=True)
 
 
+def _plan(spec: Spec, tables: Tables) -> Tables:
+    """``model_based``: value-iteration sweeps on the estimated model (others: unchanged)."""
+    if tables.model is None:
+        return tables
+    q = model_based.plan(tables.model, tables.q, spec.gamma, spec.config.planning_sweeps)
+    return tables.replace(q=q)
+
+
 def _mc_learn(spec: Spec, ep: _Episode) -> Tables:
     """Constant-alpha MC on the finished episode (bootstrapping from ``v`` if truncated)."""
     states, rewards, discounts = ep.trace
@@ -306,7 +314,7 @@ def run_episode(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, dict[str
         jnp.zeros((), spec.gamma.dtype), trace,
     )  # fmt: skip
     ep = jax.lax.while_loop(lambda e: ~e.done, functools.partial(_episode_chunk, spec, k_steps), ep)
-    tables = _mc_learn(spec, ep) if trace is not None else ep.tables
+    tables = _mc_learn(spec, ep) if trace is not None else _plan(spec, ep.tables)
     env_steps = carry.env_steps + ep.t
     metrics = {
         "env_steps": env_steps,
@@ -375,6 +383,7 @@ def run_steps(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, dict[str, 
         unroll=spec.config.scan_unroll,
     )
     tables, stream, count, ret_sum, len_sum = state
+    tables = _plan(spec, tables)
     env_steps = carry.env_steps + spec.config.steps_per_update
     nan = jnp.full((), jnp.nan, zero.dtype)
     metrics = {

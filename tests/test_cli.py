@@ -1,0 +1,329 @@
+"""The jaxrl command line: parsing errors, runs on disk, resume (also after SIGKILL), sharding.
+
+Most tests call ``jaxrl.cli.main`` in-process with a toy learner defined here (``--algo
+tests.test_cli``: cheap to compile, typed keys in its carry); the subprocess tests run the
+real tabular learner end to end, a SIGKILLed run, and a 4-device sharded run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import yaml
+
+from jaxrl.cli import main
+from jaxrl.config import check_positive_int, check_range
+from jaxrl.runs import RunDir, load_npz
+from jaxrl.training import Trainer
+
+ROOT = Path(__file__).resolve().parent.parent
+TOY = [
+    "--algo",
+    "tests.test_cli",
+    "--env",
+    "chain",
+    "--no-compile-cache",
+    "--no-progress",
+    "--no-plots",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class ToyConfig:
+    """A stochastic toy learner: x <- (1 - rate) x + noise per update."""
+
+    num_updates: int = 12  # updates per run
+    rate: float = 0.5  # numeric: mixing rate
+    steps_per_update: int = 10  # env steps counted per update
+
+    def __post_init__(self):
+        check_positive_int("num_updates", self.num_updates)
+        check_range("rate", self.rate, 0.0, 1.0)
+
+
+def make_train(config: ToyConfig, env, env_params) -> Trainer:
+    def init(key):
+        return {"x": jnp.zeros(()), "key": key, "steps": jnp.int32(0)}
+
+    def update(carry):
+        key, sub = jax.random.split(carry["key"])
+        x = (1 - config.rate) * carry["x"] + jax.random.normal(sub)
+        steps = carry["steps"] + config.steps_per_update
+        metrics = {"env_steps": steps, "episode_return": x, "loss": x * x}
+        return {"x": x, "key": key, "steps": steps}, metrics
+
+    return Trainer(init, update, config.num_updates)
+
+
+def run_cli(*args, expect: int = 0) -> None:
+    code = main(["train", *TOY, *map(str, args)])
+    assert code == expect
+
+
+def metrics(run_dir) -> dict[str, np.ndarray]:
+    return RunDir(run_dir).read_metrics()
+
+
+def final_x(run_dir, chunk: int = 0) -> np.ndarray:
+    from jaxrl.checkpoint import load_tree
+
+    return np.asarray(load_tree(Path(run_dir) / "final" / f"chunk_{chunk:04d}")["x"])
+
+
+def assert_same_run(a, b) -> None:
+    ma, mb = metrics(a), metrics(b)
+    assert ma.keys() == mb.keys()
+    for k in ma:
+        np.testing.assert_array_equal(ma[k], mb[k], err_msg=k)
+    np.testing.assert_array_equal(final_x(a), final_x(b))
+
+
+# -- parsing and validation ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--rate", "2.0"], "rate must be in"),  # the config's own check names the field
+        (["--rate", "abc"], "--rate"),  # wrong type
+        (["--bogus", "1"], "--bogus"),  # unknown flag
+        (["--grid", "learning_rate=0.1"], "'learning_rate' is not a field"),
+        (["--grid", "rate=0.1,x"], "--grid rate: 'x' is not a number"),
+        (["--grid", "rate=0.5,1.5"], "rate must be in"),
+        (["--grid", "num_updates=0.5"], "not an integer"),
+        (["--num-seeds", "0"], "--num-seeds"),
+    ],
+)
+def test_bad_arguments_name_the_field(capsys, args, needle):
+    assert main(["train", *TOY, *args]) == 2
+    err = capsys.readouterr().err
+    assert needle in err
+    assert "Traceback" not in err
+
+
+def test_help_lists_every_config_field_with_default(capsys):
+    assert main(["train", "--algo", "tests.test_cli", "--help"]) == 0
+    out = capsys.readouterr().out
+    for field in ("--num-updates", "--rate", "--steps-per-update", "--grid", "--segment-updates"):
+        assert field in out
+    assert "mixing rate" in out and "(default: 0.5)" in out
+
+
+def test_config_file_errors(tmp_path, capsys):
+    def check(text, needle):
+        path = tmp_path / "c.yaml"
+        path.write_text(text)
+        assert main(["train", "--config", str(path), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert needle in err, err
+
+    base = "algo: tests.test_cli\nenv: chain\n"
+    check(base + "config: {rat: 0.1}\n", "unknown ToyConfig field(s) 'rat' (did you mean 'rate'?)")
+    check(base + "config: {num_updates: ten}\n", "num_updates must be an int")
+    check(base + "config: {rate: 3}\n", "rate must be in")
+    check(base + "seeds: 3\n", "unknown key(s) 'seeds'")
+    check(base + "config: [1, 2\n", "is not valid YAML")
+    check("env: chain\n", "--algo is required")
+
+
+# -- runs on disk --------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def sweep_run(tmp_path_factory):
+    """A 2-point grid x 3 seeds sweep in segments of 5 updates (12 updates: 5 + 5 + 2)."""
+    d = tmp_path_factory.mktemp("runs") / "sweep"
+    run_cli("--grid", "rate=0.1,0.9", "--num-seeds", 3, "--segment-updates", 5, "--run-dir", d,
+            "--plots")  # fmt: skip
+    return d
+
+
+def test_run_directory_contents(sweep_run):
+    rd = RunDir(sweep_run)
+    for path in (rd.config, rd.environment, rd.metrics_csv, rd.summary, rd.plots / "aggregate.png"):
+        assert path.is_file(), path
+    m = metrics(sweep_run)
+    assert len(m["update"]) == 2 * 3 * 12  # configs x seeds x updates
+    assert list(m)[:6] == ["config", "rate", "seed", "update", "env_steps", "episode_return"]
+    np.testing.assert_array_equal(m["env_steps"], 10 * m["update"])
+    # Seed k at rate 0.9 equals that seed trained alone (fold_in(key(0), k)).
+    key = jax.random.fold_in(jax.random.key(0), 2)
+    _, alone = jax.jit(make_train(ToyConfig(rate=np.float32(0.9)), None, None))(key)
+    rows = (m["config"] == 1) & (m["seed"] == 2)
+    np.testing.assert_array_equal(m["episode_return"][rows], np.asarray(alone["episode_return"]))
+    # The CSV holds the same values as the npz.
+    from jaxrl.runs import read_csv
+
+    csv = read_csv(rd.metrics_csv)
+    np.testing.assert_array_equal(csv["episode_return"].astype(np.float32), m["episode_return"])
+    summary = yaml.safe_load(rd.summary.read_text())
+    assert [c["rate"] for c in summary["configs"]] == pytest.approx([0.1, 0.9])
+    last = m["update"] > 12 * 0.9
+    want = [m["episode_return"][(m["config"] == c) & last].mean() for c in (0, 1)]
+    assert [c["mean"] for c in summary["configs"]] == pytest.approx(want, rel=1e-5)
+    assert summary["timing"]["compile_total_s"] > 0 and summary["env_steps"] == 6 * 120
+
+
+def test_rerun_from_config_yaml_and_fused_mode_give_the_same_results(sweep_run, tmp_path):
+    run_cli("--config", RunDir(sweep_run).config, "--run-dir", tmp_path / "again")
+    assert_same_run(sweep_run, tmp_path / "again")
+    spec = yaml.safe_load((tmp_path / "again" / "config.yaml").read_text())
+    assert spec["grid"] == {"rate": [0.1, 0.9]} and spec["segment_updates"] == 5
+    run_cli("--grid", "rate=0.1,0.9", "--num-seeds", 3, "--fused", "--run-dir", tmp_path / "f")
+    assert_same_run(sweep_run, tmp_path / "f")
+
+
+def test_existing_run_dir_is_not_overwritten(sweep_run, capsys):
+    before = RunDir(sweep_run).metrics_npz.stat().st_mtime_ns
+    run_cli("--run-dir", sweep_run, expect=2)
+    assert "already exists" in capsys.readouterr().err
+    assert RunDir(sweep_run).metrics_npz.stat().st_mtime_ns == before
+
+
+def test_plot_several_runs(sweep_run, tmp_path):
+    assert main(["plot", str(sweep_run), str(sweep_run), "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "learning_curves.png").stat().st_size > 1000
+    assert (tmp_path / "aggregate.png").stat().st_size > 1000
+
+
+# -- resume --------------------------------------------------------------------------------
+
+
+def test_resume_equals_uninterrupted_and_skips_finished_chunks(sweep_run, tmp_path, capsys):
+    # 6 runs in chunks of 2 (3 chunks); each chunk is 3 segments: stop after 4 segments, i.e.
+    # inside chunk 1, then resume.
+    d = tmp_path / "chunked"
+    common = ["--grid", "rate=0.1,0.9", "--num-seeds", 3, "--segment-updates", 5]
+    run_cli(*common, "--chunk-size", 2, "--run-dir", d, "--stop-after", 4)
+    rd = RunDir(d)
+    assert sorted(rd.finished_chunks()) == [0] and not rd.metrics_npz.exists()
+    chunk0 = rd.chunk_file(0).stat().st_mtime_ns
+    assert main(["train", "--resume", str(d), "--no-progress"]) == 0
+    assert sorted(rd.finished_chunks()) == [0, 1, 2]
+    assert rd.chunk_file(0).stat().st_mtime_ns == chunk0  # not redone
+    m, ref = metrics(d), metrics(sweep_run)
+    for k in ref:
+        np.testing.assert_array_equal(m[k], ref[k], err_msg=k)
+    # Resuming with a changed setting is refused, naming the setting.
+    capsys.readouterr()
+    assert main(["train", "--resume", str(d), "--rate", "0.3"]) == 2
+    assert "config.rate" in capsys.readouterr().err
+
+
+def test_resume_of_single_chunk_mid_run(sweep_run, tmp_path):
+    d = tmp_path / "stopped"
+    run_cli("--grid", "rate=0.1,0.9", "--num-seeds", 3, "--segment-updates", 5, "--run-dir", d,
+            "--stop-after", 1)  # fmt: skip
+    assert main(["train", "--resume", str(d), "--no-progress"]) == 0
+    assert_same_run(sweep_run, d)
+
+
+def test_mismatched_and_damaged_checkpoints(tmp_path, capsys):
+    d = tmp_path / "run"
+    run_cli("--segment-updates", 3, "--run-dir", d, "--stop-after", 2)
+    # A checkpoint from another configuration: swap in another run's checkpoints.
+    other = tmp_path / "other"
+    run_cli("--segment-updates", 3, "--rate", 0.2, "--run-dir", other, "--stop-after", 2)
+    import shutil
+
+    shutil.copytree(other / "checkpoints", tmp_path / "saved")
+    shutil.rmtree(d / "checkpoints")
+    shutil.copytree(tmp_path / "saved", d / "checkpoints")
+    capsys.readouterr()
+    assert main(["train", "--resume", str(d), "--no-progress"]) == 2
+    assert "different run configuration" in capsys.readouterr().err
+    # A damaged checkpoint names its folder and the way out.
+    manifest = next((other / "checkpoints").glob("*/carry/manifest.ocdbt"))
+    manifest.write_bytes(b"garbage")
+    assert main(["train", "--resume", str(other), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "damaged or unreadable" in err and "Traceback" not in err
+
+
+# -- subprocesses ---------------------------------------------------------------------------
+
+
+def _env(**extra) -> dict[str, str]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_PLATFORMS="cpu", **extra)
+    env.pop("XLA_FLAGS", None)
+    return env
+
+
+def _jaxrl(*args, env=None, timeout=240) -> subprocess.CompletedProcess:
+    out = subprocess.run(
+        [sys.executable, "-m", "jaxrl", *map(str, args)],
+        cwd=ROOT,
+        env=env or _env(),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
+    return out
+
+
+def test_end_to_end_tabular_train_stop_resume_plot(tmp_path):
+    """The real tabular learner: train (stopped after 1 segment), resume, and compare with
+    an uninterrupted run, all as separate processes sharing a compilation cache."""
+    env = _env(JAXRL_CACHE_DIR=str(tmp_path / "cache"))
+    args = ["--algo", "tabular", "--env", "cliff_walking", "--num-episodes", 6, "--num-seeds", 2,
+            "--segment-updates", 3, "--max-episode-steps", 200, "--no-plots"]  # fmt: skip
+    a, b = tmp_path / "a", tmp_path / "b"
+    _jaxrl("train", *args, "--run-dir", a, "--stop-after", 1, env=env)
+    assert not RunDir(a).metrics_npz.exists() and any((tmp_path / "cache").iterdir())
+    _jaxrl("train", "--resume", a, env=env)
+    _jaxrl("train", *args, "--run-dir", b, env=env)
+    assert_same_run(a, b)
+    q_a, q_b = (load_npz(RunDir(d).chunk_file(0)) for d in (a, b))
+    np.testing.assert_array_equal(q_a["episode_return"], q_b["episode_return"])
+    out = _jaxrl("plot", a, env=env)
+    assert "learning_curves.png" in out.stdout and (a / "plots" / "aggregate.png").is_file()
+
+
+def test_sigkill_mid_run_resumes_from_last_checkpoint(tmp_path):
+    d, ref = tmp_path / "killed", tmp_path / "ref"
+    args = ["--num-updates", 300, "--segment-updates", 1]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jaxrl", "train", *TOY, *map(str, args), "--run-dir", str(d)],
+        cwd=ROOT,
+        env=_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        deadline = time.time() + 120
+        while not any((d / "checkpoints").glob("[0-9]*/commit_success.txt")):
+            assert proc.poll() is None, proc.stderr.read().decode()[-3000:]
+            assert time.time() < deadline, "no checkpoint appeared"
+            time.sleep(0.05)
+        time.sleep(0.3)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL  # killed mid-run, not finished
+    assert not RunDir(d).metrics_npz.exists()
+    run_cli(*args, "--run-dir", ref)
+    assert main(["train", "--resume", str(d), "--no-progress"]) == 0
+    assert_same_run(d, ref)
+
+
+def test_sharded_over_four_cpu_devices_equals_one_device(tmp_path):
+    d4, d1 = tmp_path / "four", tmp_path / "one"
+    args = [*TOY, "--grid", "rate=0.1,0.5,0.9", "--num-seeds", 3, "--segment-updates", 4]
+    env4 = _env(XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    out = _jaxrl("train", *args, "--run-dir", d4, env=env4)
+    assert "Traceback" not in out.stderr
+    assert yaml.safe_load((d4 / "environment.json").read_text())["device_count"] == 4
+    assert yaml.safe_load((d4 / "config.yaml").read_text())["chunk_size"] == 12  # 9 -> 12
+    run_cli(*args[len(TOY) :], "--run-dir", d1)
+    assert_same_run(d4, d1)
