@@ -243,8 +243,8 @@ def test_mismatched_and_damaged_checkpoints(tmp_path, capsys):
     assert main(["train", "--resume", str(d), "--no-progress"]) == 2
     assert "different run configuration" in capsys.readouterr().err
     # A damaged checkpoint names its folder and the way out.
-    manifest = next((other / "checkpoints").glob("*/carry/manifest.ocdbt"))
-    manifest.write_bytes(b"garbage")
+    latest = max((other / "checkpoints").glob("[0-9]*"), key=lambda p: int(p.name))
+    (latest / "carry" / "manifest.ocdbt").write_bytes(b"garbage")
     assert main(["train", "--resume", str(other), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "damaged or unreadable" in err and "Traceback" not in err

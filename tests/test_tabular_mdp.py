@@ -138,7 +138,6 @@ BAD_SPARSE = [
     pytest.param(
         dict(init=[np.nan, 1.0]),
         "init must be a distribution",
-        marks=pytest.mark.xfail(strict=True, reason="make_sparse_mdp lets a NaN init through"),
     ),
 ]
 

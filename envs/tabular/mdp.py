@@ -77,7 +77,8 @@ def make_mdp(
       R: rewards ``[S, A, S]``, ``[S, A]`` (expected reward of the pair) or ``[S]`` (state reward,
         as in a Markov chain), broadcast to ``[S, A, S]``.
       gamma: discount in ``[0, 1]``.
-      terminal: ``[S]`` bool; terminal states are made absorbing with zero reward.
+      terminal: ``[S]`` bool; terminal states are made absorbing with zero reward (their rows
+        of ``P`` and ``R`` are overwritten, so they need not be valid distributions).
       init: ``[S]`` initial distribution; default uniform over non-terminal states.
 
     Raises:
@@ -95,8 +96,15 @@ def make_mdp(
     if (P < 0).any():
         idx = tuple(int(i) for i in np.argwhere(P < 0)[0])
         _fail(f"P has a negative probability {P[idx]} at (s, a, s')={idx}")
+    if terminal is None:
+        terminal = np.zeros(S, bool)
+    terminal = np.asarray(terminal)
+    if terminal.shape != (S,):
+        _fail(f"terminal must have shape [S]={(S,)}, got {terminal.shape}")
+    terminal = terminal.astype(bool)
+    # Terminal rows are overwritten below (absorbing), so only non-terminal rows must sum to 1.
     sums = P.sum(-1)
-    bad = np.abs(sums - 1.0) > ROW_SUM_TOL
+    bad = (np.abs(sums - 1.0) > ROW_SUM_TOL) & ~terminal[:, None]
     if bad.any():
         s, a = (int(i) for i in np.argwhere(bad)[0])
         _fail(f"rows of P must sum to 1 (tol {ROW_SUM_TOL}); P[{s}, {a}] sums to {sums[s, a]:.6g}")
@@ -107,13 +115,6 @@ def make_mdp(
     g = _as_float(gamma, "gamma")
     if g.shape != () or not (0.0 <= float(g) <= 1.0):
         _fail(f"gamma must be a scalar in [0, 1], got {gamma!r}")
-
-    if terminal is None:
-        terminal = np.zeros(S, bool)
-    terminal = np.asarray(terminal)
-    if terminal.shape != (S,):
-        _fail(f"terminal must have shape [S]={(S,)}, got {terminal.shape}")
-    terminal = terminal.astype(bool)
 
     P = P.copy()
     R = np.array(R, copy=True)

@@ -132,7 +132,12 @@ def make_sparse_mdp(next_states, probs, rewards, gamma, terminal=None, init=None
             raise ValueError("Invalid MDP: no valid initial distribution: every state is terminal")
         init = (~term) / (~term).sum()
     init = np.asarray(init, np.float64)
-    if init.shape != (S,) or (init < 0).any() or abs(init.sum() - 1.0) > ROW_SUM_TOL:
+    if (
+        init.shape != (S,)
+        or not np.isfinite(init).all()
+        or (init < 0).any()
+        or abs(init.sum() - 1.0) > ROW_SUM_TOL
+    ):
         raise ValueError("Invalid MDP: init must be a distribution over the S states")
     dtype = jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
     return SparseMDP(
