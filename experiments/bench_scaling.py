@@ -91,7 +91,15 @@ def data_parallel(devices, env_name: str, total_envs: int, updates: int, repeats
         return jax.tree.map(lambda x: x[None], (carry.params, metrics["env_steps"]))
 
     f = jax.jit(
-        shard_map(replica, mesh=mesh, in_specs=PartitionSpec(), out_specs=PartitionSpec("d"))
+        # Replicas start from one key and diverge through their env streams (axis_index),
+        # which the varying-manual-axes checker rejects in scan carries: disable it.
+        shard_map(
+            replica,
+            mesh=mesh,
+            in_specs=PartitionSpec(),
+            out_specs=PartitionSpec("d"),
+            check_vma=False,
+        )
     )
     key = jax.random.key(0)
     jax.block_until_ready(f(key))

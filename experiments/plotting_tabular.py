@@ -113,9 +113,7 @@ def grid_table(info, values=None, *, policy=None, q=None, terminal=None, fmt="{:
                tie_tol: float = 1e-4) -> str:  # fmt: skip
     """Values (``values [S]``) or arrows (``policy``/``q``) laid out on the grid as text."""
     rows, cols = info.shape
-    terminal = (
-        np.zeros(len(info.cells), bool) if terminal is None else np.asarray(terminal, bool)
-    )
+    terminal = np.zeros(len(info.cells), bool) if terminal is None else np.asarray(terminal, bool)
     if values is not None:
         cells = [fmt.format(v) for v in np.asarray(values, np.float64)]
         width = max(len(x) for x in cells)
@@ -123,8 +121,9 @@ def grid_table(info, values=None, *, policy=None, q=None, terminal=None, fmt="{:
     else:
         actions = _actions_per_state(info, policy, q, tie_tol)
         cells = [
-            "T" if terminal[s] else "".join(ARROWS.get(tuple(info.action_deltas[a]), "?")
-                                            for a in acts)  # fmt: skip
+            "T"
+            if terminal[s]
+            else "".join(ARROWS.get(tuple(info.action_deltas[a]), "?") for a in acts)  # fmt: skip
             for s, acts in enumerate(actions)
         ]
         width = max(2, max(len(x) for x in cells))

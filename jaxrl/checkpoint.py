@@ -25,11 +25,13 @@ from typing import Any
 
 import jax
 import numpy as np
+import orbax.checkpoint as ocp
 
-for _name in ("absl", "orbax"):
+for _name in ("absl", "orbax"):  # orbax logs every save at INFO
     logging.getLogger(_name).setLevel(logging.WARNING)
 
-import orbax.checkpoint as ocp  # noqa: E402
+
+_FORMAT = "_jaxrl_history_format"
 
 
 class CheckpointError(ValueError):
@@ -86,21 +88,25 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0] if text else ''}"[:300]
 
 
-def _quiet_manager(directory: Path, max_to_keep: int | None) -> ocp.CheckpointManager:
-    options = ocp.CheckpointManagerOptions(
-        max_to_keep=max_to_keep, enable_async_checkpointing=False, create=True
-    )
-    return ocp.CheckpointManager(directory.absolute(), options=options)
-
-
 class Checkpointer:
-    """Numbered checkpoints of ``(carry, history, meta)`` in ``directory``."""
+    """Numbered checkpoints of ``(carry, history, meta)`` in ``directory``.
 
-    def __init__(self, directory: str | os.PathLike, max_to_keep: int | None = 3):
+    With ``asynchronous=True``, :meth:`save` returns once the arrays are copied to the host
+    and the files are written by a background thread (the next save, :meth:`wait` and
+    :meth:`close` wait for it); a process killed meanwhile loses only that checkpoint.
+    """
+
+    def __init__(
+        self, directory: str | os.PathLike, max_to_keep: int | None = 3, asynchronous: bool = False
+    ):
         if max_to_keep is not None and max_to_keep < 1:
             raise ValueError(f"max_to_keep must be >= 1 (or None: keep all), got {max_to_keep}")
         self.directory = Path(directory)
-        self._manager = _quiet_manager(self.directory, max_to_keep)
+        self.asynchronous = asynchronous
+        options = ocp.CheckpointManagerOptions(
+            max_to_keep=max_to_keep, enable_async_checkpointing=asynchronous, create=True
+        )
+        self._manager = ocp.CheckpointManager(self.directory.absolute(), options=options)
 
     def steps(self) -> list[int]:
         self._manager.reload()
@@ -111,13 +117,25 @@ class Checkpointer:
         return steps[-1] if steps else None
 
     def save(self, step: int, carry: Any, history: dict[str, np.ndarray], meta: dict) -> None:
-        """Write step ``step`` synchronously (returns once it is complete on disk)."""
+        """Write step ``step`` (synchronous: returns once it is complete on disk)."""
         args = ocp.args.Composite(
             carry=ocp.args.StandardSave(to_storable(carry)),
-            history=ocp.args.StandardSave({k: np.asarray(v) for k, v in history.items()}),
+            # (orbax refuses empty trees: a format tag keeps even an empty history storable)
+            history=ocp.args.StandardSave(
+                {_FORMAT: np.int32(1), **{k: np.asarray(v) for k, v in history.items()}}
+            ),
             meta=ocp.args.JsonSave(meta),
         )
         self._manager.save(step, args=args, force=True)
+        if not self.asynchronous:
+            self._manager.wait_until_finished()
+
+    def busy(self) -> bool:
+        """Whether an asynchronous save is still being written."""
+        return self._manager.is_saving_in_progress()
+
+    def wait(self) -> None:
+        """Block until an asynchronous save is complete on disk."""
         self._manager.wait_until_finished()
 
     def read_meta(self, step: int | None = None) -> dict:
@@ -154,7 +172,7 @@ class Checkpointer:
                 f"Checkpoint {self.directory / str(step)} holds a carry of a different structure "
                 "than this run builds (was it written by another version of the learner?)"
             )
-        history = {k: np.asarray(v) for k, v in out.history.items()}
+        history = {k: np.asarray(v) for k, v in out.history.items() if k != _FORMAT}
         return from_storable(out.carry, abstract_carry), history, dict(out.meta)
 
     def _step(self, step: int | None) -> int:
@@ -174,6 +192,7 @@ class Checkpointer:
         )
 
     def close(self) -> None:
+        self._manager.wait_until_finished()
         self._manager.close()
 
 
@@ -185,15 +204,24 @@ def save_tree(path: str | os.PathLike, tree: Any) -> None:
 
 
 def load_tree(path: str | os.PathLike, abstract: Any | None = None) -> Any:
-    """Load a pytree saved by :func:`save_tree`, as ``abstract`` (shapes/dtypes/shardings) if
-    given (required to get typed keys back)."""
+    """Load a pytree saved by :func:`save_tree` as ``abstract`` (shapes, dtypes, shardings;
+    needed to get typed keys back), or by default as nested dicts on one local device, whatever
+    the device topology it was saved from (keys then come back as ``uint32`` key data)."""
     path = Path(path).absolute()
     if not path.exists():
         raise CheckpointError(f"No saved tree at {path}")
     try:
         with ocp.StandardCheckpointer() as ckptr:
             if abstract is None:
-                return ckptr.restore(path)
+                meta = ckptr.metadata(path)
+                tree = getattr(getattr(meta, "item_metadata", meta), "tree", meta)
+                device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+                target = jax.tree.map(
+                    lambda m: jax.ShapeDtypeStruct(m.shape, m.dtype, sharding=device),
+                    tree,
+                    is_leaf=lambda m: hasattr(m, "shape") and hasattr(m, "dtype"),
+                )
+                return ckptr.restore(path, target)
             return from_storable(ckptr.restore(path, storable_target(abstract)), abstract)
     except CheckpointError:
         raise

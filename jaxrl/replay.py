@@ -65,7 +65,9 @@ def add_batch(buffer: ReplayBuffer, batch: Any) -> ReplayBuffer:
     leaves = jax.tree.leaves(batch)
     num = leaves[0].shape[0]
     if any(x.shape[0] != num for x in leaves):
-        raise ValueError(f"add_batch: leaves disagree on the batch size: {[x.shape for x in leaves]}")
+        raise ValueError(
+            f"add_batch: leaves disagree on the batch size: {[x.shape for x in leaves]}"
+        )
     if num > capacity:
         raise ValueError(f"add_batch: batch of {num} items exceeds the capacity {capacity}")
     idx = (buffer.pos + jnp.arange(num, dtype=jnp.int32)) % capacity

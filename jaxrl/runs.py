@@ -160,7 +160,7 @@ def diff_specs(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> 
     """Dotted names of the entries that differ between two spec dicts."""
     out = []
     for key in sorted(set(a) | set(b)):
-        va, vb = a.get(key), b.get(key)
+        va, vb = a.get(key, "<missing>"), b.get(key, "<missing>")
         if isinstance(va, dict) and isinstance(vb, dict):
             out += diff_specs(va, vb, f"{prefix}{key}.")
         elif va != vb:
@@ -337,7 +337,8 @@ def final_scores(
     updates. Returns ``(config_ids [C], scores [C, S])``."""
     config, seed, update = (np.asarray(columns[k]) for k in INDEX_COLUMNS)
     value = np.asarray(columns[metric], np.float64)
-    last = update > update.max() * (1.0 - fraction) - 1e-9
+    total = int(update.max())
+    last = update > total - max(1, round(total * fraction))
     configs, seeds = np.unique(config), np.unique(seed)
     scores = np.full((configs.size, seeds.size), np.nan)
     for i, c in enumerate(configs):

@@ -23,7 +23,7 @@ import yaml
 
 from jaxrl.cli import main
 from jaxrl.config import check_positive_int, check_range
-from jaxrl.runs import RunDir, load_npz
+from jaxrl.runs import RunDir
 from jaxrl.training import Trainer
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -74,18 +74,23 @@ def metrics(run_dir) -> dict[str, np.ndarray]:
     return RunDir(run_dir).read_metrics()
 
 
-def final_x(run_dir, chunk: int = 0) -> np.ndarray:
+def final_leaves(run_dir, chunk: int = 0) -> list[np.ndarray]:
     from jaxrl.checkpoint import load_tree
 
-    return np.asarray(load_tree(Path(run_dir) / "final" / f"chunk_{chunk:04d}")["x"])
+    tree = load_tree(Path(run_dir) / "final" / f"chunk_{chunk:04d}")
+    return [np.asarray(x) for x in jax.tree.leaves(tree)]
 
 
 def assert_same_run(a, b) -> None:
+    """Same metrics table and the same final carry (every leaf, bit for bit)."""
     ma, mb = metrics(a), metrics(b)
     assert ma.keys() == mb.keys()
     for k in ma:
         np.testing.assert_array_equal(ma[k], mb[k], err_msg=k)
-    np.testing.assert_array_equal(final_x(a), final_x(b))
+    la, lb = final_leaves(a), final_leaves(b)
+    assert len(la) == len(lb) > 0
+    for x, y in zip(la, lb, strict=True):
+        np.testing.assert_array_equal(x, y)
 
 
 # -- parsing and validation ----------------------------------------------------------------
@@ -168,7 +173,7 @@ def test_run_directory_contents(sweep_run):
     np.testing.assert_array_equal(csv["episode_return"].astype(np.float32), m["episode_return"])
     summary = yaml.safe_load(rd.summary.read_text())
     assert [c["rate"] for c in summary["configs"]] == pytest.approx([0.1, 0.9])
-    last = m["update"] > 12 * 0.9
+    last = m["update"] == 12  # the last 10% of 12 updates, rounded
     want = [m["episode_return"][(m["config"] == c) & last].mean() for c in (0, 1)]
     assert [c["mean"] for c in summary["configs"]] == pytest.approx(want, rel=1e-5)
     assert summary["timing"]["compile_total_s"] > 0 and summary["env_steps"] == 6 * 120
@@ -200,10 +205,10 @@ def test_plot_several_runs(sweep_run, tmp_path):
 
 
 def test_resume_equals_uninterrupted_and_skips_finished_chunks(sweep_run, tmp_path, capsys):
-    # 6 runs in chunks of 2 (3 chunks); each chunk is 3 segments: stop after 4 segments, i.e.
-    # inside chunk 1, then resume.
+    # 6 runs in chunks of 2 (3 chunks) of 3 segments each: stop after 4 segments (inside
+    # chunk 1), then resume.
     d = tmp_path / "chunked"
-    common = ["--grid", "rate=0.1,0.9", "--num-seeds", 3, "--segment-updates", 5]
+    common = ["--grid", "rate=0.1,0.9", "--num-seeds", 3, "--segment-updates", 4]
     run_cli(*common, "--chunk-size", 2, "--run-dir", d, "--stop-after", 4)
     rd = RunDir(d)
     assert sorted(rd.finished_chunks()) == [0] and not rd.metrics_npz.exists()
@@ -254,9 +259,8 @@ def test_mismatched_and_damaged_checkpoints(tmp_path, capsys):
 
 
 def _env(**extra) -> dict[str, str]:
-    env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_PLATFORMS="cpu", **extra)
-    env.pop("XLA_FLAGS", None)
-    return env
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    return {**env, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", **extra}
 
 
 def _jaxrl(*args, env=None, timeout=240) -> subprocess.CompletedProcess:
@@ -273,37 +277,40 @@ def _jaxrl(*args, env=None, timeout=240) -> subprocess.CompletedProcess:
 
 
 def test_end_to_end_tabular_train_stop_resume_plot(tmp_path):
-    """The real tabular learner: train (stopped after 1 segment), resume, and compare with
-    an uninterrupted run, all as separate processes sharing a compilation cache."""
+    """The real tabular learner as separate processes sharing a compilation cache: train
+    (stopped after one segment), resume (drawing the plots), and an uninterrupted run."""
     env = _env(JAXRL_CACHE_DIR=str(tmp_path / "cache"))
     args = ["--algo", "tabular", "--env", "cliff_walking", "--num-episodes", 6, "--num-seeds", 2,
-            "--segment-updates", 3, "--max-episode-steps", 200, "--no-plots"]  # fmt: skip
+            "--segment-updates", 3, "--max-episode-steps", 200]  # fmt: skip
     a, b = tmp_path / "a", tmp_path / "b"
-    _jaxrl("train", *args, "--run-dir", a, "--stop-after", 1, env=env)
+    _jaxrl("train", *args, "--run-dir", a, "--stop-after", 1, "--no-plots", env=env)
     assert not RunDir(a).metrics_npz.exists() and any((tmp_path / "cache").iterdir())
     _jaxrl("train", "--resume", a, env=env)
-    _jaxrl("train", *args, "--run-dir", b, env=env)
+    assert (a / "plots" / "learning_curves.png").is_file() and (
+        a / "plots" / "aggregate.png"
+    ).is_file()
+    _jaxrl("train", *args, "--run-dir", b, "--no-plots", env=env)
     assert_same_run(a, b)
-    q_a, q_b = (load_npz(RunDir(d).chunk_file(0)) for d in (a, b))
-    np.testing.assert_array_equal(q_a["episode_return"], q_b["episode_return"])
-    out = _jaxrl("plot", a, env=env)
-    assert "learning_curves.png" in out.stdout and (a / "plots" / "aggregate.png").is_file()
+    summary = yaml.safe_load((a / "summary.json").read_text())
+    assert summary["resumed"] and len(summary["configs"]) == 1
 
 
 def test_sigkill_mid_run_resumes_from_last_checkpoint(tmp_path):
     d, ref = tmp_path / "killed", tmp_path / "ref"
     args = ["--num-updates", 300, "--segment-updates", 1]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "jaxrl", "train", *TOY, *map(str, args), "--run-dir", str(d)],
-        cwd=ROOT,
-        env=_env(),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
+    log = tmp_path / "log.txt"
+    with open(log, "w") as f:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "jaxrl", "train", *TOY, *map(str, args), "--run-dir", str(d)],
+            cwd=ROOT,
+            env=_env(),
+            stdout=f,
+            stderr=subprocess.STDOUT,
+        )
     try:
         deadline = time.time() + 120
-        while not any((d / "checkpoints").glob("[0-9]*/commit_success.txt")):
-            assert proc.poll() is None, proc.stderr.read().decode()[-3000:]
+        while not any(p.parent.name.isdigit() for p in (d / "checkpoints").glob("*/commit_success.txt")):
+            assert proc.poll() is None, log.read_text()[-3000:]
             assert time.time() < deadline, "no checkpoint appeared"
             time.sleep(0.05)
         time.sleep(0.3)
@@ -312,8 +319,9 @@ def test_sigkill_mid_run_resumes_from_last_checkpoint(tmp_path):
         proc.wait()
     assert proc.returncode == -signal.SIGKILL  # killed mid-run, not finished
     assert not RunDir(d).metrics_npz.exists()
-    run_cli(*args, "--run-dir", ref)
-    assert main(["train", "--resume", str(d), "--no-progress"]) == 0
+    # Resume (checkpointing only at the end) and compare with an uninterrupted fused run.
+    assert main(["train", "--resume", str(d), "--no-progress", "--checkpoint-every", "1000"]) == 0
+    run_cli("--num-updates", 300, "--fused", "--run-dir", ref)
     assert_same_run(d, ref)
 
 

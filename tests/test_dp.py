@@ -12,12 +12,8 @@ from jaxrl import dp
 
 
 def x64():
-    """64-bit context on jax 0.10 and 0.11 (``jax.enable_x64``; older: jax.experimental)."""
-    if hasattr(jax, "enable_x64"):
-        return jax.enable_x64(True)
-    from jax.experimental import enable_x64  # pragma: no cover
-
-    return enable_x64()
+    """64-bit context (``jax.enable_x64``: public since jax 0.8, on 0.10 and 0.11)."""
+    return jax.enable_x64(True)
 
 
 def in_x64(test):

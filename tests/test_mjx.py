@@ -24,6 +24,7 @@ from unittest import mock
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 
@@ -135,11 +136,11 @@ def _check_protocol(env, obs0, traj):
     assert not np.any(terminated & truncated)
 
 
-def _check_params(env, name, obs0, traj):
-    obs, state, _, terminated, truncated, _ = traj
+def _check_params(env, name, state0, traj):
+    _, state, _, terminated, truncated, _ = traj
     qpos = state.data.qpos
     # env 1 (heavier, less friction) starts from the same state as env 0 and then drifts.
-    np.testing.assert_array_equal(qpos[:, 1][:0], qpos[:, 0][:0])
+    np.testing.assert_array_equal(state0.data.qpos[1], state0.data.qpos[0])
     assert np.abs(qpos[-1, 1] - qpos[-1, 0]).max() > 1e-6, "body_mass/friction had no effect"
     # env 1: max_steps=2 -> truncated from its second step on, never terminated.
     np.testing.assert_array_equal(terminated[:, 1], False)
@@ -160,13 +161,16 @@ def _check_params(env, name, obs0, traj):
 def _check_brax_code(env, benv, key, obs0, state0, traj, actions):
     obs, state, reward, terminated, _, _ = traj
     data = state.data
-    b_obs0, b_q, b_qd = jax.jit(functools.partial(_brax_reset_on, benv))(key, state0.data)
+    data0 = _tree_index(state0.data, 0)  # envs 0 and 3 share key and params
+    b_obs0, b_q, b_qd = jax.jit(functools.partial(_brax_reset_on, benv))(key, data0)
     prev = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b[:-1]]), state0.data, data)
     step_on = jax.jit(jax.vmap(jax.vmap(functools.partial(_brax_step_on, benv))))
     b_obs, b_reward, b_done, b_ctrl = step_on(prev, data, actions)
+    b_q = np.array(b_q, np.float64)
+    mujoco.mj_normalizeQuat(env.mj_model, b_q)  # mjx.forward normalises quaternions in qpos
     for e in (0, 3):  # default physics
-        np.testing.assert_array_equal(state0.data.qpos[e], b_q, err_msg="reset qpos noise")
-        np.testing.assert_array_equal(state0.data.qvel[e], b_qd, err_msg="reset qvel noise")
+        np.testing.assert_allclose(state0.data.qpos[e], b_q, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(state0.data.qvel[e], b_qd, rtol=1e-6, atol=1e-7)
         np.testing.assert_allclose(obs0[e], b_obs0, rtol=1e-5, atol=ATOL, err_msg="reset obs")
         np.testing.assert_allclose(data.ctrl[:, e], b_ctrl[:, e], rtol=1e-6, atol=1e-6)
         np.testing.assert_allclose(obs[:, e], b_obs[:, e], rtol=1e-5, atol=ATOL, err_msg="obs")
@@ -200,7 +204,7 @@ def _assert_same_model(env: MJXEnv, benv) -> None:
     assert env.n_frames == benv._n_frames
     np.testing.assert_allclose(env.dt, benv.dt)
     np.testing.assert_array_equal(env.init_qpos, benv.sys.init_q)
-    assert env.obs_size == benv.observation_size and env.mj_model.nu == benv.action_size
+    assert env.mj_model.nu == benv.action_size  # (brax's observation_size runs an eager reset)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -221,7 +225,7 @@ def test_env_rollout(name):
         key, _param_batch(env, params), actions
     )
     _check_protocol(env, obs0, traj)
-    _check_params(env, name, obs0, traj)
+    _check_params(env, name, state0, traj)
     _check_brax_code(env, benv, key, obs0, state0, traj, actions)
     if name in REAL_BRAX:
         _check_brax_jitted(env, benv, key, traj, actions)
@@ -229,14 +233,12 @@ def test_env_rollout(name):
 
 def test_bad_input_raises():
     env, params = envs.make("hopper")
-    obs, state = None, None
     with pytest.raises(ValueError, match="action of shape"):
-        env.step(jax.random.key(0), state, jnp.zeros(4), params)
+        env.step(jax.random.key(0), None, jnp.zeros(4), params)
     with pytest.raises(ValueError, match="unknown arguments"):
         envs.make("ant", ctrl_cost=0.1)
     with pytest.raises(ValueError, match="max_steps"):
         envs.make("ant", max_steps=0)
-    del obs
 
 
 def test_constructor_kwargs_become_params():

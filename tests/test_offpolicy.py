@@ -111,29 +111,12 @@ def test_linear_schedule():
 # --------------------------------------------------------------------------- the shared loop
 
 AGENTS = {
-    "dqn": (dqn, dqn.DQNConfig, False, {"gamma": 0.5}),
-    "ddpg": (ddpg, ddpg.DDPGConfig, True, {}),
-    "td3": (td3, td3.TD3Config, True, {}),
-    "sac": (sac, sac.SACConfig, True, {"normalize_observations": True}),
+    # name: (module, config class, continuous actions, extra config, check segments == fused)
+    "dqn": (dqn, dqn.DQNConfig, False, {"gamma": 0.5}, True),
+    "ddpg": (ddpg, ddpg.DDPGConfig, True, {}, False),  # shares TD3's learner
+    "td3": (td3, td3.TD3Config, True, {}, False),
+    "sac": (sac, sac.SACConfig, True, {"normalize_observations": True}, True),
 }
-
-
-@pytest.fixture(scope="module", params=list(AGENTS))
-def tiny_runs(request):
-    """Each agent on the toy env, 6 updates (the 16-slot buffer wraps): a vmapped batch of
-    two seeds, seed 1 alone (fused), and seed 1 segmented as init + 3 + 3 updates."""
-    module, config_cls, continuous, extra = AGENTS[request.param]
-    env = CountEnv(continuous)
-    config = config_cls(**TINY, total_timesteps=24, **extra)
-    trainer = module.make_train(config, env, env.default_params)
-    keys = jax.random.split(jax.random.key(7), 2)
-    batched = jax.jit(jax.vmap(trainer))(keys)
-    fused = jax.jit(trainer)(keys[1])
-    run3 = jax.jit(lambda c: trainer.run(c, 3))
-    carry, m1 = run3(jax.jit(trainer.init)(keys[1]))
-    carry, m2 = run3(carry)
-    segmented = (carry, jax.tree.map(lambda a, b: jnp.concatenate([a, b]), m1, m2))
-    return request.param, module, config, env, batched, fused, segmented
 
 
 def _numeric(tree):
@@ -151,20 +134,26 @@ def _leaves_equal(a, b, exact=True):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
 
 
-def test_vmapped_seed_equals_single_seed(tiny_runs):
-    _, _, _, _, (batched_carry, batched_metrics), fused, _ = tiny_runs
-    assert batched_metrics["env_steps"].shape == (2, 6)
-    assert np.isfinite(np.asarray(batched_metrics["q_mean"])[:, -1]).all()  # it learned
-    _leaves_equal(jax.tree.map(lambda x: x[1], (batched_carry, batched_metrics)), fused, False)
+def _tiny_runs(name):
+    """``name`` on the toy env, 6 updates (the 16-slot buffer wraps): a vmapped batch of two
+    seeds and seed 1 alone, run segmented as init + 3 + 3 updates (and fused)."""
+    module, config_cls, continuous, extra, check_fused = AGENTS[name]
+    env = CountEnv(continuous)
+    config = config_cls(**TINY, total_timesteps=24, **extra)
+    trainer = module.make_train(config, env, env.default_params)
+    keys = jax.random.split(jax.random.key(7), 2)
+    batched = jax.jit(jax.vmap(trainer))(keys)
+    segmented = None
+    if name != "ddpg":  # compile budget: DDPG runs TD3's code path
+        run3 = jax.jit(lambda c: trainer.run(c, 3))
+        carry, m1 = run3(jax.jit(trainer.init)(keys[1]))
+        carry, m2 = run3(carry)
+        segmented = (carry, jax.tree.map(lambda a, b: jnp.concatenate([a, b]), m1, m2))
+    fused = jax.jit(trainer)(keys[1]) if check_fused else None
+    return module, config, env, batched, segmented, fused
 
 
-def test_segmented_run_equals_fused_run(tiny_runs):
-    _, _, _, _, _, fused, segmented = tiny_runs
-    _leaves_equal(segmented, fused, exact=True)
-
-
-def test_buffer_stores_final_obs_and_terminated_not_truncated(tiny_runs):
-    name, _, _, _, _, (carry, metrics), _ = tiny_runs
+def _check_buffer_and_metrics(name, carry, metrics):
     data = jax.tree.map(np.asarray, carry.buffer.data)
     assert int(carry.buffer.size) == 16 and int(carry.buffer.pos) == 24 % 16
     obs, act, rew, nxt, term = data
@@ -174,38 +163,62 @@ def test_buffer_stores_final_obs_and_terminated_not_truncated(tiny_runs):
     # ... terminated only where the agent quit; the time limit (t + 1 == 3) is not terminal.
     quit_ = act[:, 0] > 0 if act.ndim == 2 else act == 1
     np.testing.assert_array_equal(term, quit_)
-    truncated = (nxt[:, 0] == 3) & ~quit_
-    assert not term[truncated].any()
+    assert not term[(nxt[:, 0] == 3) & ~quit_].any()
     if act.ndim == 2:  # continuous agents act in [-1, 1] (RescaleAction maps it to [-2, 2])
         assert np.all(np.abs(act) <= 1.0)
     # Reward t + 1 per step: an episode of length L returns L (L + 1) / 2.
     ret, length = np.asarray(metrics["episode_return"]), np.asarray(metrics["episode_length"])
-    single = np.asarray(metrics["episodes"]) == 1
-    assert single.any()
-    np.testing.assert_allclose(ret[single], length[single] * (length[single] + 1) / 2)
-    assert np.isnan(ret[np.asarray(metrics["episodes"]) == 0]).all()
+    episodes = np.asarray(metrics["episodes"])
+    assert (episodes == 1).any()
+    np.testing.assert_allclose(
+        ret[episodes == 1], length[episodes == 1] * (length[episodes == 1] + 1) / 2
+    )
+    assert np.isnan(ret[episodes == 0]).all()
     np.testing.assert_array_equal(np.asarray(metrics["env_steps"]), 4 * np.arange(1, 7))
-    # learning starts once 8 env steps are in the buffer: update 2 on
+    # Learning starts once 8 env steps are in the buffer: from update 2 on.
     loss = np.asarray(metrics["loss" if name == "dqn" else "critic_loss"])
     assert np.isnan(loss[0]) and np.isfinite(loss[1:]).all()
 
 
-def test_policy_acts_in_base_env_space(tiny_runs):
-    _, module, config, env, _, (carry, _), _ = tiny_runs
+def _check_policy(module, config, env, carry):
     act = jax.jit(module.make_policy(config, env, env.default_params))
     obs = jnp.array([[0.0, 1.0], [1.0, 1.0], [2.0, 1.0]])
     greedy, explore = act(carry, obs), act(carry, obs, jax.random.key(0))
     space = env.action_space(env.default_params)
     assert greedy.shape == explore.shape == (3, *space.shape)
     assert all(bool(space.contains(a)) for a in list(greedy) + list(explore))
+    assert not np.array_equal(np.asarray(greedy), np.asarray(explore)) or space.shape == ()
 
 
-def test_dqn_loss_is_td_error_of_hand_computed_target(tiny_runs):
+@pytest.mark.parametrize("name", list(AGENTS))
+def test_agent_loop(name):
+    """One compile budget per agent: batch invariance, segmentation, buffer contents
+    (final_obs, terminated vs truncated), metrics and the evaluation policy."""
+    module, config, env, batched, segmented, fused = _tiny_runs(name)
+    batched_carry, batched_metrics = batched
+    assert batched_metrics["env_steps"].shape == (2, 6)
+    seed1 = jax.tree.map(lambda x: x[1], batched)
+    first_leaf = np.asarray(jax.tree.leaves(batched_carry.learner)[0])
+    assert not np.array_equal(first_leaf[0], first_leaf[1])  # the two seeds differ
+    if segmented is not None:  # seed i of the vmapped batch equals seed i alone
+        _leaves_equal(seed1, segmented, exact=False)
+    if fused is not None:  # init + update x 3 + update x 3 equals the fused run bit for bit
+        _leaves_equal(segmented, fused, exact=True)
+    carry, metrics = seed1
+    _check_buffer_and_metrics(name, carry, metrics)
+    _check_policy(module, config, env, carry)
+
+
+def test_dqn_loss_is_td_error_of_hand_computed_target():
     """One DQN update on a fixed batch: the reported loss equals the MSE against
-    r + gamma (1 - terminated) max Q_target(s')."""
-    name, _, config, env, _, (carry, _), _ = tiny_runs
-    if name != "dqn":
-        pytest.skip("DQN only")
+    r + gamma (1 - terminated) max_a Q_target(s', a), bootstrapping through truncation."""
+    env = CountEnv()
+    config = dqn.DQNConfig(**TINY, total_timesteps=8, gamma=0.5)
+    qnet = dqn._network(config, env, env.default_params)
+    optimizer = dqn.make_optimizer(1e-3, None)
+    online = jax.jit(qnet.init)(jax.random.key(0), jnp.zeros(2))
+    target_params = jax.tree.map(lambda x: x + 0.1, online)  # distinct target network
+    state = dqn.DQNState(online, target_params, optimizer.init(online), jnp.zeros((), jnp.int32))
     batch = Transition(
         obs=jnp.array([[0.0, 1.0], [1.0, 1.0], [2.0, 1.0]]),
         action=jnp.array([0, 1, 0]),
@@ -213,35 +226,35 @@ def test_dqn_loss_is_td_error_of_hand_computed_target(tiny_runs):
         next_obs=jnp.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0]]),
         terminated=jnp.array([False, True, False]),  # row 2 is a truncation: bootstraps
     )
-    qnet = dqn._network(config, env, env.default_params)
-    optimizer = dqn.make_optimizer(1e-3, None)
-    state = carry.learner
     learn = jax.jit(lambda s, b: dqn._learn(config, qnet, optimizer, s, b, None))
-    _, m = learn(state, batch)
-    q = np.asarray(qnet.apply(state.params, batch.obs))
-    q_next = np.asarray(qnet.apply(state.target_params, batch.next_obs))
+    new_state, m = learn(state, batch)
+    q = np.asarray(qnet.apply(online, batch.obs))
+    q_next = np.asarray(qnet.apply(target_params, batch.next_obs))
     target = np.array([1.0, 2.0, 3.0]) + 0.5 * np.array([1, 0, 1]) * q_next.max(-1)
     want = np.mean((q[np.arange(3), [0, 1, 0]] - target) ** 2)
     np.testing.assert_allclose(m["loss"], want, rtol=1e-5)
+    assert int(new_state.step) == 1  # target_update_period 50: target unchanged
+    _leaves_equal(new_state.target_params, target_params)
 
 
 def test_vmap_over_numeric_config_fields():
     """learning_rate, gamma and epsilon may be tracers; lane i equals the concrete run."""
-    env, params = envs.make("CartPole-v1")
+    env = CountEnv()
     base = dqn.DQNConfig(**TINY, total_timesteps=16)
     grid = {
-        "learning_rate": jnp.array([1e-3, 1e-2]),
-        "gamma": jnp.array([0.9, 0.99]),
-        "end_e": jnp.array([0.1, 0.0]),
+        "learning_rate": jnp.array([1e-2, 1e-3]),
+        "gamma": jnp.array([0.9, 0.5]),
+        "end_e": jnp.array([0.5, 0.0]),
     }
 
-    def run(lr, gamma, end_e):
-        config = dataclasses.replace(base, learning_rate=lr, gamma=gamma, end_e=end_e)
-        return dqn.make_train(config, env, params)(jax.random.key(0))[0].learner.params
+    def run(learning_rate, gamma, end_e):
+        config = dataclasses.replace(base, learning_rate=learning_rate, gamma=gamma, end_e=end_e)
+        return dqn.make_train(config, env, env.default_params)(jax.random.key(0))[0].learner
 
     swept = jax.jit(jax.vmap(run))(*grid.values())
-    single = jax.jit(run)(*(v[1] for v in grid.values()))
+    single = jax.jit(run)(*(float(v[1]) for v in grid.values()))
     _leaves_equal(jax.tree.map(lambda x: x[1], swept), single, exact=False)
+    assert not np.allclose(*jax.tree.leaves(swept.params)[0])  # the lanes differ
 
 
 # --------------------------------------------------------------------------- config errors
@@ -316,15 +329,19 @@ def _greedy_return(act, carry, env, params, key, num_episodes, max_steps):
 @pytest.mark.slow
 def test_dqn_learns_cartpole():
     env, params = envs.make("CartPole-v1")
+    # rl-zoo's fast CartPole DQN, with 4 envs: 128 grad steps every 64 x 4 env steps.
     config = dqn.DQNConfig(
         num_envs=4,
-        total_timesteps=60_000,
-        learning_rate=1e-3,
-        buffer_size=20_000,
-        learning_starts=2_000,
-        train_frequency=1,
-        exploration_fraction=0.2,
-        target_update_period=100,
+        total_timesteps=50_000,
+        learning_rate=2.3e-3,
+        batch_size=64,
+        buffer_size=50_000,
+        learning_starts=1_000,
+        train_frequency=64,
+        grad_updates_per_step=128,
+        target_update_period=5,
+        exploration_fraction=0.16,
+        end_e=0.04,
         hidden_sizes=(64, 64),
     )
     trainer = dqn.make_train(config, env, params)

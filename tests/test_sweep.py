@@ -1,4 +1,5 @@
-"""jaxrl.sweep: named axes, batch invariance, chunking, sharding, validation; jaxrl.stats."""
+"""jaxrl.sweep: named axes, batch invariance, chunking, sharding, validation, segmented
+execution with progress callbacks; jaxrl.stats."""
 
 import dataclasses
 import os
@@ -13,7 +14,7 @@ import pytest
 
 from jaxrl.config import check_range
 from jaxrl.stats import aggregate, bootstrap_ci, iqm
-from jaxrl.sweep import config_fn, plan_sweep, run_sweep
+from jaxrl.sweep import SegmentedSweep, config_fn, plan_sweep, run_sweep
 from jaxrl.training import Trainer
 
 
@@ -100,6 +101,75 @@ def test_grid_validation_errors():
         run_sweep(fn, GRID, 0)
 
 
+def _segmented_values(seg, segment_lengths):
+    """Run every chunk of ``seg`` in segments of the given lengths; finalize -> values."""
+    outs = []
+    for c, _ in seg.plan.chunk_slices():
+        inputs = seg.inputs(c)
+        carry, parts, start = seg.init(inputs), [], 0
+        for length in segment_lengths:
+            carry, m = seg.run(carry, inputs, start, length)
+            parts.append(m)
+            start += length
+        metrics = {k: jnp.concatenate([p[k] for p in parts], axis=1) for k in parts[0]}
+        outs.append(np.asarray(seg.finalize(carry, metrics, inputs))[: inputs.num_valid])
+    return np.concatenate(outs).reshape(seg.plan.shape + outs[0].shape[1:])
+
+
+@pytest.fixture(scope="module")
+def fused7():
+    """run_sweep of 7 updates, GRID x 3 seeds: the reference for segmented runs."""
+    return run_sweep(config_fn(make_toy, NoisyConfig(num_updates=7)), GRID, num_seeds=3).values
+
+
+def test_segmented_sweep_equals_fused_sweep(fused7):
+    ref = fused7
+    seg = SegmentedSweep(make_toy, NoisyConfig(num_updates=7), GRID, num_seeds=3, chunk_size=4)
+    assert seg.plan.num_chunks == 5 and seg.num_updates == 7  # 18 runs: the last chunk padded
+    np.testing.assert_array_equal(_segmented_values(seg, [3, 3, 1]), ref)
+    inputs = seg.inputs(4)
+    assert inputs.num_valid == 2 and list(np.asarray(inputs.valid)) == [True, True, False, False]
+    _, fused = seg.run_fused(inputs)
+    np.testing.assert_array_equal(np.asarray(fused["x"])[:2], ref.reshape(18, 7)[16:])
+    with pytest.raises(ValueError, match="outside"):
+        seg.run(seg.init(inputs), inputs, 5, 3)
+
+
+def make_toy_with_return(config: NoisyConfig) -> Trainer:
+    """The toy, also reporting x as ``episode_return``."""
+    toy = make_toy(config)
+
+    def update(carry):
+        carry, m = toy.update(carry)
+        return carry, {**m, "episode_return": m["x"]}
+
+    return dataclasses.replace(toy, update=update)
+
+
+def test_segmented_progress_fires_once_per_interval_with_batch_means():
+    calls = []
+    seg = SegmentedSweep(
+        make_toy_with_return, NoisyConfig(num_updates=7), {"rate": [0.5]}, num_seeds=3, chunk_size=4,
+        progress=lambda *a: calls.append(tuple(float(x) for x in a)), progress_interval=3,
+    )  # fmt: skip
+    inputs = seg.inputs(0)  # 3 runs + 1 padding run
+    carry, m = seg.run(seg.init(inputs), inputs, 0, 4)
+    carry, m2 = seg.run(carry, inputs, 4, 3)
+    jax.effects_barrier()
+    assert [c[0] for c in sorted(calls)] == [3, 6, 7]  # every 3 updates and the last, once each
+    x = np.concatenate([np.asarray(m["x"]), np.asarray(m2["x"])], 1)[:3]  # real runs only
+    got = sorted(calls)
+    np.testing.assert_allclose([g[2] for g in got], x[:, [2, 5, 6]].mean(0), rtol=1e-6)
+    assert all(g[1] == 1.0 for g in got)  # mean env_steps per run
+
+
+def test_fit_chunk_size_shrinks_to_fit_and_keeps_results(fused7):
+    seg = SegmentedSweep(make_toy, NoisyConfig(num_updates=7), GRID, num_seeds=3)
+    assert seg.plan.chunk_size == 18  # chunk_size=None starts with every run in one chunk
+    assert seg.fit_chunk_size(7, memory_fraction=1e-12) == 1  # nothing fits: one per device
+    np.testing.assert_array_equal(_segmented_values(seg, [7]), fused7)
+
+
 def test_sharded_over_four_cpu_devices_equals_one_device():
     code = textwrap.dedent(
         """
@@ -111,6 +181,16 @@ def test_sharded_over_four_cpu_devices_equals_one_device():
         sharded = run_sweep(fn, GRID, num_seeds=6, chunk_size=8)
         single = run_sweep(fn, GRID, num_seeds=6, devices=jax.devices()[:1])
         np.testing.assert_array_equal(sharded.values, single.values)
+        from jaxrl.sweep import SegmentedSweep
+        calls = []
+        seg = SegmentedSweep(make_toy, NoisyConfig(), GRID, num_seeds=6, chunk_size=8,
+                             progress=lambda *a: calls.append(int(a[0])), progress_interval=2)
+        assert seg.sharding.mesh.devices.size == 4 and seg.plan.chunk_size == 8
+        inputs = seg.inputs(2)
+        carry, m = seg.run(seg.init(inputs), inputs, 0, 5)
+        jax.effects_barrier()
+        assert sorted(calls) == [2, 4, 5], calls  # once per update, not per device or run
+        np.testing.assert_array_equal(np.asarray(m["x"])[:2], single.values.reshape(36, 5)[16:18])
         print("OK", sharded.values.shape)
         """
     )

@@ -135,6 +135,7 @@ class Driver:
         self.timing = {"checkpoint_s": 0.0, "train_s": 0.0}
         self.train_start: float | None = None
         self.units_done = 0  # segments (fused: chunks) run by this launch, for --stop-after
+        self.checkpoints_written = 0
 
     # -- setup -----------------------------------------------------------------------------
     def _resolve(self):
@@ -223,7 +224,7 @@ class Driver:
         self.ckpt = (
             None
             if self.spec.fused
-            else Checkpointer(self.rd.checkpoints, self.opts.keep_checkpoints)
+            else Checkpointer(self.rd.checkpoints, self.opts.keep_checkpoints, asynchronous=True)
         )
         finished = self.rd.finished_chunks()
         results = {}
@@ -277,6 +278,8 @@ class Driver:
             self.train_start = time.time()
 
     def _run_chunk(self, c: int, sl: slice) -> dict[str, np.ndarray]:
+        import jax
+
         from jaxrl.checkpoint import save_tree
         from jaxrl.runs import save_npz
         from jaxrl.sweep import to_host
@@ -312,7 +315,9 @@ class Driver:
         self.timing["train_s"] += time.perf_counter() - t0 - (self._compile_total() - c0)
         if self.progress:
             self.progress.finish_chunk()
-        if self.opts.save_final:
+        if self.opts.save_final:  # the real runs only (no padding)
+            if n < seg.plan.chunk_size:
+                carry = jax.jit(lambda t: jax.tree.map(lambda x: x[:n], t))(carry)
             save_tree(self.rd.final_dir(c).absolute(), carry)
         if self.main:
             save_npz(
@@ -353,11 +358,17 @@ class Driver:
             self.tb.log(host, self.config_ids, s)
         self.units_done += 1
         index = done // self.spec.segment_updates
-        if index % self.opts.checkpoint_every == 0 or done == u or self.stopping():
+        must = done == u or self.stopping()  # the chunk's end, or --stop-after
+        # A due checkpoint is skipped while the previous one is still being written: the run
+        # never waits for the disk (which segments are saved does not change the results).
+        if must or (index % self.opts.checkpoint_every == 0 and not self.ckpt.busy()):
             t = time.perf_counter()
             meta = {"chunk": c, "updates_done": done, "fingerprint": self.fingerprint}
             self.ckpt.save(c * u + done, carry, history, meta)
+            if must:
+                self.ckpt.wait()
             self.timing["checkpoint_s"] += time.perf_counter() - t
+            self.checkpoints_written += 1
         if self.stopping() and done < u:
             raise _Stopped
 
@@ -382,6 +393,7 @@ class Driver:
             "compile_total_s": self._compile_total(),
             "train_s": t["train_s"],
             "checkpoint_s": t["checkpoint_s"],
+            "checkpoints_written": self.checkpoints_written,
             "wall_s": t["wall_s"],
             "process_start_to_train_start_s": (
                 self.train_start - PROCESS_START if self.train_start else None

@@ -50,6 +50,9 @@ class TabularConfig:
         or ``"random"`` (uniform in ``+-q_init_scale``). Also initialises ``v`` for prediction.
       policy: the policy evaluated by ``td0`` / ``mc``: ``[S, A]`` probabilities or ``[S]``
         integer actions (``None``: uniform random). Not part of equality/hash.
+      action_mask: ``[S, A]`` bool legal actions (``None``: all): exploration, maxima and
+        argmaxes use legal actions only (e.g. Example 6.7's two actions in A). Not part of
+        equality/hash.
       mc_first_visit: first-visit instead of every-visit Monte Carlo.
       planning_sweeps: ``model_based``: value-iteration sweeps (warm-started) at the end of
         every episode (step mode: every update).
@@ -76,6 +79,7 @@ class TabularConfig:
     q_init_value: float = 0.0
     q_init_scale: float = 1e-3
     policy: Any = dataclasses.field(default=None, compare=False)
+    action_mask: Any = dataclasses.field(default=None, compare=False)
     mc_first_visit: bool = False
     planning_sweeps: int = 25
     num_steps: int | None = None
@@ -115,6 +119,17 @@ class TabularConfig:
                     "learns its own (leave policy=None)"
                 )
             object.__setattr__(self, "policy", _check_policy_values(self.policy))
+        if self.action_mask is not None:
+            mask = np.asarray(self.action_mask)
+            if mask.dtype != bool or mask.ndim != 2:
+                raise ValueError(
+                    f"action_mask must be a [S, A] bool array, got {mask.dtype} {mask.shape}"
+                )
+            if not mask.any(-1).all():
+                raise ValueError(
+                    f"action_mask: state {int(np.argmin(mask.any(-1)))} has no legal action"
+                )
+            object.__setattr__(self, "action_mask", mask)
 
     @property
     def is_prediction(self) -> bool:
@@ -142,7 +157,9 @@ def _check_policy_values(policy: Any) -> np.ndarray:
         return p.astype(np.int32)
     p = p.astype(np.float64)
     if p.ndim != 2:
-        raise ValueError(f"policy must have shape [S, A] (probabilities) or [S] (ints), got {p.shape}")
+        raise ValueError(
+            f"policy must have shape [S, A] (probabilities) or [S] (ints), got {p.shape}"
+        )
     if not np.isfinite(p).all() or (p < 0).any():
         raise ValueError("policy: probabilities must be finite and non-negative")
     sums = p.sum(-1)

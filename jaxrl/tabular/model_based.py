@@ -69,27 +69,34 @@ def estimated_mdp(model: CountModel, gamma: jax.Array) -> tuple[TabularMDP, jax.
     return mdp, r, n_sa > 0
 
 
-def plan(model: CountModel, q: jax.Array, gamma: jax.Array, num_sweeps: int) -> jax.Array:
+def _state_values(q: jax.Array, legal: jax.Array | None) -> jax.Array:
+    return jnp.max(q if legal is None else jnp.where(legal, q, -jnp.inf), axis=-1)
+
+
+def plan(
+    model: CountModel, q: jax.Array, gamma: jax.Array, num_sweeps: int, legal=None
+) -> jax.Array:
     """``num_sweeps`` value-iteration backups ``q <- r + gamma P max_a q`` on visited pairs.
 
-    Warm-started from ``q``; unvisited pairs keep their values. Terminal states count as 0.
+    Warm-started from ``q``; unvisited pairs keep their values; terminal states count as 0;
+    ``legal [S, A]`` (optional) restricts the max.
     """
     mdp, r, visited = estimated_mdp(model, gamma)
 
     def sweep(_, q):
-        return jnp.where(visited, q_from(mdp, r, jnp.max(q, axis=-1)), q)
+        return jnp.where(visited, q_from(mdp, r, _state_values(q, legal)), q)
 
     return jax.lax.fori_loop(0, num_sweeps, sweep, q)
 
 
-def backup_pair(model: CountModel, q: jax.Array, s, a, gamma, active=True) -> jax.Array:
+def backup_pair(model: CountModel, q: jax.Array, s, a, gamma, active=True, legal=None):
     """Back up one visited pair on the model: ``q[s, a] = r(s, a) + gamma E[max_a' q(s', a')]``.
 
     ``O(S)`` work: what the learner does after each real step between full plans.
     """
     counts = model.counts[s, a]  # [S]
     n = jnp.maximum(jnp.sum(counts), 1.0)
-    v = jnp.where(model.terminal, 0.0, jnp.max(q, axis=-1))
+    v = jnp.where(model.terminal, 0.0, _state_values(q, legal))
     target = model.reward_sum[s, a] / n + gamma * jnp.dot(counts, v) / n
     return q.at[s, a].set(jnp.where(active, target, q[s, a]))
 

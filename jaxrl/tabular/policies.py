@@ -12,33 +12,52 @@ import jax
 import jax.numpy as jnp
 
 
-def greedy_probs(q: jax.Array) -> jax.Array:
-    """Uniform over the maximisers of ``q [..., A]`` (exact ties; argmax ties broken at random)."""
+def _masked(q: jax.Array, legal: jax.Array | None) -> jax.Array:
+    return q if legal is None else jnp.where(legal, q, -jnp.inf)
+
+
+def greedy_probs(q: jax.Array, legal: jax.Array | None = None) -> jax.Array:
+    """Uniform over the maximisers of ``q [..., A]`` (exact ties; argmax ties broken at random).
+
+    ``legal [..., A]`` (bool, optional) restricts the choice to legal actions.
+    """
+    q = _masked(q, legal)
     is_max = q >= jnp.max(q, axis=-1, keepdims=True)
     return is_max / jnp.sum(is_max, axis=-1, keepdims=True).astype(q.dtype)
 
 
-def epsilon_greedy_probs(q: jax.Array, epsilon: float | jax.Array) -> jax.Array:
+def epsilon_greedy_probs(
+    q: jax.Array, epsilon: float | jax.Array, legal: jax.Array | None = None
+) -> jax.Array:
     """``pi(a) = epsilon / A + (1 - epsilon) [a in argmax q] / |argmax q|`` -> ``[..., A]``.
 
-    Sutton & Barto (2018), Sec. 5.4; greedy ties share the greedy mass equally.
+    Sutton & Barto (2018), Sec. 5.4; greedy ties share the greedy mass equally. With
+    ``legal``, ``A`` is the number of legal actions and illegal ones get probability 0.
     """
-    num_actions = q.shape[-1]
-    return epsilon / num_actions + (1.0 - epsilon) * greedy_probs(q)
+    if legal is None:
+        explore = jnp.full(q.shape, 1.0 / q.shape[-1], q.dtype)
+    else:
+        explore = legal / jnp.sum(legal, axis=-1, keepdims=True).astype(q.dtype)
+    return epsilon * explore + (1.0 - epsilon) * greedy_probs(q, legal)
 
 
-def boltzmann_probs(q: jax.Array, temperature: float | jax.Array) -> jax.Array:
+def boltzmann_probs(
+    q: jax.Array, temperature: float | jax.Array, legal: jax.Array | None = None
+) -> jax.Array:
     """Softmax ``pi(a) = exp(q_a / T) / sum_b exp(q_b / T)`` -> ``[..., A]`` (Sec. 2.8, 13.1)."""
-    return jax.nn.softmax(q / temperature, axis=-1)
+    return jax.nn.softmax(_masked(q / temperature, legal), axis=-1)
 
 
 def behaviour_probs(
-    q: jax.Array, epsilon: float | jax.Array, temperature: float | jax.Array | None
+    q: jax.Array,
+    epsilon: float | jax.Array,
+    temperature: float | jax.Array | None,
+    legal: jax.Array | None = None,
 ) -> jax.Array:
     """Boltzmann when ``temperature`` is set (structural: ``None`` or not), else epsilon-greedy."""
     if temperature is None:
-        return epsilon_greedy_probs(q, epsilon)
-    return boltzmann_probs(q, temperature)
+        return epsilon_greedy_probs(q, epsilon, legal)
+    return boltzmann_probs(q, temperature, legal)
 
 
 def sample_action(probs: jax.Array, u: jax.Array) -> jax.Array:

@@ -48,6 +48,10 @@ class Spec(NamedTuple):
     num_actions: int
     gamma: jax.Array  # [] discount
     policy: jax.Array | None  # [S, A] evaluated policy (td0, mc)
+    legal: jax.Array | None  # [S, A] bool legal actions (None: all)
+
+    def legal_at(self, s: jax.Array) -> jax.Array | None:
+        return None if self.legal is None else self.legal[s]
 
 
 @flax.struct.dataclass
@@ -83,7 +87,8 @@ class TabularCarry:
 class TabularResult(NamedTuple):
     """What ``trainer(key)`` returns (a leading ``[B]`` axis under ``vmap``)."""
 
-    q: jax.Array  # [S, A] final action values (double Q: (Q1 + Q2) / 2; NaN for td0 / mc)
+    q: jax.Array  # [S, A] final action values (double Q: (Q1 + Q2) / 2; NaN for td0 / mc;
+    #   -inf at actions that action_mask makes illegal)
     v: jax.Array  # [S] final state values (td0 / mc: learned; control: max_a q)
     episode_returns: jax.Array  # [E] undiscounted return of each episode (step mode: mean of
     #   the episodes finished in each update, NaN if none)
@@ -136,7 +141,8 @@ def act(spec: Spec, tables: Tables, s: jax.Array, u: jax.Array) -> jax.Array:
     if spec.config.is_prediction:
         probs = spec.policy[s]
     else:
-        probs = behaviour_probs(q_row(tables, s), spec.config.epsilon, spec.config.temperature)
+        cfg = spec.config
+        probs = behaviour_probs(q_row(tables, s), cfg.epsilon, cfg.temperature, spec.legal_at(s))
     return sample_action(probs, u)
 
 
@@ -177,21 +183,23 @@ def learn(
     alpha = jnp.where(active, step_size(cfg, tables.n[s, a]), 0.0)
     q = tables.q
     args = (s, a, tr.reward, tr.discount, tr.obs)
+    legal_t = spec.legal_at(tr.obs)
     if alg == "sarsa":
         return tables.replace(q=updates.sarsa_update(q, *args, a_next, alpha), n=n)
     if alg == "q_learning":
-        return tables.replace(q=updates.q_learning_update(q, *args, alpha), n=n)
+        return tables.replace(q=updates.q_learning_update(q, *args, alpha, legal_t), n=n)
     if alg == "expected_sarsa":
-        probs = behaviour_probs(q[tr.obs], cfg.epsilon, cfg.temperature)
+        probs = behaviour_probs(q[tr.obs], cfg.epsilon, cfg.temperature, legal_t)
         return tables.replace(q=updates.expected_sarsa_update(q, *args, probs, alpha), n=n)
     if alg == "double_q_learning":
-        q1, q2 = updates.double_q_learning_update(q, tables.q2, *args, alpha, u_coin < 0.5)
+        coin = u_coin < 0.5
+        q1, q2 = updates.double_q_learning_update(q, tables.q2, *args, alpha, coin, legal_t)
         return tables.replace(q=q1, q2=q2, n=n)
     if alg == "model_based":
         model = model_based.update_model(
             tables.model, s, a, tr.reward, tr.terminated, tr.obs, active
         )
-        q = model_based.backup_pair(model, q, s, a, spec.gamma, active)
+        q = model_based.backup_pair(model, q, s, a, spec.gamma, active, spec.legal)
         return tables.replace(q=q, n=n, model=model)
     raise AssertionError(alg)  # unreachable: the config validates the name
 
@@ -279,7 +287,9 @@ def _plan(spec: Spec, tables: Tables) -> Tables:
     """``model_based``: value-iteration sweeps on the estimated model (others: unchanged)."""
     if tables.model is None:
         return tables
-    q = model_based.plan(tables.model, tables.q, spec.gamma, spec.config.planning_sweeps)
+    q = model_based.plan(
+        tables.model, tables.q, spec.gamma, spec.config.planning_sweeps, spec.legal
+    )
     return tables.replace(q=q)
 
 
@@ -290,7 +300,9 @@ def _mc_learn(spec: Spec, ep: _Episode) -> Tables:
     bootstrap = jnp.where(ep.truncated, v[ep.s], 0.0)
     returns = updates.discounted_returns(rewards, discounts, bootstrap)
     mask = jnp.arange(states.shape[0]) < ep.t
-    use = updates.first_visits(states, mask, spec.num_states) if spec.config.mc_first_visit else mask
+    use = (
+        updates.first_visits(states, mask, spec.num_states) if spec.config.mc_first_visit else mask
+    )
     v, n = updates.mc_update(
         v, ep.tables.n, states, returns, use, functools.partial(step_size, spec.config)
     )
@@ -412,6 +424,8 @@ def finalize(spec: Spec, carry: TabularCarry, metrics: dict[str, jax.Array]) -> 
         v = t.v
     else:
         q = t.q if t.q2 is None else 0.5 * (t.q + t.q2)
+        if spec.legal is not None:
+            q = jnp.where(spec.legal, q, -jnp.inf)
         v = jnp.max(q, axis=-1)
     return TabularResult(
         q=q,
@@ -465,7 +479,14 @@ def make_spec(env: Environment, env_params: Any, config: TabularConfig) -> Spec:
     else:
         gamma = jnp.asarray(config.gamma, dtype)
     policy = _policy_matrix(config, S, A, dtype) if config.is_prediction else None
-    return Spec(env, env_params, config, S, A, gamma, policy)
+    legal = None
+    if config.action_mask is not None:
+        if config.action_mask.shape != (S, A):
+            raise ValueError(
+                f"action_mask must have shape [S, A]=({S}, {A}), got {config.action_mask.shape}"
+            )
+        legal = jnp.asarray(config.action_mask)
+    return Spec(env, env_params, config, S, A, gamma, policy, legal)
 
 
 def make_train(env: Environment, env_params: Any, config: TabularConfig) -> Trainer:

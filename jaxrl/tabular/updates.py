@@ -54,34 +54,55 @@ def double_q_learning(q_tm1, a_tm1, r_t, discount_t, q_t_value, q_t_selector):
 # --- table updates --------------------------------------------------------------------------
 
 
+def _add_at(table, index, delta):
+    """``table[index] += delta``, written as ``set(old + delta)``.
+
+    The sum is then formed by ordinary element-wise code in both the single-stream and the
+    ``vmap``-ed program (a scatter-add would add outside the fusion that computes ``delta``
+    in one and inside it in the other, and XLA's fused multiply-adds round differently), so
+    a seed in a batch gives bit-for-bit the result of the seed alone.
+    """
+    return table.at[index].set(table[index] + delta)
+
+
 def td0_update(v, s_tm1, r_t, discount_t, s_t, alpha):
     """``v[s_tm1] += alpha (r_t + discount_t v[s_t] - v[s_tm1])`` on ``v [S]``."""
-    return v.at[s_tm1].add(alpha * td_learning(v[s_tm1], r_t, discount_t, v[s_t]))
+    return _add_at(v, (s_tm1,), alpha * td_learning(v[s_tm1], r_t, discount_t, v[s_t]))
 
 
 def sarsa_update(q, s_tm1, a_tm1, r_t, discount_t, s_t, a_t, alpha):
     """SARSA step on ``q [S, A]``."""
-    return q.at[s_tm1, a_tm1].add(alpha * sarsa(q[s_tm1], a_tm1, r_t, discount_t, q[s_t], a_t))
+    td = sarsa(q[s_tm1], a_tm1, r_t, discount_t, q[s_t], a_t)
+    return _add_at(q, (s_tm1, a_tm1), alpha * td)
 
 
-def q_learning_update(q, s_tm1, a_tm1, r_t, discount_t, s_t, alpha):
-    """Q-learning step on ``q [S, A]``."""
-    return q.at[s_tm1, a_tm1].add(alpha * q_learning(q[s_tm1], a_tm1, r_t, discount_t, q[s_t]))
+def _legal_row(q_row, legal):
+    return q_row if legal is None else jnp.where(legal, q_row, -jnp.inf)
+
+
+def q_learning_update(q, s_tm1, a_tm1, r_t, discount_t, s_t, alpha, legal_t=None):
+    """Q-learning step on ``q [S, A]``; ``legal_t [A]`` (optional) restricts the max."""
+    q_t = _legal_row(q[s_t], legal_t)
+    return _add_at(q, (s_tm1, a_tm1), alpha * q_learning(q[s_tm1], a_tm1, r_t, discount_t, q_t))
 
 
 def expected_sarsa_update(q, s_tm1, a_tm1, r_t, discount_t, s_t, probs_a_t, alpha):
     """Expected SARSA step on ``q [S, A]``; ``probs_a_t [A]`` is the policy at ``s_t``."""
     td = expected_sarsa(q[s_tm1], a_tm1, r_t, discount_t, q[s_t], probs_a_t)
-    return q.at[s_tm1, a_tm1].add(alpha * td)
+    return _add_at(q, (s_tm1, a_tm1), alpha * td)
 
 
-def double_q_learning_update(q1, q2, s_tm1, a_tm1, r_t, discount_t, s_t, alpha, update_first):
+def double_q_learning_update(
+    q1, q2, s_tm1, a_tm1, r_t, discount_t, s_t, alpha, update_first, legal_t=None
+):
     """Double Q-learning step: with ``update_first`` (a fair coin) update ``q1`` with ``q2``'s
-    value of ``argmax q1``, else the mirror image. Returns ``(q1, q2)``."""
-    td1 = double_q_learning(q1[s_tm1], a_tm1, r_t, discount_t, q2[s_t], q1[s_t])
-    td2 = double_q_learning(q2[s_tm1], a_tm1, r_t, discount_t, q1[s_t], q2[s_t])
-    q1 = q1.at[s_tm1, a_tm1].add(jnp.where(update_first, alpha * td1, 0.0))
-    q2 = q2.at[s_tm1, a_tm1].add(jnp.where(update_first, 0.0, alpha * td2))
+    value of ``argmax q1``, else the mirror image. ``legal_t [A]`` (optional) restricts the
+    argmax. Returns ``(q1, q2)``."""
+    sel1, sel2 = _legal_row(q1[s_t], legal_t), _legal_row(q2[s_t], legal_t)
+    td1 = double_q_learning(q1[s_tm1], a_tm1, r_t, discount_t, q2[s_t], sel1)
+    td2 = double_q_learning(q2[s_tm1], a_tm1, r_t, discount_t, q1[s_t], sel2)
+    q1 = _add_at(q1, (s_tm1, a_tm1), jnp.where(update_first, alpha * td1, 0.0))
+    q2 = _add_at(q2, (s_tm1, a_tm1), jnp.where(update_first, 0.0, alpha * td2))
     return q1, q2
 
 
@@ -123,7 +144,7 @@ def mc_update(v, n, states, returns, use, alpha_fn):
         v, n = carry
         s, g, u = x
         delta = alpha_fn(n[s]) * (g - v[s])
-        v = v.at[s].add(jnp.where(u, delta, 0.0))
+        v = _add_at(v, (s,), jnp.where(u, delta, 0.0))
         n = n.at[s].add(u.astype(n.dtype))
         return (v, n), None
 

@@ -1,0 +1,340 @@
+"""On-policy agents (REINFORCE, A2C, PPO): learning, truncation, invariances, pmean, configs."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs.core import Environment
+from envs.spaces import Box, Discrete
+from jaxrl.agents import a2c, ppo, reinforce
+from jaxrl.agents import rollout as ro
+from jaxrl.running_stats import init_stats, update_stats
+
+CARTPOLE, CARTPOLE_PARAMS = envs.make("CartPole-v1")
+PENDULUM, PENDULUM_PARAMS = envs.make("Pendulum-v1")
+
+
+def tail_mean(episode_return: np.ndarray, frac: float = 0.1) -> float:
+    """Mean over seeds of the mean episode return in the last ``frac`` of the updates."""
+    er = np.asarray(episode_return)
+    k = max(1, int(er.shape[-1] * frac))
+    return float(np.mean(np.nanmean(er[..., -k:], axis=-1)))
+
+
+def assert_trees_equal(a, b, exact: bool = True):
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        if exact:
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+        else:
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+
+
+def float_leaves(tree):
+    return [x for x in jax.tree.leaves(tree) if jnp.issubdtype(x.dtype, jnp.floating)]
+
+
+# --------------------------------------------------------------------------- learning
+
+
+@pytest.mark.slow
+def test_ppo_learns_cartpole():
+    config = ppo.PPOConfig(total_timesteps=80_000)
+    trainer = ppo.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
+    _, metrics = jax.jit(jax.vmap(trainer))(jax.random.split(jax.random.key(0), 2))
+    assert metrics["env_steps"].shape == (2, config.num_updates)
+    np.testing.assert_array_equal(
+        metrics["env_steps"][0], config.batch_size * np.arange(1, config.num_updates + 1)
+    )
+    assert tail_mean(metrics["episode_return"]) >= 195
+
+
+@pytest.mark.slow
+def test_a2c_learns_cartpole():
+    config = a2c.A2CConfig(total_timesteps=100_000)
+    trainer = a2c.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
+    _, metrics = jax.jit(jax.vmap(trainer))(jax.random.split(jax.random.key(1), 2))
+    assert tail_mean(metrics["episode_return"]) >= 150
+
+
+@pytest.mark.slow
+def test_reinforce_with_baseline_improves_cartpole():
+    config = reinforce.ReinforceConfig(num_envs=8, total_episodes=800)
+    trainer = reinforce.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
+    carry, metrics = jax.jit(jax.vmap(trainer))(jax.random.split(jax.random.key(2), 2))
+    first = float(np.nanmean(metrics["episode_return"][:, :10]))
+    assert first < 40  # a random policy lasts about 22 steps
+    assert tail_mean(metrics["episode_return"]) >= 3 * first
+    # env_steps counts the steps of the learned-from episodes
+    lengths = np.asarray(metrics["episode_length"]) * config.num_envs
+    np.testing.assert_allclose(metrics["env_steps"], np.cumsum(lengths, axis=1), rtol=1e-5)
+
+
+# --------------------------------------------------------------------------- truncation
+
+
+@flax.struct.dataclass
+class ConstState:
+    time: jax.Array
+
+
+@flax.struct.dataclass
+class ConstParams:
+    max_steps: int = 10
+
+
+class ConstantReward(Environment):
+    """Reward 1 per step, a constant observation; episodes end only by a time limit."""
+
+    @property
+    def default_params(self) -> ConstParams:
+        return ConstParams()
+
+    def reset(self, key, params=None):
+        return jnp.ones(1, jnp.float32), ConstState(jnp.zeros((), jnp.int32))
+
+    def step(self, key, state, action, params=None):
+        p = self._params(params)
+        time = state.time + 1
+        return (
+            jnp.ones(1, jnp.float32),
+            ConstState(time),
+            jnp.ones((), jnp.float32),
+            jnp.zeros((), bool),
+            time >= p.max_steps,
+            {},
+        )
+
+    def observation_space(self, params=None):
+        return Box(0.0, 1.0, (1,))
+
+    def action_space(self, params=None):
+        return Discrete(2)
+
+
+def test_truncation_bootstraps_value():
+    # The time is not observed, so V(s) is one number: 1 / (1 - gamma) = 5 if time-limit
+    # ends are bootstrapped, about 3.2 (the average remaining return) if treated as terminal.
+    env = ConstantReward()
+    config = a2c.A2CConfig(
+        num_envs=4,
+        unroll_length=16,
+        total_timesteps=4 * 16 * 200,
+        learning_rate=1e-2,
+        gamma=0.8,
+        gae_lambda=0.9,
+        ent_coef=0.0,
+        hidden_sizes=(8,),
+    )
+    carry, _ = jax.jit(a2c.make_train(config, env))(jax.random.key(0))
+    obs_space, act_space = env.observation_space(), env.action_space()
+    network = ro.build_actor_critic(config, obs_space, act_space)
+    value = network.apply(carry.params, jnp.ones(1), method=lambda m, o: m.value(o))
+    np.testing.assert_allclose(value, 5.0, atol=0.3)
+
+
+# --------------------------------------------------------------------------- invariances
+
+TINY_PPO = ppo.PPOConfig(
+    num_envs=2, unroll_length=8, num_minibatches=2, update_epochs=2, total_timesteps=48
+)
+
+
+def tiny_ppo_run(key, lr, gamma):
+    config = dataclasses.replace(TINY_PPO, learning_rate=lr, gamma=gamma)
+    return ppo.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
+
+
+@pytest.fixture(scope="module")
+def tiny_single():
+    return jax.jit(lambda key, lr, gamma: tiny_ppo_run(key, lr, gamma)(key))
+
+
+def test_vmapped_seeds_and_hyperparameters_equal_single_runs(tiny_single):
+    keys = jax.random.split(jax.random.key(3), 2)
+    lrs, gammas = jnp.array([1e-3, 3e-4]), jnp.array([0.99, 0.9])
+    batch = jax.jit(jax.vmap(lambda k, lr, g: tiny_ppo_run(k, lr, g)(k)))(keys, lrs, gammas)
+    for i in range(2):
+        single = tiny_single(keys[i], lrs[i], gammas[i])
+        assert_trees_equal(
+            float_leaves(jax.tree.map(lambda x, i=i: x[i], batch)),
+            float_leaves(single),
+            exact=False,
+        )
+    # different hyperparameters really train differently
+    assert not np.allclose(batch[1]["value_loss"][0], batch[1]["value_loss"][1])
+
+
+def test_segmented_run_equals_fused(tiny_single):
+    key, lr, gamma = jax.random.key(4), jnp.float32(1e-3), jnp.float32(0.99)
+    fused = tiny_single(key, lr, gamma)
+    init = jax.jit(lambda k, lr, g: tiny_ppo_run(k, lr, g).init(k))
+    update = jax.jit(lambda c, lr, g: tiny_ppo_run(key, lr, g).update(c))
+    carry, metrics = init(key, lr, gamma), []
+    for _ in range(TINY_PPO.num_updates):
+        carry, m = update(carry, lr, gamma)
+        metrics.append(m)
+    metrics = jax.tree.map(lambda *xs: jnp.stack(xs), *metrics)
+    assert_trees_equal((carry, metrics), fused)
+
+
+def test_reinforce_segmented_equals_fused_without_baseline():
+    config = reinforce.ReinforceConfig(
+        num_envs=2, max_episode_steps=30, total_episodes=6, baseline=False, hidden_sizes=(16,)
+    )
+    trainer = reinforce.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
+    key = jax.random.key(5)
+    fused_carry, fused_metrics = jax.jit(trainer)(key)
+    carry = jax.jit(trainer.init)(key)
+    carry, m1 = jax.jit(lambda c: trainer.run(c, 1))(carry)
+    carry, m2 = jax.jit(lambda c: trainer.run(c, 2))(carry)
+    assert carry.value_params is None
+    assert_trees_equal(carry, fused_carry)
+    assert_trees_equal(jax.tree.map(lambda a, b: jnp.concatenate([a, b]), m1, m2), fused_metrics)
+    assert int(fused_carry.update_step) == 3
+
+
+def test_first_episode_mask():
+    done = jnp.array([[0, 0], [1, 0], [0, 0], [1, 1]], bool)
+    mask = reinforce.first_episode_mask(done)
+    np.testing.assert_array_equal(mask, [[1, 1], [1, 1], [0, 1], [0, 1]])
+
+
+# --------------------------------------------------------------------------- data parallel
+
+PMEAN_PPO = ppo.PPOConfig(
+    num_envs=2,
+    unroll_length=8,
+    num_minibatches=2,
+    update_epochs=1,
+    total_timesteps=32,
+    normalize_observations=True,
+    reward_scaling=0.1,
+    pmean_axis="d",
+)
+
+
+def test_pmean_replicas_stay_identical_on_continuous_env():
+    trainer = ppo.make_train(PMEAN_PPO, PENDULUM, PENDULUM_PARAMS)
+    run = jax.vmap(trainer, in_axes=None, axis_size=2, axis_name="d")
+    carry, metrics = jax.jit(run)(jax.random.key(6))
+    # each replica stepped its own envs ...
+    assert not np.allclose(carry.obs[0], carry.obs[1])
+    # ... but parameters, optimizer state and observation statistics agree exactly
+    for tree in (carry.params, carry.opt_state, carry.obs_stats):
+        for leaf in jax.tree.leaves(tree):
+            np.testing.assert_array_equal(leaf[0], leaf[1])
+    assert carry.params["params"]["policy"]["log_std"].shape == (2, 1)
+    assert int(metrics["env_steps"][0, -1]) == 2 * PMEAN_PPO.total_timesteps
+    act = ppo.make_policy(PMEAN_PPO, PENDULUM, PENDULUM_PARAMS)
+    replica0 = jax.tree.map(lambda x: x[0], carry)
+    action = act(replica0, jnp.zeros((5, 3)), None)
+    assert action.shape == (5, 1) and bool(jnp.all(jnp.abs(action) <= 2.0))
+    with pytest.raises(ValueError, match="pass the whole carry"):
+        act(replica0.params, jnp.zeros(3), None)
+
+
+def test_pmean_update_equals_global_batch():
+    # The same data, split over two replicas, gives the single-device update on the union.
+    rng = np.random.default_rng(0)
+    b = 32
+    batch = ro.Batch(
+        obs=jnp.asarray(rng.normal(size=(b, 4)), jnp.float32),
+        action=jnp.asarray(rng.integers(0, 2, size=b), jnp.int32),
+        log_prob=jnp.full(b, np.log(0.5), jnp.float32),
+        value=jnp.zeros(b),
+        advantage=jnp.asarray(rng.normal(size=b), jnp.float32),
+        target=jnp.asarray(rng.normal(size=b), jnp.float32),
+    )
+    full = ppo.PPOConfig(
+        num_envs=4, unroll_length=8, num_minibatches=1, update_epochs=3, total_timesteps=64
+    )
+    half = dataclasses.replace(full, num_envs=2, pmean_axis="d")
+    network = ro.build_actor_critic(full, CARTPOLE.observation_space(), CARTPOLE.action_space())
+    optimizer = ro.make_optimizer(full, full.update_epochs)
+    params = network.init(jax.random.key(0), batch.obs[0])
+
+    def step(config, batch):
+        key = jax.random.key(1)
+        out = ppo.sgd_epochs(key, params, optimizer.init(params), batch, network, optimizer, config)
+        return out[0]
+
+    expected = jax.jit(lambda bt: step(full, bt))(batch)
+    halves = jax.tree.map(lambda x: x.reshape((2, b // 2) + x.shape[1:]), batch)
+    got = jax.jit(jax.vmap(lambda bt: step(half, bt), axis_name="d"))(halves)
+    assert_trees_equal(jax.tree.map(lambda x: x[1], got), expected, exact=False)
+
+    obs = jnp.asarray(rng.normal(size=(b, 3)) * 3.0 + 1.0, jnp.float32)
+    stats = update_stats(init_stats((3,)), obs[:5])
+    stats_full = update_stats(stats, obs)
+    pm = jax.vmap(lambda o: ro.update_obs_stats(stats, o, "d"), axis_name="d")
+    stats_split = pm(obs.reshape(2, b // 2, 3))
+    assert_trees_equal(jax.tree.map(lambda x: x[0], stats_split), stats_full, exact=False)
+
+
+# --------------------------------------------------------------------------- configs
+
+
+def test_bad_configs_raise_clear_errors():
+    with pytest.raises(ValueError, match="num_minibatches"):
+        ppo.PPOConfig(num_envs=3, unroll_length=5, num_minibatches=4)
+    with pytest.raises(ValueError, match="total_timesteps"):
+        ppo.PPOConfig(total_timesteps=100)
+    with pytest.raises(ValueError, match="gamma"):
+        ppo.PPOConfig(gamma=1.5)
+    with pytest.raises(ValueError, match="activation"):
+        a2c.A2CConfig(activation="sigmoid")
+    with pytest.raises(ValueError, match="hidden_sizes"):
+        a2c.A2CConfig(hidden_sizes=[64, 64])
+    with pytest.raises(ValueError, match="init_log_std"):
+        ppo.make_train(ppo.PPOConfig(init_log_std=-0.5), CARTPOLE, CARTPOLE_PARAMS)
+    with pytest.raises(ValueError, match="init_log_std"):
+        reinforce.make_train(
+            reinforce.ReinforceConfig(init_log_std=-0.5), CARTPOLE, CARTPOLE_PARAMS
+        )
+    with pytest.raises(ValueError, match="total_episodes"):
+        reinforce.ReinforceConfig(num_envs=16, total_episodes=8)
+    with pytest.raises(ValueError, match="batch_size \\* num_minibatches"):
+        ppo.PPOConfig.from_brax(
+            num_envs=48, batch_size=10, unroll_length=5, num_minibatches=4, num_updates_per_batch=2
+        )
+    with pytest.raises(ValueError, match="given twice"):
+        ppo.PPOConfig.from_brax(4, 4, 4, 4, 1, gamma=0.9, discounting=0.9)
+
+
+def test_from_brax_step_arithmetic():
+    # brax's Ant settings (REFERENCES.md)
+    config = ppo.PPOConfig.from_brax(
+        num_envs=4096,
+        batch_size=2048,
+        unroll_length=5,
+        num_minibatches=32,
+        num_updates_per_batch=4,
+        num_timesteps=50_000_000,
+        discounting=0.97,
+        entropy_cost=1e-2,
+        reward_scaling=10.0,
+        normalize_observations=True,
+    )
+    assert config.batch_size == 2048 * 5 * 32  # env steps per update
+    assert config.minibatch_size == 2048 * 5
+    assert config.num_unrolls == 16 and config.update_epochs == 4
+    assert (config.gamma, config.ent_coef, config.total_timesteps) == (0.97, 1e-2, 50_000_000)
+
+
+def test_make_policy_greedy_and_sampled_discrete():
+    config = a2c.A2CConfig(num_envs=2, unroll_length=4, total_timesteps=8)
+    carry = jax.jit(a2c.make_train(config, CARTPOLE, CARTPOLE_PARAMS).init)(jax.random.key(0))
+    act = a2c.make_policy(config, CARTPOLE, CARTPOLE_PARAMS)
+    obs = jnp.zeros((3, 4))
+    greedy = act(carry.params, obs, None)
+    assert greedy.shape == (3,) and greedy.dtype == jnp.int32
+    np.testing.assert_array_equal(greedy, act(carry, obs, None))
+    sampled = act(carry, jnp.zeros((1000, 4)), jax.random.key(1))
+    assert 0.3 < float(jnp.mean(sampled)) < 0.7  # near-uniform initial policy

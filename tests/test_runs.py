@@ -1,0 +1,130 @@
+"""jaxrl.runs: atomic writes, the tidy metrics table, CSV, summaries, run configs."""
+
+import os
+
+import numpy as np
+import pytest
+
+from jaxrl import runs
+from jaxrl.runs import (
+    RunSpec,
+    atomic_open,
+    atomic_write,
+    diff_specs,
+    final_scores,
+    load_config_file,
+    read_csv,
+    summarize,
+    tidy_metrics,
+    to_csv,
+)
+
+
+def test_atomic_write_failure_leaves_old_file(tmp_path):
+    path = tmp_path / "f.txt"
+    atomic_write(path, "old contents\n")
+    with pytest.raises(RuntimeError), atomic_open(path) as f:
+        f.write("half of the new")
+        raise RuntimeError("crash mid-write")
+    assert path.read_text() == "old contents\n"
+    assert os.listdir(tmp_path) == ["f.txt"]  # the temporary file is gone
+
+
+def test_atomic_write_failure_at_replace_leaves_old_file(tmp_path, monkeypatch):
+    path = tmp_path / "f.bin"
+    atomic_write(path, b"\x00old")
+
+    def broken_replace(src, dst):
+        raise OSError("disk gone")
+
+    monkeypatch.setattr(runs.os, "replace", broken_replace)
+    with pytest.raises(OSError, match="disk gone"):
+        atomic_write(path, b"new")
+    assert path.read_bytes() == b"\x00old" and os.listdir(tmp_path) == ["f.bin"]
+    monkeypatch.undo()
+    atomic_write(path, b"new")
+    assert path.read_bytes() == b"new"
+
+
+def test_tidy_metrics_rows_by_hand():
+    grid = {"lr": (0.1, 0.2)}
+    # 2 configs x 2 seeds = 4 runs (config-major), 3 updates.
+    ret = np.arange(12, dtype=np.float32).reshape(4, 3)
+    steps = np.tile(np.array([10, 20, 30]), (4, 1))
+    cols = tidy_metrics(grid, 2, {"episode_return": ret, "env_steps": steps, "seed": ret})
+    assert list(cols) == ["config", "lr", "seed", "update", "env_steps", "episode_return",
+                          "metric_seed"]  # fmt: skip
+    np.testing.assert_array_equal(cols["config"], [0] * 6 + [1] * 6)
+    np.testing.assert_array_equal(cols["lr"], [0.1] * 6 + [0.2] * 6)
+    np.testing.assert_array_equal(cols["seed"], [0, 0, 0, 1, 1, 1] * 2)
+    np.testing.assert_array_equal(cols["update"], [1, 2, 3] * 4)
+    np.testing.assert_array_equal(cols["env_steps"], [10, 20, 30] * 4)
+    # Row for config 1, seed 0, update 2 is run 2's second value.
+    row = (cols["config"] == 1) & (cols["seed"] == 0) & (cols["update"] == 2)
+    assert cols["episode_return"][row] == ret[2, 1]
+    with pytest.raises(ValueError, match="4 runs, expected 3 configs"):
+        tidy_metrics({"lr": (1, 2, 3)}, 1, {"x": ret})
+
+
+def test_csv_round_trip_is_exact(tmp_path):
+    x = np.array([0.1, np.nan, -1.5e-8, 3.4028235e38], np.float32)
+    cols = {"config": np.array([0, 0, 1, 1]), "lr": np.array([1e-3, 1e-3, 0.1, 0.1]), "x": x}
+    text = to_csv(cols)
+    assert text.splitlines()[:2] == ["config,lr,x", "0,0.001,0.1"]
+    (tmp_path / "m.csv").write_text(text)
+    back = read_csv(tmp_path / "m.csv")
+    np.testing.assert_array_equal(back["x"].astype(np.float32), x)
+    np.testing.assert_array_equal(back["lr"], cols["lr"])
+
+
+def test_final_scores_and_summary_by_hand():
+    # One config, 2 seeds, 10 updates: the last 10% is update 10. Seed 1 has NaN there,
+    # so use fraction 0.2 (updates 9, 10).
+    ret = np.array([[0.0] * 8 + [1.0, 3.0], [0.0] * 8 + [5.0, np.nan]])
+    cols = tidy_metrics({}, 2, {"episode_return": ret, "env_steps": np.ones((2, 10))})
+    configs, scores = final_scores(cols, fraction=0.2)
+    np.testing.assert_array_equal(configs, [0])
+    np.testing.assert_allclose(scores, [[2.0, 5.0]])
+    (row,) = summarize(cols, (), fraction=0.2)
+    assert row["mean"] == pytest.approx(3.5) and row["num_seeds"] == 2
+    assert row["ci_low"] <= 3.5 <= row["ci_high"]
+    # IQM of 8 seeds with an outlier keeps the middle half.
+    ret8 = np.array([1, 2, 3, 4, 5, 6, 7, 1000.0])[:, None]
+    (row8,) = summarize(tidy_metrics({}, 8, {"episode_return": ret8}), (), fraction=1.0)
+    assert row8["iqm"] == pytest.approx(4.5) and row8["iqm_ci_low"] <= 4.5 <= row8["iqm_ci_high"]
+
+
+def test_spec_yaml_fingerprint_and_diff(tmp_path):
+    spec = RunSpec("ppo", "CartPole-v1", grid={"lr": (1e-3, 1e-4)}, config={"h": (64, 64)})
+    path = tmp_path / "config.yaml"
+    path.write_text(spec.to_yaml())
+    data = load_config_file(path)
+    assert data["grid"] == {"lr": [1e-3, 1e-4]} and data["config"] == {"h": [64, 64]}
+    again = RunSpec(**{**data, "grid": {"lr": (1e-3, 1e-4)}, "config": {"h": (64, 64)}})
+    assert again.fingerprint() == spec.fingerprint()
+    other = RunSpec("ppo", "CartPole-v1", grid={"lr": (1e-3,)}, config={"h": (64, 64)})
+    assert other.fingerprint() != spec.fingerprint()
+    assert diff_specs(spec.to_dict(), {**spec.to_dict(), "config": {}}) == [
+        "config.h: [64, 64] != '<missing>'"
+    ]
+
+
+def test_config_file_formats_and_errors(tmp_path):
+    toml = tmp_path / "c.toml"
+    toml.write_text('algo = "dqn"\nnum_seeds = 4\n[config]\nlearning_rate = 1e-3\n')
+    assert load_config_file(toml) == {
+        "algo": "dqn",
+        "num_seeds": 4,
+        "config": {"learning_rate": 1e-3},
+    }
+    bad = tmp_path / "bad.yaml"
+    for text, needle in [
+        ("- 1\n- 2\n", "must hold a mapping"),
+        ("algo: x\nextra: 1\n", "unknown key(s) 'extra'"),
+        ("grid: 3\n", "'grid' must be a mapping"),
+    ]:
+        bad.write_text(text)
+        with pytest.raises(ValueError, match=needle.replace("(", r"\(").replace(")", r"\)")):
+            load_config_file(bad)
+    with pytest.raises(ValueError, match="does not exist"):
+        load_config_file(tmp_path / "missing.yaml")
