@@ -70,7 +70,7 @@ def train_argv(args: Args) -> list[str]:
 
 def steady_state(args: Args) -> list[dict]:
     from jaxrl.cli.args import parse_train
-    from jaxrl.cli.bench import time_fused, time_workflow
+    from jaxrl.cli.bench import compare
     from jaxrl.cli.train import auto_segment_updates, build_sweep, setup_jax
 
     req = parse_train([*train_argv(args), "--no-compile-cache"])
@@ -79,10 +79,8 @@ def steady_state(args: Args) -> list[dict]:
     k = auto_segment_updates(num_updates, args.segments)
     spec = dataclasses.replace(req.spec, segment_updates=k)
     req = dataclasses.replace(req, spec=spec)
-    rows = [time_fused(req, args.repeats)]
-    for interval in (args.progress_interval, 0):
-        row = time_workflow(req, args.repeats, progress=True, progress_interval=interval)
-        rows.append(row)
+    variants = [{"progress": True, "progress_interval": i} for i in (args.progress_interval, 0)]
+    rows = compare(req, args.repeats, variants)
     for r in rows:
         r["num_updates"], r["segment_updates"] = num_updates, k
     return rows
@@ -121,13 +119,11 @@ def main(args: Args) -> None:
 
     device = f"{jax.devices()[0].device_kind} x{jax.device_count()}"
     rows = steady_state(args)
-    base = rows[0]["run_s"]
     print(f"\nSteady state ({device}; {args.algo} on {args.env}, {args.num_seeds} seeds, "
           f"{rows[0]['num_updates']} updates, segments of {rows[0]['segment_updates']}):")  # fmt: skip
     print("| mode | compile s | run s | env steps/s | overhead |")
     print("|---|---|---|---|---|")
     for r in rows:
-        r["overhead_pct"] = 100.0 * (r["run_s"] / base - 1.0)
         print(f"| {r['mode']} | {r['compile_s']:.2f} | {r['run_s']:.3f} | "
               f"{r['env_steps_per_s']:.4g} | {r['overhead_pct']:+.1f}% |")  # fmt: skip
     result = {"device": device, "args": dataclasses.asdict(args), "steady_state": rows}

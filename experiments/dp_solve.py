@@ -74,7 +74,7 @@ def timed(fn, *args, repeats: int = 3):
 def solve_problem(name: str, m: int) -> tuple[dict, list[dict]]:
     """Random-policy evaluation and VI/PI/MPI on one problem; returns (arrays, table rows)."""
     mdp = getattr(T, name)()
-    S, A, gamma = mdp.num_states, mdp.num_actions, float(mdp.gamma)
+    S, A, gamma = mdp.num_states, mdp.num_actions, round(float(mdp.gamma), 6)
     uniform = dp.uniform_policy(mdp)
     # Gambler's problem at gamma = 1: the exact solve would meet an improper (stake-0) policy.
     pi_eval = "iterative" if name == "gamblers_problem" else None

@@ -96,9 +96,10 @@ def smooth(x: np.ndarray, window: int) -> np.ndarray:
 def on_grid(x_steps: np.ndarray, y: np.ndarray, grid: np.ndarray, before=np.nan) -> np.ndarray:
     """Right-continuous step functions ``y_i(t) = y[i, k]`` for ``x[i, k] <= t < x[i, k+1]``.
 
-    ``x_steps [N, K]`` increasing per row, ``y [N, K]``; returns ``[N, len(grid)]`` with
-    ``before`` where ``t < x[i, 0]``.
+    ``x_steps [N, K]`` increasing per row, ``y [N, K]`` (or ``[K]``, shared); returns
+    ``[N, len(grid)]`` with ``before`` where ``t < x[i, 0]``.
     """
+    y = np.broadcast_to(y, x_steps.shape)
     out = np.full((len(x_steps), len(grid)), before, np.float64)
     for i in range(len(x_steps)):
         k = np.searchsorted(x_steps[i], grid, side="right") - 1

@@ -41,7 +41,7 @@ def main() -> None:
     env = TabularEnv(random_walk(), max_steps_in_episode=1000)
     base = TabularConfig(
         algorithm="td0", num_episodes=args.num_episodes, q_init="constant", q_init_value=0.5,
-        max_episode_steps=200,
+        max_episode_steps=100,
     )  # fmt: skip
     record = lambda carry: carry.tables.v  # noqa: E731
     rms = {}
@@ -49,7 +49,9 @@ def main() -> None:
     for alg, alphas in (("td0", TD_ALPHAS), ("mc", MC_ALPHAS)):
         fn = history_fn(env, env.default_params, dataclasses.replace(base, algorithm=alg), record)
         with Timer(f"{alg}: {len(alphas)} alphas x {args.num_seeds} runs"):
-            res = run_sweep(fn, {"alpha": alphas}, num_seeds=args.num_seeds)
+            res = run_sweep(
+                fn, {"alpha": alphas}, num_seeds=args.num_seeds, chunk_size=len(alphas) * args.num_seeds
+            )
         v_hist = res.values[1][..., 1:6]  # [alpha, seed, E + 1, 5]
         histories[alg] = v_hist
         err = np.sqrt(np.mean((v_hist - TRUE_V) ** 2, axis=-1))  # [alpha, seed, E + 1]

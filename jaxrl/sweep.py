@@ -14,6 +14,14 @@ Typical use with a learner's config::
     result = run_sweep(fn, grid={"alpha": [0.1, 0.5], "epsilon": [0.05, 0.1]}, num_seeds=100)
     result.values["episode_returns"]  # [2, 2, 100, E]  axes ("alpha", "epsilon", "seed", ...)
     summary = result.aggregate(lambda out: out.episode_returns[..., -100:].mean(-1))
+
+:class:`SegmentedSweep` runs the same batch as a carry, ``K`` updates per jitted call (for
+checkpoints, resume and progress reporting; ``jaxrl train`` is built on it)::
+
+    seg = SegmentedSweep(make_trainer, base_config, grid, num_seeds=100)
+    inputs = seg.inputs(chunk=0)
+    carry = seg.init(inputs)
+    carry, metrics = seg.run(carry, inputs, start=0, length=50)  # metrics [chunk_size, 50]
 """
 
 from __future__ import annotations

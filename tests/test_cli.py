@@ -233,24 +233,25 @@ def test_resume_of_single_chunk_mid_run(sweep_run, tmp_path):
     assert_same_run(sweep_run, d)
 
 
-def test_mismatched_and_damaged_checkpoints(tmp_path, capsys):
-    d = tmp_path / "run"
-    run_cli("--segment-updates", 3, "--run-dir", d, "--stop-after", 2)
-    # A checkpoint from another configuration: swap in another run's checkpoints.
-    other = tmp_path / "other"
-    run_cli("--segment-updates", 3, "--rate", 0.2, "--run-dir", other, "--stop-after", 2)
+def test_mismatched_and_damaged_checkpoints(sweep_run, tmp_path, capsys):
     import shutil
 
-    shutil.copytree(other / "checkpoints", tmp_path / "saved")
+    d = tmp_path / "run"
+    run_cli("--segment-updates", 3, "--run-dir", d, "--stop-after", 2)
+    saved = tmp_path / "saved"
+    shutil.copytree(d / "checkpoints", saved)
+    # Checkpoints of another configuration (the sweep's) in this run directory.
     shutil.rmtree(d / "checkpoints")
-    shutil.copytree(tmp_path / "saved", d / "checkpoints")
+    shutil.copytree(sweep_run / "checkpoints", d / "checkpoints")
     capsys.readouterr()
     assert main(["train", "--resume", str(d), "--no-progress"]) == 2
     assert "different run configuration" in capsys.readouterr().err
     # A damaged checkpoint names its folder and the way out.
-    latest = max((other / "checkpoints").glob("[0-9]*"), key=lambda p: int(p.name))
+    shutil.rmtree(d / "checkpoints")
+    shutil.copytree(saved, d / "checkpoints")
+    latest = max((d / "checkpoints").glob("[0-9]*"), key=lambda p: int(p.name))
     (latest / "carry" / "manifest.ocdbt").write_bytes(b"garbage")
-    assert main(["train", "--resume", str(other), "--no-progress"]) == 2
+    assert main(["train", "--resume", str(d), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "damaged or unreadable" in err and "Traceback" not in err
 
@@ -309,7 +310,9 @@ def test_sigkill_mid_run_resumes_from_last_checkpoint(tmp_path):
         )
     try:
         deadline = time.time() + 120
-        while not any(p.parent.name.isdigit() for p in (d / "checkpoints").glob("*/commit_success.txt")):
+        while not any(
+            p.parent.name.isdigit() for p in (d / "checkpoints").glob("*/commit_success.txt")
+        ):
             assert proc.poll() is None, log.read_text()[-3000:]
             assert time.time() < deadline, "no checkpoint appeared"
             time.sleep(0.05)
@@ -325,13 +328,14 @@ def test_sigkill_mid_run_resumes_from_last_checkpoint(tmp_path):
     assert_same_run(d, ref)
 
 
-def test_sharded_over_four_cpu_devices_equals_one_device(tmp_path):
-    d4, d1 = tmp_path / "four", tmp_path / "one"
-    args = [*TOY, "--grid", "rate=0.1,0.5,0.9", "--num-seeds", 3, "--segment-updates", 4]
+def test_sharded_over_four_cpu_devices_equals_one_device(sweep_run, tmp_path):
+    """The sweep fixture's 6 runs over 4 CPU devices (chunk padded to 8), with in-program
+    progress callbacks, give the single-device results."""
+    d4 = tmp_path / "four"
+    args = [*TOY, "--grid", "rate=0.1,0.9", "--num-seeds", 3, "--segment-updates", 5]
     env4 = _env(XLA_FLAGS="--xla_force_host_platform_device_count=4")
-    out = _jaxrl("train", *args, "--run-dir", d4, env=env4)
-    assert "Traceback" not in out.stderr
+    out = _jaxrl("train", *args, "--run-dir", d4, "--progress", "--progress-interval", 2, env=env4)
+    assert "Traceback" not in out.stderr and "12/12 updates" in out.stderr
     assert yaml.safe_load((d4 / "environment.json").read_text())["device_count"] == 4
-    assert yaml.safe_load((d4 / "config.yaml").read_text())["chunk_size"] == 12  # 9 -> 12
-    run_cli(*args[len(TOY) :], "--run-dir", d1)
-    assert_same_run(d4, d1)
+    assert yaml.safe_load((d4 / "config.yaml").read_text())["chunk_size"] == 8  # 6 -> 8
+    assert_same_run(d4, sweep_run)

@@ -41,12 +41,10 @@ class PlotArgs:
     """Learning curves and aggregate bar charts of one or several run directories."""
 
     run_dirs: Annotated[tuple[Path, ...], tyro.conf.Positional]  # run directories
-    out: Path | None = (
-        None  # output folder (default: RUN_DIR/plots for one run, ./plots for several)
-    )
+    out: Path | None = None  # output folder (None: RUN_DIR/plots for one run, ./plots for several)
     metric: str = "episode_return"  # metric to plot
     x: str = "env_steps"  # x axis column
-    smooth: int | None = None  # moving-average window over updates (default: 1/50 of the run)
+    smooth: int | None = None  # moving-average window over updates (None: 1/50 of the run)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,14 +94,12 @@ def _train(argv: Sequence[str], command: str) -> int:
 
 def _bench(argv: Sequence[str]) -> int:
     from jaxrl.cli.args import parse_train
-    from jaxrl.cli.bench import format_rows, time_fused, time_workflow
+    from jaxrl.cli.bench import compare, format_rows
     from jaxrl.cli.train import setup_jax
 
     req = parse_train(argv, "bench", extra=BenchArgs)
     setup_jax(req.options)
-    repeats = req.extra.repeats
-    rows = [time_fused(req, repeats), time_workflow(req, repeats)]
-    print(format_rows(rows))
+    print(format_rows(compare(req, req.extra.repeats)))
     return 0
 
 

@@ -32,7 +32,11 @@ Append = tyro.conf.UseAppendAction
 
 @dataclasses.dataclass(frozen=True)
 class RunOptions:
-    """Run options. Values come from the algorithm's defaults, then --config FILE, then flags."""
+    """Run options. Values come from the algorithm's defaults, then --config FILE, then flags
+    (--resume RUN_DIR takes them from RUN_DIR/config.yaml). --progress-interval N makes the
+    program itself report every N updates; 0 reports between segments only, which keeps the
+    program in the persistent compilation cache (JAX never caches programs with host
+    callbacks); None means 0, or 1/100 of the run with --fused."""
 
     algo: str = ""  # learner: tabular, reinforce, a2c, ppo, dqn, ddpg, td3, sac (`jaxrl list`)
     env: str = ""  # environment name (`jaxrl list`)
@@ -41,29 +45,21 @@ class RunOptions:
     num_seeds: int = 1  # seeds per configuration
     seed: int = 0  # base seed: run k uses fold_in(key(seed), k) at every grid point
     grid: Annotated[tuple[str, ...], Append] = ()  # FIELD=V1,V2,... over a numeric field
-    run_dir: Path | None = None  # output directory (default: runs/ALGO-ENV-TIME)
+    run_dir: Path | None = None  # output directory (None: runs/ALGO-ENV-TIME)
     resume: Path | None = None  # continue the run in this directory from its last checkpoint
     overwrite: bool = False  # replace an existing run directory
-    segment_updates: int | None = None  # updates per jitted call (default: about 1/20 of the run)
+    segment_updates: int | None = None  # updates per jitted call (None: about 1/20 of the run)
     fused: bool = False  # one call per chunk: fastest, no checkpoints inside a chunk
-    chunk_size: int | None = None  # runs per call (default: as many as fit the device memory)
+    chunk_size: int | None = None  # runs per call (None: as many as fit the device memory)
     progress: bool = True  # progress bar / log lines on stderr
-    progress_interval: int | None = (
-        None  # in-program progress every N updates (0: between calls only; default 0, fused: 1/100 of the run)
-    )
-    tensorboard: bool = (
-        False  # also write TensorBoard scalars to RUN_DIR/tensorboard (tensorboardX)
-    )
-    compile_cache: bool = (
-        True  # JAX persistent compilation cache ($JAXRL_CACHE_DIR or ~/.cache/jaxrl/jax)
-    )
+    progress_interval: int | None = None  # report from the program every N updates (see above)
+    tensorboard: bool = False  # also write TensorBoard scalars (needs tensorboardX)
+    compile_cache: bool = True  # persistent compilation cache ($JAXRL_CACHE_DIR, ~/.cache/jaxrl)
     checkpoint_every: int = 1  # checkpoint every N segments
     keep_checkpoints: int = 3  # keep the last N checkpoints
     save_final: bool = True  # save each chunk's final carry (trained parameters) in RUN_DIR/final
     plots: bool = True  # draw learning curves and aggregate bars at the end
-    stop_after: int | None = (
-        None  # stop (checkpointed) after N segments (fused: chunks); --resume continues
-    )
+    stop_after: int | None = None  # stop after N segments (fused: chunks), checkpointed
     coordinator_address: str | None = None  # multi-host: HOST:PORT of process 0
     num_processes: int | None = None  # multi-host: number of processes
     process_id: int | None = None  # multi-host: this process's index

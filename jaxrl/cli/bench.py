@@ -17,8 +17,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from jaxrl.cli.args import TrainRequest
 
 
@@ -30,37 +28,31 @@ def time_fused(req: TrainRequest, repeats: int = 3) -> dict[str, Any]:
     from jaxrl.sweep import _make_batched, config_fn
 
     seg = build_sweep(req.spec, req.config)
-    fn = config_fn(seg.make_trainer, seg.base_config)
-    batched = _make_batched(fn, req.spec.seed)
+    batched = _make_batched(config_fn(seg.make_trainer, seg.base_config), req.spec.seed)
     inputs = [seg.inputs(c) for c, _ in seg.plan.chunk_slices()]
     t0 = time.perf_counter()
     compiled = batched.lower(inputs[0].seeds, inputs[0].hparams).compile()
     compile_s = time.perf_counter() - t0
-    times, steps = [], 0.0
+    times = []
     for _ in range(repeats):
         t = time.perf_counter()
-        outs = [compiled(x.seeds, x.hparams) for x in inputs]
-        jax.block_until_ready(outs)
+        jax.block_until_ready([compiled(x.seeds, x.hparams) for x in inputs])
         times.append(time.perf_counter() - t)
-    for x, out in zip(inputs, outs, strict=True):
-        metrics = out[1] if isinstance(out, tuple) and isinstance(out[1], dict) else {}
-        if "env_steps" in metrics:
-            steps += float(np.asarray(metrics["env_steps"])[: x.num_valid, -1].sum())
-    return _row("fused jit(vmap(trainer))", compile_s, times, steps)
+    return _row("fused jit(vmap(trainer))", compile_s, times, float("nan"))
 
 
 def time_workflow(req: TrainRequest, repeats: int = 3, **overrides: Any) -> dict[str, Any]:
-    """Run the ``jaxrl train`` driver ``repeats`` times in scratch run directories."""
+    """Run the ``jaxrl train`` driver ``repeats`` times in scratch run directories (with
+    ``overrides`` of its RunOptions); later repeats reuse the first one's programs."""
     from jaxrl.cli.train import Driver
 
     opts = dataclasses.replace(req.options, plots=False, overwrite=True, **overrides)
-    times, ckpt, compile_s, steps, summary = [], [], [], 0.0, {}
+    times, ckpt, compile_s, steps, summary, sweep = [], [], [], 0.0, {}, None
     with tempfile.TemporaryDirectory(prefix="jaxrl-bench-") as tmp:
         for i in range(repeats):
-            run = dataclasses.replace(
-                req, options=opts, run_dir=Path(tmp) / f"run{i}", resume=False
-            )
-            summary = Driver(run, verbose=False).run()
+            run = dataclasses.replace(req, options=opts, run_dir=Path(tmp) / f"r{i}", resume=False)
+            driver = Driver(run, verbose=False, sweep=sweep)
+            summary, sweep = driver.run(), driver.seg
             times.append(summary["timing"]["train_s"])
             ckpt.append(summary["timing"]["checkpoint_s"])
             compile_s.append(summary["timing"]["compile_total_s"])
@@ -72,6 +64,19 @@ def time_workflow(req: TrainRequest, repeats: int = 3, **overrides: Any) -> dict
     row = _row(name, compile_s[0], times, steps)
     row["checkpoint_s"] = statistics.median(ckpt)
     return row
+
+
+def compare(req: TrainRequest, repeats: int = 3, variants: Any = ({},)) -> list[dict[str, Any]]:
+    """The fused program, then the workflow with each dict of RunOptions overrides in
+    ``variants``; env steps (the same batch in every mode) come from the workflow runs."""
+    rows = [time_fused(req, repeats)]
+    rows += [time_workflow(req, repeats, **v) for v in variants]
+    steps = rows[1]["env_steps"]
+    rows[0]["env_steps"] = steps
+    rows[0]["env_steps_per_s"] = steps / rows[0]["run_s"]
+    for r in rows:
+        r["overhead_pct"] = 100.0 * (r["run_s"] / rows[0]["run_s"] - 1.0)
+    return rows
 
 
 def _row(name: str, compile_s: float, times: list[float], steps: float) -> dict[str, Any]:
@@ -87,18 +92,13 @@ def _row(name: str, compile_s: float, times: list[float], steps: float) -> dict[
 
 
 def format_rows(rows: list[dict[str, Any]]) -> str:
-    base = rows[0]["run_s"]
-    lines = [
-        "| mode | compile s | run s | env steps/s | overhead vs first |",
-        "|---|---|---|---|---|",
-    ]
+    lines = ["| mode | compile s | run s | env steps/s | overhead |", "|---|---|---|---|---|"]
     for r in rows:
-        over = 100.0 * (r["run_s"] / base - 1.0)
         lines.append(
             f"| {r['mode']} | {r['compile_s']:.2f} | {r['run_s']:.3f} | "
-            f"{r['env_steps_per_s']:.4g} | {over:+.1f}% |"
+            f"{r['env_steps_per_s']:.4g} | {r['overhead_pct']:+.1f}% |"
         )
     return "\n".join(lines)
 
 
-__all__ = ["format_rows", "time_fused", "time_workflow"]
+__all__ = ["compare", "format_rows", "time_fused", "time_workflow"]

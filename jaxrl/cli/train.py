@@ -120,7 +120,9 @@ class _Forward:
 class Driver:
     """Runs a :class:`TrainRequest` (see the module docstring)."""
 
-    def __init__(self, req: TrainRequest, stream=None, verbose: bool = True):
+    def __init__(self, req: TrainRequest, stream=None, verbose: bool = True, sweep=None):
+        """``sweep``: a :class:`SegmentedSweep` of an earlier driver of the same request, to
+        reuse its compiled programs (benchmarks)."""
         import jax
 
         from jaxrl.runs import RunDir
@@ -130,8 +132,12 @@ class Driver:
         self.verbose = verbose
         self.rd = RunDir(req.run_dir)
         self.main = jax.process_index() == 0
-        self.forward = _Forward()
-        self.seg = build_sweep(self.spec, req.config, self.forward if self.opts.progress else None)
+        self.single_process = jax.process_count() == 1
+        if sweep is None:
+            forward = _Forward() if self.opts.progress else None
+            sweep = build_sweep(self.spec, req.config, forward)
+        self.seg = sweep
+        self.forward = sweep.progress if isinstance(sweep.progress, _Forward) else _Forward()
         self.timing = {"checkpoint_s": 0.0, "train_s": 0.0}
         self.train_start: float | None = None
         self.units_done = 0  # segments (fused: chunks) run by this launch, for --stop-after
@@ -199,6 +205,13 @@ class Driver:
         rd.write_spec(self.spec)
         write_json(rd.environment, environment_info())
 
+    def _sync(self, name: str) -> None:
+        """Barrier across processes (multi-host: the run directory is shared)."""
+        if not self.single_process:
+            from jax.experimental import multihost_utils
+
+            multihost_utils.sync_global_devices(f"jaxrl:{name}")
+
     # -- the run ---------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         from jaxrl.checkpoint import Checkpointer
@@ -208,6 +221,7 @@ class Driver:
         self._check_dir()
         self._resolve()
         self._write_dir()
+        self._sync("run directory ready")
         seg, plan = self.seg, self.seg.plan
         runs = [sl.stop - sl.start for _, sl in plan.chunk_slices()]
         self.progress = (
@@ -361,7 +375,9 @@ class Driver:
         must = done == u or self.stopping()  # the chunk's end, or --stop-after
         # A due checkpoint is skipped while the previous one is still being written: the run
         # never waits for the disk (which segments are saved does not change the results).
-        if must or (index % self.opts.checkpoint_every == 0 and not self.ckpt.busy()):
+        # (With several processes every one must take the same decision: they wait instead.)
+        busy = self.single_process and self.ckpt.busy()
+        if must or (index % self.opts.checkpoint_every == 0 and not busy):
             t = time.perf_counter()
             meta = {"chunk": c, "updates_done": done, "fingerprint": self.fingerprint}
             self.ckpt.save(c * u + done, carry, history, meta)
@@ -411,6 +427,7 @@ class Driver:
             "fused": self.spec.fused,
             "progress_interval": self.seg.progress_interval,
             "resumed": self.req.resume,
+            "complete": True,
             "metric": "episode_return",
             "final_fraction": 0.1,
             "configs": rows,

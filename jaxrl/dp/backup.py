@@ -174,14 +174,17 @@ class SparseChain(NamedTuple):
 Chain = DenseChain | SparseChain
 
 
-def policy_chain(model: Model, policy: jax.Array) -> tuple[Chain, jax.Array]:
+def policy_chain(
+    model: Model, policy: jax.Array, r: jax.Array | None = None
+) -> tuple[Chain, jax.Array]:
     """The Markov chain a policy induces: ``(P_pi, r_pi [S])``.
 
     ``P_pi[s, s'] = sum_a pi(a|s) P[s, a, s']``, ``r_pi[s] = sum_a pi(a|s) r[s, a]``. Dense
     models give a :class:`DenseChain` ``[S, S]``; sparse ones a :class:`SparseChain` with
-    ``M = K`` successors (deterministic policy) or ``M = A K`` (stochastic).
+    ``M = K`` successors (deterministic policy) or ``M = A K`` (stochastic). Pass the expected
+    reward ``r [S, A]`` when it is at hand (inside loops: it reads all of ``P`` and ``R``).
     """
-    r = model.expected_reward()
+    r = model.expected_reward() if r is None else r
     S = model.num_states
     rows = jnp.arange(S)
     deterministic = jnp.issubdtype(policy.dtype, jnp.integer)

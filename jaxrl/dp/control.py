@@ -86,6 +86,7 @@ def _error_bound(gamma, diff):
 
 def _gpi(
     model: Model,
+    r: jax.Array,
     v0: jax.Array,
     evaluate: Callable[[jax.Array, jax.Array, jax.Array], jax.Array],
     tol,
@@ -93,8 +94,8 @@ def _gpi(
     stop: str,
     keep_policy: bool,
 ) -> DPResult:
-    """The shared loop. ``evaluate(pi, u, v_prev) -> v`` is the partial/complete evaluation."""
-    r = model.expected_reward()
+    """The shared loop. ``r [S, A]`` is the expected reward; ``evaluate(pi, u, v_prev) -> v`` the
+    partial or complete evaluation of ``pi`` (``u = T v_prev``)."""
     gamma = model.gamma
 
     def backup(v, pi_prev, stop_state, flat):
@@ -164,7 +165,8 @@ def _check_common(model: Model, tol, max_iters: int, stop: str) -> None:
 
 @partial(jax.jit, static_argnames=("max_iters", "stop"))
 def _value_iteration(model, v0, tol, max_iters, stop):
-    return _gpi(model, v0, lambda pi, u, v: u, tol, max_iters, stop, keep_policy=False)
+    r = model.expected_reward()
+    return _gpi(model, r, v0, lambda pi, u, v: u, tol, max_iters, stop, keep_policy=False)
 
 
 def value_iteration(
@@ -195,11 +197,11 @@ def value_iteration(
 # --- modified policy iteration --------------------------------------------------------------
 
 
-def _partial_evaluation(model: Model, m: int):
+def _partial_evaluation(model: Model, r: jax.Array, m: int):
     """``evaluate(pi, u) = T_pi^{m-1} u``."""
 
     def evaluate(pi, u, v_prev):
-        chain, r_pi = policy_chain(model, pi)
+        chain, r_pi = policy_chain(model, pi, r)
 
         def sweep(_, v):
             return mask_terminal(model, r_pi + model.gamma * chain_apply(chain, v))
@@ -211,8 +213,9 @@ def _partial_evaluation(model: Model, m: int):
 
 @partial(jax.jit, static_argnames=("m", "max_iters", "stop"))
 def _modified_policy_iteration(model, v0, m, tol, max_iters, stop):
-    evaluate = _partial_evaluation(model, m)
-    return _gpi(model, v0, evaluate, tol, max_iters, stop, keep_policy=False)
+    r = model.expected_reward()
+    evaluate = _partial_evaluation(model, r, m)
+    return _gpi(model, r, v0, evaluate, tol, max_iters, stop, keep_policy=False)
 
 
 def modified_policy_iteration(
@@ -241,18 +244,20 @@ def modified_policy_iteration(
 
 @partial(jax.jit, static_argnames=("evaluation", "max_iters", "eval_max_iters"))
 def _policy_iteration(model, tol, max_iters, evaluation, eval_max_iters):
+    r = model.expected_reward()
+
     def exact(pi, u, v_prev):
-        chain, r_pi = policy_chain(model, pi)
+        chain, r_pi = policy_chain(model, pi, r)
         return solve_chain(chain, r_pi, model.gamma, model.terminal)
 
     def iterative(pi, u, v_prev):  # warm-started from the previous values
-        chain, r_pi = policy_chain(model, pi)
+        chain, r_pi = policy_chain(model, pi, r)
         res = iterate_chain(chain, r_pi, model.gamma, model.terminal, v_prev, tol, eval_max_iters)
         return res.values
 
     evaluate = exact if evaluation == "exact" else iterative
     v0 = evaluate(uniform_policy(model), None, jnp.zeros(model.num_states, model.gamma.dtype))
-    return _gpi(model, v0, evaluate, tol, max_iters, "norm", keep_policy=True)
+    return _gpi(model, r, v0, evaluate, tol, max_iters, "norm", keep_policy=True)
 
 
 def policy_iteration(
