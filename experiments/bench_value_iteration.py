@@ -7,8 +7,9 @@ dense vs sparse; a 10^6-state sparse MDP; time to an epsilon-optimal policy (VI 
 Sections 1-4 run in float32 on the device (NumPy float32 and pymdptoolbox float64 on the host
 CPU); section 5 in float64:
 
-1. **Copy bandwidth** of the device: a jitted ``x + 1`` over a large array (bytes read +
-   written per second), and a ``sum`` (bytes read per second).
+1. **Copy bandwidth** of the device: the best of a jitted ``x + 1`` / ``rows * 2`` over a large
+   array (bytes read + written per second), and of a ``sum`` / row sums (bytes read per second;
+   a sweep mostly reads ``P``, so this is its roofline).
 2. **Dense sweeps**: ``B`` Garnet MDPs (``S`` states, ``A`` actions) solved in one XLA program
    for a fixed number of sweeps. ``jaxrl`` is ``jit(vmap(value_iteration(stop="none")))``, the
    library as users call it (stop statistics and greedy policy included); ``einsum`` /
@@ -92,11 +93,23 @@ def median_time(fn, *args, repeats: int = 5) -> float:
 
 
 def copy_bandwidth(megabytes: int) -> dict:
-    n = megabytes * 2**20 // 4
+    """Best of a few spellings of a copy (bytes read + written per second) and of a read."""
+    n = megabytes * 2**20 // 4 // 4096 * 4096
     x = jnp.arange(n, dtype=jnp.float32)
-    t_copy = median_time(jax.jit(lambda x: x + 1.0), x, repeats=10)
-    t_read = median_time(jax.jit(jnp.sum), x, repeats=10)
-    return dict(bytes=4 * n, copy_GBps=2 * 4 * n / t_copy / 1e9, read_GBps=4 * n / t_read / 1e9)
+    rows = x.reshape(-1, 4096)
+    variants = {
+        "copy: x + 1": (jax.jit(lambda x: x + 1.0), x, 8 * n),
+        "copy: rows * 2": (jax.jit(lambda r: r * 2.0), rows, 8 * n),
+        "read: sum(x)": (jax.jit(jnp.sum), x, 4 * n),
+        "read: rows.sum(1)": (jax.jit(lambda r: jnp.sum(r, axis=1)), rows, 4 * n),
+    }
+    gbps = {
+        k: nbytes / median_time(f, arg, repeats=10) / 1e9
+        for k, (f, arg, nbytes) in variants.items()
+    }
+    return dict(bytes=4 * n, variants_GBps=gbps,
+                copy_GBps=max(v for k, v in gbps.items() if k.startswith("copy")),
+                read_GBps=max(v for k, v in gbps.items() if k.startswith("read")))  # fmt: skip
 
 
 # --- 2. dense sweeps -------------------------------------------------------------------------
@@ -161,7 +174,7 @@ def toolbox_sweep_time(P: np.ndarray, r: np.ndarray, gamma: float, sweeps: int, 
     return (time.perf_counter() - t0) / sweeps
 
 
-def dense_row(B: int, S: int, A: int, preset: dict, copy_bw: float) -> dict:
+def dense_row(B: int, S: int, A: int, preset: dict, copy: dict) -> dict:
     gamma = 0.99
     mdps = jax.block_until_ready(garnets(B, S, A, min(8, S), gamma))
     p_bytes = 4 * B * S * A * S
@@ -170,7 +183,8 @@ def dense_row(B: int, S: int, A: int, preset: dict, copy_bw: float) -> dict:
     r = jax.vmap(lambda m: m.expected_reward())(mdps)
     row = dict(B=B, S=S, A=A, P_MB=p_bytes / 2**20, sweeps=n, jaxrl_ms=1e3 * t_lib,
                jaxrl_sweeps_per_s=1 / t_lib, jaxrl_GBps=p_bytes / t_lib / 1e9)  # fmt: skip
-    row["jaxrl_pct_copy"] = 100 * row["jaxrl_GBps"] / copy_bw
+    row["jaxrl_pct_copy"] = 100 * row["jaxrl_GBps"] / copy["copy_GBps"]
+    row["jaxrl_pct_read"] = 100 * row["jaxrl_GBps"] / copy["read_GBps"]
     for kernel in ("einsum", "reduce"):
         t = median_time(raw_sweeps, mdps.P, r, mdps.gamma, n, kernel) / n
         row[f"{kernel}_ms"] = 1e3 * t
@@ -205,11 +219,9 @@ def dense_vs_sparse_row(B: int, S: int, A: int, b: int, preset: dict) -> dict:
     sparse_bytes = 8 * B * S * A * b  # int32 index + float32 probability per successor
     n = int(np.clip(preset["target_bytes"] / dense_bytes, 10, 2000))
     t_sparse = median_time(library_sweeps, sparse, n) / n
-    del sparse
     dense = jax.block_until_ready(garnets(B, S, A, b, gamma))  # same keys -> the same MDPs
     t_dense = median_time(library_sweeps, dense, n) / n
-    same = float(jnp.max(jnp.abs(library_sweeps(dense, 50) -
-                                 library_sweeps(sparse_garnets(B, S, A, b, gamma), 50))))  # fmt: skip
+    same = float(jnp.max(jnp.abs(library_sweeps(dense, 50) - library_sweeps(sparse, 50))))
     return dict(B=B, S=S, A=A, b=b, sweeps=n, dense_ms=1e3 * t_dense, sparse_ms=1e3 * t_sparse,
                 speedup=t_dense / t_sparse, dense_MB=dense_bytes / 2**20,
                 sparse_MB=sparse_bytes / 2**20, sparse_GBps=sparse_bytes / t_sparse / 1e9,
@@ -274,8 +286,8 @@ def _time_to_eps(kind: str, size: int, gamma: float, mpi_ms, toolbox: bool, budg
         it = int(r.iterations)
         policies.append(r.policy)
         rows.append(dict(base, method=method, seconds=t, optimality_backups=it,
-                         sweeps=1 + (it - 1) * sweeps_per_backup,
-                         error_bound=float(r.error_bound), converged=bool(r.converged)))  # fmt: skip
+                         sweeps=1 + (it - 1) * sweeps_per_backup, converged=bool(r.converged),
+                         error_bound=float(r.error_bound)))  # fmt: skip
 
     run("value_iteration", jax.jit(lambda m: dp.value_iteration(m, tol=eps, stop="span")), 1)
     for k in mpi_ms:
@@ -333,8 +345,8 @@ def save_figure(path: Path, copy: dict, dense: list[dict], eps_rows: list[dict],
     for i, (key, name) in enumerate((("jaxrl_GBps", "jaxrl VI"), ("einsum_GBps", "bare einsum"),
                                      ("reduce_GBps", "bare mul+sum"))):  # fmt: skip
         ax1.bar(x + (i - 1) * 0.27, [r[key] for r in dense], 0.27, label=name)
-    ax1.axhline(copy["copy_GBps"], color="k", ls="--", label="copy (x + 1)")
-    ax1.axhline(copy["read_GBps"], color="gray", ls=":", label="read (sum)")
+    ax1.axhline(copy["copy_GBps"], color="k", ls="--", label="copy (best of 2)")
+    ax1.axhline(copy["read_GBps"], color="gray", ls=":", label="read only (best of 2)")
     ax1.set_xticks(x, labels, fontsize=7)
     ax1.set_ylabel("GB/s of P read per sweep")
     ax1.set_title(f"dense value-iteration sweeps, A=4 ({device})", fontsize=9)
@@ -343,8 +355,9 @@ def save_figure(path: Path, copy: dict, dense: list[dict], eps_rows: list[dict],
     groups = list(dict.fromkeys((r["problem"], r["S"], r["gamma"]) for r in eps_rows))
     w = 0.8 / max(1, len(methods))
     for i, m in enumerate(methods):
-        ts = [next((r["seconds"] for r in eps_rows if r["method"] == m
-                    and (r["problem"], r["S"], r["gamma"]) == grp), np.nan) for grp in groups]  # fmt: skip
+        by_group = {(r["problem"], r["S"], r["gamma"]): r["seconds"]
+                    for r in eps_rows if r["method"] == m}  # fmt: skip
+        ts = [by_group.get(grp, np.nan) for grp in groups]
         ax2.bar(np.arange(len(groups)) + (i - (len(methods) - 1) / 2) * w, ts, w, label=m)
     ax2.set_yscale("log")
     ax2.set_xticks(np.arange(len(groups)), [f"{k} S={n}\ngamma={g}" for k, n, g in groups],
@@ -386,19 +399,21 @@ def main(argv=None) -> dict:
 
     copy = copy_bandwidth(preset["copy_mb"])
     res["copy"] = copy
-    print(f"copy bandwidth (x + 1 over {copy['bytes'] / 2**20:.0f} MiB, read + write): "
-          f"{copy['copy_GBps']:.1f} GB/s; read (sum): {copy['read_GBps']:.1f} GB/s")  # fmt: skip
+    print(f"copy bandwidth over {copy['bytes'] / 2**20:.0f} MiB (read + write): "
+          f"{copy['copy_GBps']:.1f} GB/s; read only: {copy['read_GBps']:.1f} GB/s ("
+          + ", ".join(f"{k} {v:.0f}" for k, v in copy["variants_GBps"].items()) + ")")  # fmt: skip
 
     dense = []
     if "dense" in args.sections:
         for B, S, A in preset["dense"]:
-            dense.append(dense_row(B, S, A, preset, copy["copy_GBps"]))
+            dense.append(dense_row(B, S, A, preset, copy))
             print(f"  dense B={B} S={S} A={A}: {dense[-1]['jaxrl_GBps']:.1f} GB/s", flush=True)
         print_table("dense sweeps (ms per sweep of all B MDPs; GB/s of P)", dense, [
             ("B", "B", 5, "d"), ("S", "S", 5, "d"), ("A", "A", 2, "d"), ("P MiB", "P_MB", 7, ".1f"),
             ("sweeps", "sweeps", 6, "d"), ("jaxrl ms", "jaxrl_ms", 9, ".4f"),
             ("sweeps/s", "jaxrl_sweeps_per_s", 9, ".4g"), ("GB/s", "jaxrl_GBps", 7, ".1f"),
-            ("%copy", "jaxrl_pct_copy", 6, ".0f"), ("einsum", "einsum_GBps", 7, ".1f"),
+            ("%copy", "jaxrl_pct_copy", 6, ".0f"), ("%read", "jaxrl_pct_read", 6, ".0f"),
+            ("einsum", "einsum_GBps", 7, ".1f"),
             ("mul+sum", "reduce_GBps", 7, ".1f"), ("numpy ms", "numpy_ms", 9, ".3f"),
             ("x numpy", "speedup_vs_numpy", 8, ".1f"), ("mdptb ms", "toolbox_ms", 9, ".3f"),
             ("x mdptb", "speedup_vs_toolbox", 8, ".1f")])  # fmt: skip
@@ -410,7 +425,8 @@ def main(argv=None) -> dict:
             ("B", "B", 4, "d"), ("S", "S", 6, "d"), ("A", "A", 2, "d"), ("b", "b", 2, "d"),
             ("dense MiB", "dense_MB", 9, ".1f"), ("sparse MiB", "sparse_MB", 10, ".2f"),
             ("dense ms", "dense_ms", 9, ".4f"), ("sparse ms", "sparse_ms", 9, ".4f"),
-            ("speedup", "speedup", 8, ".1f"), ("max|dv|", "max_abs_diff_after_50_sweeps", 8, ".1e")])  # fmt: skip
+            ("speedup", "speedup", 8, ".1f"),
+            ("max|dv|", "max_abs_diff_after_50_sweeps", 8, ".1e")])  # fmt: skip
         res["dense_vs_sparse"] = rows
 
     if "big" in args.sections:

@@ -41,12 +41,11 @@ class Args:
     algo: str = "ppo"  # algorithm (jaxrl list)
     env: str = "CartPole-v1"  # environment
     num_seeds: int = 16  # seeds in the batch
-    train_args: str = (
-        "--num-envs 64 --unroll-length 128 --total-timesteps 4000000"  # more `jaxrl train` flags
-    )
+    # more `jaxrl train` flags: 480 updates of 64 x 128 steps = 20 segments of 24, no remainder
+    train_args: str = "--num-envs 64 --unroll-length 128 --total-timesteps 3932160"
     segments: int = 20  # segments of the workflow run
     progress_interval: int = 5  # in-program progress every N updates
-    repeats: int = 3  # timed runs per mode (median)
+    repeats: int = 2  # timed runs per mode (median)
     launches: bool = True  # also time first vs second launch with the compilation cache
     small: bool = False  # CPU smoke run: tabular Q-learning on cliff walking, tiny
     out: Path = Path("results/bench_workflow")

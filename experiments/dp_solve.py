@@ -1,4 +1,4 @@
-"""Solve the textbook MDPs by dynamic programming, check the book's numbers, and batch-solve Garnets.
+"""Solve the textbook MDPs by DP, check the books' numbers, and batch-solve Garnet MDPs.
 
 ``python -m experiments.dp_solve`` (what ``make run`` runs; well under 2 min on a laptop CPU):
 
@@ -102,7 +102,8 @@ def solve_problem(name: str, m: int) -> tuple[dict, list[dict]]:
         # policies of the gambler's problem, whose values are undefined at gamma = 1)
         gap = None
         if name != "gamblers_problem":
-            gap = float(np.max(ref - np.asarray(dp.policy_evaluation_exact(mdp, res.policy))))
+            one_hot = jax.nn.one_hot(res.policy, A, dtype=uniform.dtype)  # reuses the compile
+            gap = float(np.max(ref - np.asarray(dp.policy_evaluation_exact(mdp, one_hot))))
         rows.append(dict(problem=name, states=S, actions=A, gamma=gamma, method=method,
                          iterations=int(res.iterations), converged=bool(res.converged),
                          delta=float(res.delta), error_bound=float(res.error_bound),

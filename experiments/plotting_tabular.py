@@ -26,7 +26,7 @@ ARROWS = {(-1, 0): "^", (0, 1): ">", (1, 0): "v", (0, -1): "<", (0, 0): "o",
 
 
 def best_actions(q: np.ndarray, tie_tol: float = 1e-4) -> list[list[int]]:
-    """For each state, the actions whose ``q`` is within ``tie_tol * max(1, |best|)`` of the best."""
+    """Per state, the actions whose ``q`` is within ``tie_tol * max(1, |best|)`` of the best."""
     q = np.asarray(q, np.float64)
     best = q.max(-1, keepdims=True)
     near = q >= best - tie_tol * np.maximum(1.0, np.abs(best))

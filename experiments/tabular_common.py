@@ -65,13 +65,18 @@ def history_fn(env, env_params, base_config, record: Callable[[Any], Any]):
     return fn
 
 
-def summarize(x: np.ndarray, axis: int = 0, max_elems: int = 20_000_000):
+def summarize(
+    x: np.ndarray, axis: int = 0, num_resamples: int = 2000, max_elems: int = 20_000_000
+):
     """:func:`jaxrl.stats.aggregate` along ``axis`` (seeds), chunked over the other axes."""
     x = np.moveaxis(np.asarray(x, np.float64), axis, -1)
     lead = x.shape[:-1]
     flat = x.reshape(-1, x.shape[-1])
-    step = max(1, max_elems // (2000 * flat.shape[-1]))
-    parts = [aggregate(flat[i : i + step], axis=-1) for i in range(0, len(flat), step)]
+    step = max(1, max_elems // (num_resamples * flat.shape[-1]))
+    parts = [
+        aggregate(flat[i : i + step], axis=-1, num_resamples=num_resamples)
+        for i in range(0, len(flat), step)
+    ]
     fields = [np.concatenate([getattr(p, f) for p in parts]).reshape(lead) for f in parts[0]._fields]
     return type(parts[0])(*fields)
 

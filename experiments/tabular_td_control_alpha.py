@@ -43,9 +43,9 @@ def main() -> None:
         fn = config_fn(lambda c: make_train(env, env.default_params, c), dataclasses.replace(
             base, algorithm=alg))  # fmt: skip
         with Timer(f"{label}: {len(ALPHAS)} alphas x {args.num_seeds} runs"):
-            res = run_sweep(
-                fn, {"alpha": ALPHAS}, args.num_seeds, chunk_size=len(ALPHAS) * args.num_seeds
-            )
+            # One chunk per alpha: a batch's episode loop runs until its longest episode ends,
+            # so large alphas (long, erratic SARSA episodes) must not hold up the others.
+            res = run_sweep(fn, {"alpha": ALPHAS}, args.num_seeds, chunk_size=args.num_seeds)
         rets = np.asarray(res.values.episode_returns)  # [alpha, seed, E]
         interim = summarize(rets[..., : args.interim].mean(-1), axis=1)
         asym = summarize(rets[..., half:].mean(-1), axis=1)

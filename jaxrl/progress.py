@@ -54,28 +54,24 @@ class Progress:
         self.done = 0  # updates over all chunks (per run)
         self.env_steps = 0.0  # over all runs
         self.episode_return = math.nan
+        self.log_every_s = log_every_s
+        self._use_bar = self.stream.isatty() if bar is None else bar
+        self._bar = None
         self._base_steps = 0.0  # env steps of finished chunks
         self._lock = threading.Lock()
-        self._t0: float | None = None
+        self._t0: float | None = None  # rates count from the first report (after compiling)
+        self._done0 = 0
         self._steps0 = 0.0
         self._last_log = 0.0
         self._logged_final = False
-        self.log_every_s = log_every_s
-        use_bar = self.stream.isatty() if bar is None else bar
-        self._bar = None
-        if use_bar:
-            from tqdm.auto import tqdm
-
-            self._bar = tqdm(total=self.total, unit="upd", file=self.stream, dynamic_ncols=True)
 
     def start_chunk(self, chunk: int, updates_done: int = 0, env_steps: float = 0.0) -> None:
-        """Begin (or resume) ``chunk`` with ``updates_done`` updates already done."""
+        """Begin (or resume) ``chunk`` with ``updates_done`` updates (``env_steps`` over its
+        runs) already done."""
         with self._lock:
             self.chunk = chunk
             self._base_steps = self.env_steps
             self._set(chunk * self.num_updates + updates_done, self.env_steps + env_steps)
-            if self._t0 is None:
-                self._t0, self._steps0 = time.perf_counter(), self.env_steps
 
     def finish_chunk(self) -> None:
         with self._lock:
@@ -89,18 +85,23 @@ class Progress:
     def report(self, updates_done: int, mean_env_steps: float, episode_return: float) -> None:
         """``updates_done`` in the current chunk; ``mean_env_steps`` per run of the chunk."""
         with self._lock:
-            runs = self.runs_per_chunk[self.chunk]
             done = self.chunk * self.num_updates + updates_done
             if done < self.done:  # a late callback from an earlier point: ignore
                 return
+            if self._t0 is None:
+                self._t0, self._done0, self._steps0 = time.perf_counter(), self.done, self.env_steps
+                if self._use_bar:
+                    from tqdm.auto import tqdm
+
+                    self._bar = tqdm(total=self.total, initial=self.done, unit="upd",
+                                     file=self.stream, dynamic_ncols=True)  # fmt: skip
             if not math.isnan(episode_return):
                 self.episode_return = episode_return
+            runs = self.runs_per_chunk[self.chunk]
             self._set(done, self._base_steps + mean_env_steps * runs)
 
     def steps_per_second(self) -> float:
-        if self._t0 is None:
-            return math.nan
-        dt = time.perf_counter() - self._t0
+        dt = time.perf_counter() - self._t0 if self._t0 is not None else 0.0
         return (self.env_steps - self._steps0) / dt if dt > 0 else math.nan
 
     def _set(self, done: int, env_steps: float) -> None:
@@ -113,17 +114,18 @@ class Progress:
             self._bar.set_postfix(fields, refresh=False)
             self._bar.refresh()
             return
+        if self._use_bar or self._t0 is None:
+            return
         now = time.perf_counter()
         final = done >= self.total
         if (final and self._logged_final) or (
             not final and now - self._last_log < self.log_every_s
         ):
             return
-        self._logged_final = final
-        self._last_log = now
+        self._logged_final, self._last_log = final, now
         eta = ""
-        if self._t0 is not None and 0 < done < self.total:
-            rate = done / max(now - self._t0, 1e-9)
+        if done > self._done0 and done < self.total:
+            rate = (done - self._done0) / max(now - self._t0, 1e-9)
             eta = f" eta {time.strftime('%H:%M:%S', time.gmtime((self.total - done) / rate))}"
         text = " ".join(f"{k} {v}" for k, v in fields.items())
         print(f"[jaxrl] {done}/{self.total} updates {text}{eta}", file=self.stream, flush=True)

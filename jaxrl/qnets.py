@@ -7,7 +7,8 @@
 * :class:`DeterministicActor`: ``obs -> tanh(...)`` in ``[-1, 1]^A``: DDPG/TD3.
 * :class:`GaussianActor`: ``obs -> (mean, log_std)`` of the pre-tanh Gaussian of SAC.
 
-All modules accept any number of leading batch axes.
+All modules accept any number of leading batch axes; ``activation`` names one of
+:data:`jaxrl.nets.ACTIVATIONS`.
 """
 
 from __future__ import annotations
@@ -18,22 +19,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from jaxrl.config import check_choice
-from jaxrl.nets import MLP, Activation, torso_for
-
-ACTIVATIONS: dict[str, Activation] = {
-    "relu": nn.relu,
-    "tanh": nn.tanh,
-    "elu": nn.elu,
-    "gelu": nn.gelu,
-    "silu": nn.silu,
-}
-
-
-def activation_fn(name: str) -> Activation:
-    """The activation called ``name`` (one of :data:`ACTIVATIONS`)."""
-    check_choice("activation", name, tuple(ACTIVATIONS))
-    return ACTIVATIONS[name]
+from jaxrl.nets import MLP, activation_fn, torso_for
 
 
 def _small_init() -> nn.initializers.Initializer:
@@ -135,11 +121,9 @@ class GaussianActor(nn.Module):
 
 
 __all__ = [
-    "ACTIVATIONS",
     "ContinuousCritic",
     "CriticEnsemble",
     "DeterministicActor",
     "DiscreteQNetwork",
     "GaussianActor",
-    "activation_fn",
 ]

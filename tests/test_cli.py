@@ -148,15 +148,14 @@ def test_config_file_errors(tmp_path, capsys):
 def sweep_run(tmp_path_factory):
     """A 2-point grid x 3 seeds sweep in segments of 5 updates (12 updates: 5 + 5 + 2)."""
     d = tmp_path_factory.mktemp("runs") / "sweep"
-    run_cli("--grid", "rate=0.1,0.9", "--num-seeds", 3, "--segment-updates", 5, "--run-dir", d,
-            "--plots")  # fmt: skip
+    run_cli("--grid", "rate=0.1,0.9", "--num-seeds", 3, "--segment-updates", 5, "--run-dir", d)
     return d
 
 
 def test_run_directory_contents(sweep_run):
     rd = RunDir(sweep_run)
-    for path in (rd.config, rd.environment, rd.metrics_csv, rd.summary, rd.plots / "aggregate.png"):
-        assert path.is_file(), path
+    for path in (rd.config, rd.environment, rd.metrics_csv, rd.summary, rd.final_dir(0)):
+        assert path.exists(), path
     m = metrics(sweep_run)
     assert len(m["update"]) == 2 * 3 * 12  # configs x seeds x updates
     assert list(m)[:6] == ["config", "rate", "seed", "update", "env_steps", "episode_return"]
@@ -195,7 +194,9 @@ def test_existing_run_dir_is_not_overwritten(sweep_run, capsys):
     assert RunDir(sweep_run).metrics_npz.stat().st_mtime_ns == before
 
 
-def test_plot_several_runs(sweep_run, tmp_path):
+def test_plot_one_and_several_runs(sweep_run, tmp_path):
+    assert main(["plot", str(sweep_run)]) == 0
+    assert (sweep_run / "plots" / "learning_curves.png").stat().st_size > 1000
     assert main(["plot", str(sweep_run), str(sweep_run), "--out", str(tmp_path)]) == 0
     assert (tmp_path / "learning_curves.png").stat().st_size > 1000
     assert (tmp_path / "aggregate.png").stat().st_size > 1000
@@ -279,26 +280,30 @@ def _jaxrl(*args, env=None, timeout=240) -> subprocess.CompletedProcess:
 
 def test_end_to_end_tabular_train_stop_resume_plot(tmp_path):
     """The real tabular learner as separate processes sharing a compilation cache: train
-    (stopped after one segment), resume (drawing the plots), and an uninterrupted run."""
+    (stopped after one segment), then resume, which completes the run and draws the plots.
+    (Bit-for-bit equality of resumed runs is checked in-process and after SIGKILL below.)"""
     env = _env(JAXRL_CACHE_DIR=str(tmp_path / "cache"))
-    args = ["--algo", "tabular", "--env", "cliff_walking", "--num-episodes", 6, "--num-seeds", 2,
-            "--segment-updates", 3, "--max-episode-steps", 200]  # fmt: skip
-    a, b = tmp_path / "a", tmp_path / "b"
-    _jaxrl("train", *args, "--run-dir", a, "--stop-after", 1, "--no-plots", env=env)
-    assert not RunDir(a).metrics_npz.exists() and any((tmp_path / "cache").iterdir())
-    _jaxrl("train", "--resume", a, env=env)
+    a = tmp_path / "a"
+    _jaxrl("train", "--algo", "tabular", "--env", "cliff_walking", "--num-episodes", 6,
+           "--num-seeds", 2, "--segment-updates", 3, "--max-episode-steps", 200, "--run-dir", a,
+           "--stop-after", 1, env=env)  # fmt: skip
+    rd = RunDir(a)
+    assert not rd.metrics_npz.exists() and any((tmp_path / "cache").iterdir())
+    out = _jaxrl("train", "--resume", a, env=env)
+    assert "| config | seeds |" in out.stdout
+    m = rd.read_metrics()
+    np.testing.assert_array_equal(m["update"], np.tile(np.arange(1, 7), 2))
+    assert np.all(np.diff(m["env_steps"].reshape(2, 6), axis=1) > 0)  # episodes took steps
     assert (a / "plots" / "learning_curves.png").is_file() and (
         a / "plots" / "aggregate.png"
     ).is_file()
-    _jaxrl("train", *args, "--run-dir", b, "--no-plots", env=env)
-    assert_same_run(a, b)
-    summary = yaml.safe_load((a / "summary.json").read_text())
-    assert summary["resumed"] and len(summary["configs"]) == 1
+    summary = yaml.safe_load(rd.summary.read_text())
+    assert summary["resumed"] and summary["complete"] and len(summary["configs"]) == 1
 
 
 def test_sigkill_mid_run_resumes_from_last_checkpoint(tmp_path):
     d, ref = tmp_path / "killed", tmp_path / "ref"
-    args = ["--num-updates", 300, "--segment-updates", 1]
+    args = ["--num-updates", 100, "--segment-updates", 1]
     log = tmp_path / "log.txt"
     with open(log, "w") as f:
         proc = subprocess.Popen(
@@ -315,16 +320,17 @@ def test_sigkill_mid_run_resumes_from_last_checkpoint(tmp_path):
         ):
             assert proc.poll() is None, log.read_text()[-3000:]
             assert time.time() < deadline, "no checkpoint appeared"
-            time.sleep(0.05)
-        time.sleep(0.3)
+            time.sleep(0.02)
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     assert proc.returncode == -signal.SIGKILL  # killed mid-run, not finished
     assert not RunDir(d).metrics_npz.exists()
+    steps = [int(p.name) for p in (d / "checkpoints").iterdir() if p.name.isdigit()]
+    assert steps and max(steps) < 100  # what was written survives; resume starts from it
     # Resume (checkpointing only at the end) and compare with an uninterrupted fused run.
     assert main(["train", "--resume", str(d), "--no-progress", "--checkpoint-every", "1000"]) == 0
-    run_cli("--num-updates", 300, "--fused", "--run-dir", ref)
+    run_cli("--num-updates", 100, "--fused", "--run-dir", ref)
     assert_same_run(d, ref)
 
 

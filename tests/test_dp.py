@@ -186,6 +186,9 @@ def test_vi_pi_mpi_agree_on_garnet():
     # Bellman optimality with NumPy, and MPI needs far fewer optimality backups than VI.
     np.testing.assert_allclose(np_backup(g, np.asarray(v_star)).max(-1), v_star, atol=1e-10)
     assert int(pi.iterations) < int(mpi.iterations) < int(vi.iterations)
+    unrolled = dp.value_iteration(g, unroll=4)  # 4 backups per loop check: same result
+    assert int(unrolled.iterations) == int(vi.iterations)
+    np.testing.assert_array_equal(unrolled.values, vi.values)
 
 
 @in_x64

@@ -1,6 +1,7 @@
 """MJX locomotion envs: protocol, equality with brax's ``backend="mjx"`` envs, params, PPO.
 
-MJX compiles slowly on CPU, so each env is compiled once, in one program: a jitted
+MJX compiles slowly on CPU, so each env is compiled once (with XLA options for fast
+compilation), in one program: a jitted
 rollout of ``N`` vmapped envs for ``T`` steps from one reset, with a batch of params:
 
 * env 0: default params, random actions  (compared with brax)
@@ -41,6 +42,13 @@ REAL_BRAX = ("ant",)  # envs also compared with brax's jitted env, physics inclu
 T = 3  # steps per rollout
 N = 4  # parallel envs (see the module docstring)
 ATOL = 1e-5
+# XLA:CPU options that cut MJX compile time about 3x for these tiny runs (slower code).
+FAST_COMPILE = {
+    "xla_backend_optimization_level": 0,
+    "xla_cpu_use_fusion_emitters": False,
+    "xla_llvm_disable_expensive_passes": True,
+}
+jit = functools.partial(jax.jit, compiler_options=FAST_COMPILE)
 
 
 def _brax_env(name: str):
@@ -162,9 +170,9 @@ def _check_brax_code(env, benv, key, obs0, state0, traj, actions):
     obs, state, reward, terminated, _, _ = traj
     data = state.data
     data0 = _tree_index(state0.data, 0)  # envs 0 and 3 share key and params
-    b_obs0, b_q, b_qd = jax.jit(functools.partial(_brax_reset_on, benv))(key, data0)
+    b_obs0, b_q, b_qd = jit(functools.partial(_brax_reset_on, benv))(key, data0)
     prev = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b[:-1]]), state0.data, data)
-    step_on = jax.jit(jax.vmap(jax.vmap(functools.partial(_brax_step_on, benv))))
+    step_on = jit(jax.vmap(jax.vmap(functools.partial(_brax_step_on, benv))))
     b_obs, b_reward, b_done, b_ctrl = step_on(prev, data, actions)
     b_q = np.array(b_q, np.float64)
     mujoco.mj_normalizeQuat(env.mj_model, b_q)  # mjx.forward normalises quaternions in qpos
@@ -178,16 +186,23 @@ def _check_brax_code(env, benv, key, obs0, state0, traj, actions):
         np.testing.assert_array_equal(terminated[:, e], b_done[:, e] > 0)
 
 
+def _brax_rollout(benv, key, actions):
+    """brax's own env, physics included: reset, then ``actions [T, nu]``."""
+
+    def body(state, action):
+        state = benv.step(state, action)
+        return state, (state.obs, state.reward, state.done, state.pipeline_state.q)
+
+    return jax.lax.scan(body, benv.reset(key), actions)[1]
+
+
 def _check_brax_jitted(env, benv, key, traj, actions):
     obs, state, reward, terminated, _, _ = traj
-    b_state = jax.jit(benv.reset)(key)
-    b_step = jax.jit(benv.step)
-    for t in range(T):
-        b_state = b_step(b_state, actions[t, 0])
-        np.testing.assert_allclose(state.data.qpos[t, 0], b_state.pipeline_state.q, atol=1e-4)
-        np.testing.assert_allclose(obs[t, 0], b_state.obs, rtol=1e-4, atol=1e-4)
-        np.testing.assert_allclose(reward[t, 0], b_state.reward, rtol=1e-4, atol=1e-4)
-        assert bool(terminated[t, 0]) == bool(b_state.done)
+    b_obs, b_reward, b_done, b_q = jit(functools.partial(_brax_rollout, benv))(key, actions[:, 0])
+    np.testing.assert_allclose(state.data.qpos[:, 0], b_q, atol=1e-4)
+    np.testing.assert_allclose(obs[:, 0], b_obs, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(reward[:, 0], b_reward, rtol=1e-4, atol=1e-4)
+    np.testing.assert_array_equal(terminated[:, 0], b_done > 0)
 
 
 def _assert_same_model(env: MJXEnv, benv) -> None:
@@ -221,7 +236,7 @@ def test_env_rollout(name):
     benv = _brax_env(name)
     key = jax.random.key(7)
     actions = _actions(env)
-    obs0, state0, traj = jax.jit(functools.partial(_rollout, env))(
+    obs0, state0, traj = jit(functools.partial(_rollout, env))(
         key, _param_batch(env, params), actions
     )
     _check_protocol(env, obs0, traj)
@@ -249,3 +264,45 @@ def test_constructor_kwargs_become_params():
     assert params.actuator_gear.shape == (17,) and params.max_steps == 1000
     env, params = envs.make("ant", exclude_current_positions_from_observation=False)
     assert env.obs_size == 29 and env.observation_space().shape == (29,)
+
+
+def test_render_frames_or_clear_error():
+    from envs.mjx import render
+
+    env, _ = envs.make("hopper")
+    qpos = np.stack([env.init_qpos, env.init_qpos]).astype(np.float64)
+    qpos[1, 2] = 0.5  # tilt the torso
+    with pytest.raises(RuntimeError, match="No OpenGL backend"):
+        render.render_frames(env.xml, qpos, backends=(), in_process=False)
+    try:
+        frames = render.render_frames(env.xml, qpos, height=48, width=64)
+    except RuntimeError as e:
+        pytest.skip(f"no OpenGL on this machine: {e}")
+    assert frames.shape == (2, 48, 64, 3) and frames.dtype == np.uint8
+    assert frames[0].std() > 1.0, "blank image"
+    assert np.abs(frames[0].astype(int) - frames[1]).mean() > 0.5, "pose change not rendered"
+
+
+@pytest.mark.slow
+def test_ppo_end_to_end_on_mjx():
+    """A tiny PPO run on Walker2d (episodes cut at 3 steps so some finish every update)."""
+    from jaxrl.agents import ppo
+
+    env, params = envs.make("walker2d", max_steps=3)
+    config = ppo.PPOConfig(
+        num_envs=2,
+        unroll_length=4,
+        num_minibatches=2,
+        update_epochs=1,
+        total_timesteps=16,
+        hidden_sizes=(8,),
+        normalize_observations=True,
+    )
+    carry, metrics = jit(ppo.make_train(config, env, params))(jax.random.key(0))
+    np.testing.assert_array_equal(metrics["env_steps"], [8, 16])
+    returns = np.asarray(metrics["episode_return"])
+    assert np.all(np.isfinite(returns)), returns  # every env finishes an episode per update
+    assert np.all((returns > 0.5) & (returns < 4.0)), returns  # ~1 alive bonus per step
+    act = ppo.make_policy(config, env, params)
+    action = jit(act)(carry, jnp.zeros(env.obs_size))
+    assert action.shape == (6,) and np.all(np.abs(action) <= 1.0)

@@ -53,7 +53,7 @@ def test_add_matches_python_ring_buffer_with_wraparound(use_jit):
     ref = PyRing(capacity)
     add = jax.jit(add_batch) if use_jit else add_batch
     start = 0
-    for num in [3, 2, 4, 7, 1, 5]:  # wraps around several times, including a full batch
+    for num in [3, 5, 7, 5, 3]:  # wraps around several times, including a full batch
         buffer = add(buffer, _transitions(start, num))
         ref.add([float(i) for i in range(start, start + num)])
         start += num

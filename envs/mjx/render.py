@@ -76,12 +76,14 @@ def render_frames(
     width: int = 320,
     camera: str | int = "track",
     backends: Sequence[str] = GL_BACKENDS,
+    in_process: bool = True,
 ) -> np.ndarray:
     """Images ``[T, height, width, 3]`` (uint8) of the poses ``qpos`` ``[T, nq]``.
 
     ``xml`` names the env's MJCF (``env.xml``, e.g. ``"ant.xml"``); ``camera`` is a camera
     name in the model (brax's models have a tracking camera ``"track"``) or an id (-1:
-    free camera). See the module docstring for how the GL backend is chosen.
+    free camera). See the module docstring for how the GL backend is chosen; with
+    ``in_process=False`` only child processes are tried.
     """
     qpos = np.asarray(qpos, dtype=np.float64)
     mj_model = load_mj_model(xml)
@@ -89,12 +91,13 @@ def render_frames(
         raise ValueError(f"qpos must have shape [T, {mj_model.nq}] for {xml}, got {qpos.shape}")
     errors = []
     current = os.environ.get("MUJOCO_GL", "")
-    try:
-        return _render_here(mj_model, qpos, height, width, camera)
-    except Exception as e:  # noqa: BLE001 - any GL failure means: try another backend
-        errors.append(f"in this process (MUJOCO_GL={current!r}): {type(e).__name__}: {e}")
+    if in_process:
+        try:
+            return _render_here(mj_model, qpos, height, width, camera)
+        except Exception as e:  # noqa: BLE001 - any GL failure means: try another backend
+            errors.append(f"in this process (MUJOCO_GL={current!r}): {type(e).__name__}: {e}")
     for backend in backends:
-        if backend == current:
+        if in_process and backend == current:
             continue
         frames, error = _render_in_child(backend, xml, qpos, height, width, camera)
         if frames is not None:

@@ -36,7 +36,7 @@ from envs.core import Environment
 from envs.spaces import Box, Discrete
 from envs.wrappers import AutoReset, EpisodeStatistics, RescaleAction, VecEnv
 from jaxrl.config import check_choice, check_positive_int, check_range
-from jaxrl.qnets import ACTIVATIONS
+from jaxrl.nets import ACTIVATIONS
 from jaxrl.replay import ReplayBuffer, Transition, add_batch, init_buffer, sample
 from jaxrl.running_stats import RunningStats, init_stats, normalize, update_stats
 from jaxrl.training import Trainer

@@ -148,7 +148,8 @@ def check_policy(model: Model, policy: jax.Array, what: str = "policy") -> jax.A
             if bad.any():
                 s = int(np.argmax(bad))
                 raise ValueError(
-                    f"{what}: rows must sum to 1 (tol {POLICY_SUM_TOL}); row {s} sums to {sums[s]:.6g}"
+                    f"{what}: rows must sum to 1 (tol {POLICY_SUM_TOL}); "
+                    f"row {s} sums to {sums[s]:.6g}"
                 )
         return policy
     raise ValueError(

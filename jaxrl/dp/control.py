@@ -47,10 +47,18 @@ from jaxrl.dp.backup import (
     q_from,
     uniform_policy,
 )
-from jaxrl.dp.evaluation import _initial_values, iterate_chain, solve_chain
-from jaxrl.dp.stopping import STALL_ULPS, check_loop_args, check_stop, init_stop_state, resolution
+from jaxrl.dp.evaluation import initial_values, iterate_chain, solve_chain
+from jaxrl.dp.stopping import (
+    STALL_ULPS,
+    check_loop_args,
+    check_stop,
+    init_stop_state,
+    resolution,
+    unrolled_while,
+)
 
 STOPS = ("norm", "span", "none")
+UNROLL = 1  # value iteration's default backups per loop-condition check
 
 
 class DPResult(NamedTuple):
@@ -93,6 +101,7 @@ def _gpi(
     max_iters: int,
     stop: str,
     keep_policy: bool,
+    unroll: int = 1,
 ) -> DPResult:
     """The shared loop. ``r [S, A]`` is the expected reward; ``evaluate(pi, u, v_prev) -> v`` the
     partial or complete evaluation of ``pi`` (``u = T v_prev``)."""
@@ -137,7 +146,7 @@ def _gpi(
     no = jnp.zeros((), bool)  # the first backup has no previous policy to keep
     q, u, pi, delta, bound, done, conv, stop_state = backup(v0, None, init_stop_state(v0.dtype), no)
     init = _Carry(v0, q, u, pi, jnp.ones((), jnp.int32), delta, bound, done, conv, stop_state)
-    c = jax.lax.while_loop(cond, body, init)
+    c = unrolled_while(cond, body, init, unroll)
     return DPResult(
         values=c.u,
         q=c.q,
@@ -163,10 +172,10 @@ def _check_common(model: Model, tol, max_iters: int, stop: str) -> None:
 # --- value iteration ------------------------------------------------------------------------
 
 
-@partial(jax.jit, static_argnames=("max_iters", "stop"))
-def _value_iteration(model, v0, tol, max_iters, stop):
+@partial(jax.jit, static_argnames=("max_iters", "stop", "unroll"))
+def _value_iteration(model, v0, tol, max_iters, stop, unroll):
     r = model.expected_reward()
-    return _gpi(model, r, v0, lambda pi, u, v: u, tol, max_iters, stop, keep_policy=False)
+    return _gpi(model, r, v0, lambda pi, u, v: u, tol, max_iters, stop, False, unroll)
 
 
 def value_iteration(
@@ -175,6 +184,7 @@ def value_iteration(
     max_iters: int = 100_000,
     stop: str = "norm",
     v0: jax.Array | None = None,
+    unroll: int = UNROLL,
 ) -> DPResult:
     """Value iteration ``v <- max_a [r + gamma P v]`` (Sutton & Barto 2018, section 4.4).
 
@@ -185,13 +195,16 @@ def value_iteration(
       max_iters: backup limit (Python int).
       stop: ``"norm"``, ``"span"`` or ``"none"`` (see the module docstring).
       v0: initial values ``[S]`` (default 0).
+      unroll: backups per loop-condition check (results do not depend on it; see
+        :func:`jaxrl.dp.stopping.unrolled_while`).
 
     Returns:
       :class:`DPResult`; ``policy`` is greedy w.r.t. the last backed-up values, so
       ``error_bound`` bounds its suboptimality.
     """
     _check_common(model, tol, max_iters, stop)
-    return _value_iteration(model, _initial_values(model, v0), tol, max_iters, stop)
+    check_positive_int("unroll", unroll)
+    return _value_iteration(model, initial_values(model, v0), tol, max_iters, stop, unroll)
 
 
 # --- modified policy iteration --------------------------------------------------------------
@@ -211,11 +224,11 @@ def _partial_evaluation(model: Model, r: jax.Array, m: int):
     return evaluate
 
 
-@partial(jax.jit, static_argnames=("m", "max_iters", "stop"))
-def _modified_policy_iteration(model, v0, m, tol, max_iters, stop):
+@partial(jax.jit, static_argnames=("m", "max_iters", "stop", "unroll"))
+def _modified_policy_iteration(model, v0, m, tol, max_iters, stop, unroll):
     r = model.expected_reward()
     evaluate = _partial_evaluation(model, r, m)
-    return _gpi(model, r, v0, evaluate, tol, max_iters, stop, keep_policy=False)
+    return _gpi(model, r, v0, evaluate, tol, max_iters, stop, False, unroll)
 
 
 def modified_policy_iteration(
@@ -225,6 +238,7 @@ def modified_policy_iteration(
     max_iters: int = 100_000,
     stop: str = "norm",
     v0: jax.Array | None = None,
+    unroll: int = 1,
 ) -> DPResult:
     """Modified policy iteration (Puterman & Shin 1978; Puterman 1994, section 6.5).
 
@@ -235,8 +249,10 @@ def modified_policy_iteration(
     is close to 1. Arguments and result as in :func:`value_iteration`.
     """
     check_positive_int("m", m)
+    check_positive_int("unroll", unroll)
     _check_common(model, tol, max_iters, stop)
-    return _modified_policy_iteration(model, _initial_values(model, v0), m, tol, max_iters, stop)
+    v0 = initial_values(model, v0)
+    return _modified_policy_iteration(model, v0, m, tol, max_iters, stop, unroll)
 
 
 # --- policy iteration -----------------------------------------------------------------------

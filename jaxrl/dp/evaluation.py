@@ -51,7 +51,7 @@ def iterate_chain(
     tol,
     max_iters: int,
 ) -> EvaluationResult:
-    """Iterate ``v <- r + gamma P v`` (terminal values 0) until ``delta < tol`` (``lax.while_loop``)."""
+    """Iterate ``v <- r + gamma P v`` (terminal values 0) until ``delta < tol``."""
     zero = jnp.zeros((), r.dtype)
 
     def sweep(v):
@@ -116,7 +116,7 @@ def policy_evaluation(
     check_model(model)
     policy = check_policy(model, policy)
     check_loop_args(tol, max_iters)
-    v0 = _initial_values(model, v0)
+    v0 = initial_values(model, v0)
     return _policy_evaluation(model, policy, v0, tol, max_iters)
 
 
@@ -192,7 +192,7 @@ def markov_chain_values(
     return _markov_chain_values(P, r, gamma, terminal, method, tol, max_iters)
 
 
-def _initial_values(model: Model, v0) -> jax.Array:
+def initial_values(model: Model, v0) -> jax.Array:
     dtype = model.gamma.dtype
     if v0 is None:
         return jnp.zeros(model.num_states, dtype)

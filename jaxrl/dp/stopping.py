@@ -57,6 +57,27 @@ def check_stop(
     return at_floor, stalled, state
 
 
+def unrolled_while(cond, body, init, unroll: int = 1):
+    """``lax.while_loop(cond, body, init)`` doing ``unroll`` bodies per check of ``cond``.
+
+    Steps after ``cond`` turns false inside a chunk are discarded (``where``), so the result
+    equals the plain loop's; what changes is the number of loop-condition checks, each of
+    which costs a device-to-host round trip on GPUs (about 5-10 us), which dominates sweeps
+    of small models. Up to ``unroll - 1`` wasted steps at the end.
+    """
+    if unroll == 1:
+        return jax.lax.while_loop(cond, body, init)
+
+    def chunk(c):
+        for _ in range(unroll):
+            keep = cond(c)
+            new = body(c)
+            c = jax.tree.map(lambda n, o: jnp.where(keep, n, o), new, c)
+        return c
+
+    return jax.lax.while_loop(cond, chunk, init)
+
+
 def check_loop_args(tol, max_iters: int) -> None:
     """``ValueError`` for a negative/NaN ``tol`` or a non-positive ``max_iters``."""
     check_range("tol", tol, 0.0)
@@ -72,4 +93,5 @@ __all__ = [
     "check_stop",
     "init_stop_state",
     "resolution",
+    "unrolled_while",
 ]
