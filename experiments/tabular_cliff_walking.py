@@ -39,7 +39,8 @@ def greedy_paths(env, q):
     rollout = jax.jit(jax.vmap(greedy_rollout, (None, None, 0, None, None)), static_argnums=(0, 4))
     roll = rollout(env, env.default_params, q, jax.random.key(0), 100)
     returns = np.where(np.asarray(roll.terminated), np.asarray(roll.episode_return), np.nan)
-    paths = [tuple(st[: int(n) + 1]) for st, n in zip(np.asarray(roll.states), roll.length)]
+    states, lengths = np.asarray(roll.states), np.asarray(roll.length)
+    paths = [tuple(st[: int(n) + 1]) for st, n in zip(states, lengths, strict=True)]
     return returns, paths
 
 

@@ -58,16 +58,16 @@ def history_fn(env, env_params, base_config, record: Callable[[Any], Any]):
             return carry, (metrics, record(carry))
 
         carry, (metrics, hist) = jax.lax.scan(body, carry0, None, length=trainer.num_updates)
-        hist = jax.tree.map(lambda h0, h: jax.numpy.concatenate([h0[None], h]), record(carry0), hist)
+        hist = jax.tree.map(
+            lambda h0, h: jax.numpy.concatenate([h0[None], h]), record(carry0), hist
+        )
         return trainer.finalize(carry, metrics), hist
 
     fn.base_config = base_config
     return fn
 
 
-def summarize(
-    x: np.ndarray, axis: int = 0, num_resamples: int = 2000, max_elems: int = 20_000_000
-):
+def summarize(x: np.ndarray, axis: int = 0, num_resamples: int = 2000, max_elems: int = 20_000_000):
     """:func:`jaxrl.stats.aggregate` along ``axis`` (seeds), chunked over the other axes."""
     x = np.moveaxis(np.asarray(x, np.float64), axis, -1)
     lead = x.shape[:-1]
@@ -77,7 +77,9 @@ def summarize(
         aggregate(flat[i : i + step], axis=-1, num_resamples=num_resamples)
         for i in range(0, len(flat), step)
     ]
-    fields = [np.concatenate([getattr(p, f) for p in parts]).reshape(lead) for f in parts[0]._fields]
+    fields = [
+        np.concatenate([getattr(p, f) for p in parts]).reshape(lead) for f in parts[0]._fields
+    ]
     return type(parts[0])(*fields)
 
 

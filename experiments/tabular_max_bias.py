@@ -41,7 +41,8 @@ def main() -> None:
     table = {"episode": episodes}
     for i, (alg, label) in enumerate(ALGORITHMS.items()):
         fn = config_fn(
-            lambda c: make_train(env, env.default_params, c), dataclasses.replace(base, algorithm=alg)
+            lambda c: make_train(env, env.default_params, c),
+            dataclasses.replace(base, algorithm=alg),
         )
         with Timer(f"{label}: {args.num_seeds} runs"):
             out = run_sweep(fn, None, args.num_seeds, chunk_size=args.num_seeds).values

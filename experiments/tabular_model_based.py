@@ -14,8 +14,6 @@ walking (optimum 13). Bands: 95% bootstrap CIs over runs.
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import matplotlib.pyplot as plt
 import numpy as np

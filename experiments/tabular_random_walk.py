@@ -50,7 +50,10 @@ def main() -> None:
         fn = history_fn(env, env.default_params, dataclasses.replace(base, algorithm=alg), record)
         with Timer(f"{alg}: {len(alphas)} alphas x {args.num_seeds} runs"):
             res = run_sweep(
-                fn, {"alpha": alphas}, num_seeds=args.num_seeds, chunk_size=len(alphas) * args.num_seeds
+                fn,
+                {"alpha": alphas},
+                num_seeds=args.num_seeds,
+                chunk_size=len(alphas) * args.num_seeds,
             )
         v_hist = res.values[1][..., 1:6]  # [alpha, seed, E + 1, 5]
         histories[alg] = v_hist
@@ -80,7 +83,14 @@ def main() -> None:
     ax1.legend(ncol=2, fontsize=8)
 
     summary = {"num_seeds": args.num_seeds, "num_episodes": args.num_episodes, "rms": {}}
-    table = {"algorithm": [], "alpha": [], "episode": [], "rms_mean": [], "ci_low": [], "ci_high": []}
+    table = {
+        "algorithm": [],
+        "alpha": [],
+        "episode": [],
+        "rms_mean": [],
+        "ci_low": [],
+        "ci_high": [],
+    }
     print(f"RMS error after {args.num_episodes} episodes (mean [95% CI]) and its minimum:")
     for (alg, a), agg in rms.items():
         final = f"{agg.mean[-1]:.4f} [{agg.ci_low[-1]:.4f}, {agg.ci_high[-1]:.4f}]"

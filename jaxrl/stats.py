@@ -22,13 +22,24 @@ class Aggregate(NamedTuple):
     count: np.ndarray  # number of non-NaN seeds
 
 
+def _trimmed_mean_1d(x: np.ndarray) -> float:
+    x = np.sort(x[~np.isnan(x)])
+    if x.size == 0:
+        return float("nan")
+    cut = int(np.floor(0.25 * x.size))
+    return float(x[cut : x.size - cut].mean())
+
+
 def iqm(x, axis: int = 0) -> np.ndarray:
-    """Interquartile mean: mean of the values between the 25th and 75th percentiles."""
+    """Interquartile mean (Agarwal et al., 2021): the 25%-trimmed mean, as
+    ``scipy.stats.trim_mean(x, 0.25)`` (drops ``floor(n / 4)`` values at each end; NaNs ignored).
+    """
     x = np.moveaxis(np.asarray(x, np.float64), axis, -1)
-    lo, hi = np.nanpercentile(x, [25, 75], axis=-1, keepdims=True)
-    inside = (x >= lo) & (x <= hi) & ~np.isnan(x)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(inside, x, 0.0).sum(-1) / inside.sum(-1)
+    return (
+        np.apply_along_axis(_trimmed_mean_1d, -1, x)
+        if x.ndim > 1
+        else np.float64(_trimmed_mean_1d(x))
+    )
 
 
 def bootstrap_ci(

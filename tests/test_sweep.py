@@ -216,5 +216,9 @@ def test_stats_against_numpy():
     np.testing.assert_allclose(agg.ci_high - agg.ci_low, 2 * 1.96 * agg.stderr, rtol=0.2)
     # IQM of 1..8: keeps 3..6 (25th pct 2.75, 75th 6.25) -> 4.5; robust to an outlier.
     assert iqm(np.array([1, 2, 3, 4, 5, 6, 7, 1000.0])) == pytest.approx(4.5)
+    # The 25%-trimmed mean (scipy's trim_mean); with 2 seeds nothing is trimmed.
+    assert iqm(np.array([1.0, 3.0])) == pytest.approx(2.0)
+    y = rng.normal(size=(4, 13))
+    np.testing.assert_allclose(iqm(y, axis=1), [np.sort(r)[3:10].mean() for r in y])
     lo, hi = bootstrap_ci(np.array([[1.0, np.nan, 3.0]]), axis=1)
     assert 1.0 <= lo[0] <= hi[0] <= 3.0

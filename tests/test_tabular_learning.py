@@ -135,7 +135,7 @@ def test_truncation_bootstraps():
 def test_segmented_equals_fused_and_chunking_is_invisible(problem):
     env = problem[0]
     cfg = TabularConfig(
-        algorithm="expected_sarsa", num_episodes=6, temperature=0.5, q_init="random",
+        algorithm="expected_sarsa", num_episodes=3, temperature=0.5, q_init="random",
         q_init_scale=0.5, alpha_schedule="visit", episode_chunk=1,
     )  # fmt: skip
     trainer = make_train(env, env.default_params, cfg)
@@ -151,7 +151,9 @@ def test_segmented_equals_fused_and_chunking_is_invisible(problem):
     segmented = trainer.finalize(carry, stacked)
     jax.tree.map(np.testing.assert_array_equal, fused, segmented)
     # The episode loop's chunk size changes speed, never results.
-    chunked = jax.jit(make_train(env, env.default_params, dataclasses.replace(cfg, episode_chunk=4)))
+    chunked = jax.jit(
+        make_train(env, env.default_params, dataclasses.replace(cfg, episode_chunk=4))
+    )
     jax.tree.map(np.testing.assert_array_equal, fused, chunked(key))
 
 

@@ -193,6 +193,7 @@ def markov_chain_values(
 
 
 def initial_values(model: Model, v0) -> jax.Array:
+    """``v0`` checked and cast to the model's dtype (zeros when ``None``)."""
     dtype = model.gamma.dtype
     if v0 is None:
         return jnp.zeros(model.num_states, dtype)
