@@ -78,7 +78,8 @@ def bench_brax(name: str, num_envs: int, calls: int, repeats: int, wrapped: bool
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         benv = brax_envs.get_environment(name, backend="mjx")
-    keys = jax.random.split(jax.random.key(0), num_envs)
+    # brax's wrappers need raw uint32 keys (they read the batch shape as key.shape[:-1]).
+    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
     action = jnp.zeros((num_envs, benv.action_size))
     if wrapped:
         from brax.envs.wrappers import training as brax_training

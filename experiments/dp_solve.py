@@ -166,7 +166,7 @@ def save_gamblers(arrays: dict, out_dir: Path) -> Path:
     # The problem's docs: stake 0 ties with the optimum at gamma = 1; take argmax over stakes >= 1.
     stakes = 1 + dp.greedy_policy(jnp.asarray(q[:, 1:]), tol=1e-6)
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(6, 6))
-    ax1.plot(np.arange(goal + 1), np.asarray(opt.values))
+    ax1.plot(np.arange(1, goal), np.asarray(opt.values)[1:goal])  # terminal values are 0
     ax1.set_ylabel("value estimate")
     ax2.step(np.arange(1, goal), np.asarray(stakes)[1:goal], where="mid")
     ax2.set_xlabel("capital")

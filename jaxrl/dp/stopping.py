@@ -61,9 +61,9 @@ def unrolled_while(cond, body, init, unroll: int = 1):
     """``lax.while_loop(cond, body, init)`` doing ``unroll`` bodies per check of ``cond``.
 
     Steps after ``cond`` turns false inside a chunk are discarded (``where``), so the result
-    equals the plain loop's; what changes is the number of loop-condition checks, each of
-    which costs a device-to-host round trip on GPUs (about 5-10 us), which dominates sweeps
-    of small models. Up to ``unroll - 1`` wasted steps at the end.
+    equals the plain loop's; only the number of loop-condition checks changes. Meant for small
+    models on GPUs, where a library sweep costs ~7 us more than a bare unrolled ``fori_loop``
+    sweep (H100, S = 1024). Costs up to ``unroll - 1`` wasted steps at the end.
     """
     if unroll == 1:
         return jax.lax.while_loop(cond, body, init)
