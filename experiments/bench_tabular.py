@@ -2,7 +2,8 @@
 
 Q-learning (epsilon-greedy 0.1, alpha 0.1, Q = 0) on a 10x10 gridworld (start top-left, goal
 bottom-right terminal, -1 per step, time limit 200) through the generic ``TabularEnv``, as
-``jax.jit(jax.vmap(make_train(...)))(keys)`` for 1, 2, 4, ... ``2**max_log2_seeds`` seeds:
+``jax.jit(jax.vmap(make_train(...)))(keys)`` for 1, 4, 16, ... (``--log2-step``) up to
+``2**max_log2_seeds`` seeds:
 
 * ``steps``: the step mode (``num_steps`` set: a continuing stream with auto-reset, a
   fixed-length ``lax.scan`` of ``steps_per_update`` steps per update);
@@ -10,13 +11,15 @@ bottom-right terminal, -1 per step, time limit 200) through the generic ``Tabula
   episode lasts as long as the longest one in the batch, so only the steps seeds really took
   are counted).
 
-Side by side, in the same run: a plain Python/NumPy Q-learning loop on the same MDP (how
-tabular RL is usually written). Compile time is measured separately (``lower().compile()``);
-the steady-state time is the median of ``--repeats`` calls after one warm-up call. Writes
+Visit counts are off (``count_visits=False``: plain Q-learning does not need them; one
+scatter per step less) unless ``--count-visits``. Side by side, in the same run: a plain
+Python/NumPy Q-learning loop on the same MDP (how tabular RL is usually written). Compile
+time is measured separately (``lower().compile()``); the steady-state time is the median of
+``--repeats`` calls after one warm-up call. Writes
 ``results/bench_tabular/bench_tabular.json`` and ``.png``.
 
     python -m experiments.bench_tabular                      # CPU smoke size (2^8 seeds)
-    python -m experiments.bench_tabular --max-log2-seeds 17  # GPU
+    python -m experiments.bench_tabular --max-log2-seeds 17  # GPU (the default there)
 """
 
 from __future__ import annotations
@@ -117,7 +120,8 @@ def main() -> None:
     on_cpu = jax.default_backend() == "cpu"
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--max-log2-seeds", type=int, default=8 if on_cpu else 17)
-    p.add_argument("--log2-step", type=int, default=1, help="seed counts 2^0, 2^step, ...")
+    p.add_argument("--log2-step", type=int, default=2,
+                   help="seed counts 2^0, 2^step, 2^(2 step), ... and 2^max")  # fmt: skip
     p.add_argument("--steps", type=int, default=2000, help="env steps per seed (step mode)")
     p.add_argument("--steps-per-update", type=int, default=500)
     p.add_argument("--scan-unroll", type=int, default=4)
@@ -128,6 +132,7 @@ def main() -> None:
     p.add_argument("--modes", default="steps,episodes")
     p.add_argument("--hlo-stats", action="store_true", help="print kernel counts of the program")
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--count-visits", action="store_true", help="also keep [S, A] visit counts")
     p.add_argument("--numpy-steps", type=int, default=200_000)
     p.add_argument("--out", type=Path, default=Path("results") / NAME)
     args = p.parse_args()
@@ -141,11 +146,13 @@ def main() -> None:
 
     cfgs = {
         "steps": TabularConfig(
-            alpha=ALPHA, epsilon=EPSILON, num_steps=args.steps, steps_per_update=args.steps_per_update,
-            scan_unroll=args.scan_unroll, max_episode_steps=TIME_LIMIT,
+            alpha=ALPHA, epsilon=EPSILON, num_steps=args.steps,
+            steps_per_update=args.steps_per_update, scan_unroll=args.scan_unroll,
+            max_episode_steps=TIME_LIMIT, count_visits=args.count_visits,
         ),
         "episodes": TabularConfig(
-            alpha=ALPHA, epsilon=EPSILON, num_episodes=args.episodes, max_episode_steps=TIME_LIMIT
+            alpha=ALPHA, epsilon=EPSILON, num_episodes=args.episodes, max_episode_steps=TIME_LIMIT,
+            count_visits=args.count_visits,
         ),
     }  # fmt: skip
     rows = {m: [] for m in modes}
@@ -155,7 +162,7 @@ def main() -> None:
         top = args.max_log2_seeds
         if mode == "episodes" and args.max_log2_seeds_episodes is not None:
             top = args.max_log2_seeds_episodes
-        sizes = [2**k for k in range(0, top + 1, args.log2_step)]
+        sizes = sorted({2**k for k in range(0, top + 1, args.log2_step)} | {2**top})
         if args.seeds:
             sizes = [int(x) for x in args.seeds.split(",")]
         for num_seeds in sizes:

@@ -65,10 +65,10 @@ class BraxPPO:
         if self.action_repeat != 1:
             raise ValueError("jaxrl's PPO has no action_repeat; use the env's n_frames")
         fields = dict(
-            num_timesteps=self.num_timesteps,
-            discounting=self.discounting,
-            entropy_cost=self.entropy_cost,
-            clipping_epsilon=self.clipping_epsilon,
+            total_timesteps=self.num_timesteps,
+            gamma=self.discounting,
+            ent_coef=self.entropy_cost,
+            clip_eps=self.clipping_epsilon,
             learning_rate=self.learning_rate,
             gae_lambda=self.gae_lambda,
             reward_scaling=self.reward_scaling,

@@ -46,6 +46,15 @@ def add_size_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--episode-length", type=int, default=None, help="time limit (max_steps)")
 
 
+def add_precision_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--matmul-precision",
+        default="highest",
+        choices=["default", "high", "highest"],
+        help="jax_default_matmul_precision ('highest': no TF32 on NVIDIA GPUs)",
+    )
+
+
 def sized(settings: BraxPPO, args: argparse.Namespace, steps: int) -> BraxPPO:
     """``settings`` with the command-line sizes and step budget applied."""
     changes: dict[str, Any] = {"num_timesteps": steps}
@@ -60,10 +69,10 @@ def sized(settings: BraxPPO, args: argparse.Namespace, steps: int) -> BraxPPO:
 
 
 def evaluate_greedy(
-    config: ppo.PPOConfig, env: Any, params: Any, carries: Any, key: jax.Array, episodes: int
+    policy: Any, env: Any, params: Any, carries: Any, key: jax.Array, episodes: int
 ) -> jax.Array:
-    """Mean greedy return per seed ``[seeds]`` (``carries``: a batch of trained carries)."""
-    policy = ppo.make_policy(config, env, params)
+    """Mean greedy return per seed ``[seeds]`` of ``policy(carry, obs)`` (an agent's
+    ``make_policy`` output) for a batch of trained ``carries``."""
     max_steps = int(params.max_steps)
 
     def one(carry, key):
@@ -131,7 +140,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--video-steps", type=int, default=300, help="0: no video")
     parser.add_argument("--out", default=None)
     add_size_args(parser)
+    add_precision_arg(parser)
     args = parser.parse_args(argv)
+    jax.config.update("jax_default_matmul_precision", args.matmul_precision)
 
     settings = sized(ppo_settings(args.env), args, args.steps)
     config = settings.ppo_config()
@@ -154,8 +165,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     env_steps = int(metrics["env_steps"][0, -1]) * args.seeds
     print(f"compile {compile_s:.1f}s, train {train_s:.1f}s, {env_steps / train_s:,.0f} env steps/s")
 
+    policy = ppo.make_policy(config, env, params)
     eval_returns = evaluate_greedy(
-        config, env, params, carries, jax.random.key(args.seed + 1), args.eval_episodes
+        policy, env, params, carries, jax.random.key(args.seed + 1), args.eval_episodes
     )
     eval_returns = np.asarray(eval_returns)
     print(f"greedy eval return per seed: {np.round(eval_returns, 1)}")
@@ -187,6 +199,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "env": args.env,
         "seeds": args.seeds,
         "device": jax.devices()[0].device_kind,
+        "matmul_precision": args.matmul_precision,
         "config": dataclasses.asdict(config),
         "compile_s": compile_s,
         "train_s": train_s,

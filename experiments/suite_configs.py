@@ -139,9 +139,7 @@ def _entries() -> tuple[SuiteEntry, ...]:
     e.append(SuiteEntry("dqn", "CartPole-v1", _DQN_CARTPOLE, _shorter(_DQN_CARTPOLE, 100_000)))
     e.append(SuiteEntry("dqn", "Acrobot-v1", _DQN_ACROBOT, _shorter(_DQN_ACROBOT, 100_000)))
     e.append(
-        SuiteEntry(
-            "dqn", "MountainCar-v0", _DQN_MOUNTAINCAR, _shorter(_DQN_MOUNTAINCAR, 100_000)
-        )
+        SuiteEntry("dqn", "MountainCar-v0", _DQN_MOUNTAINCAR, _shorter(_DQN_MOUNTAINCAR, 100_000))
     )
     e.append(SuiteEntry("ppo", "Pendulum-v1", _PPO_PENDULUM, _shorter(_PPO_PENDULUM, 100_000)))
     e.append(SuiteEntry("ppo", "MountainCarContinuous-v0", _PPO_MCC, _shorter(_PPO_MCC, 100_000)))

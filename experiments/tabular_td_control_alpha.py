@@ -51,8 +51,10 @@ def main() -> None:
         asym = summarize(rets[..., half:].mean(-1), axis=1)
         band(ax, ALPHAS, interim, f"Interim {label}", COLORS[i], marker=MARKERS[alg], ls="--")
         band(ax, ALPHAS, asym, f"Asymptotic {label}", COLORS[i], marker=MARKERS[alg])
-        summary[alg] = {"interim": interim.mean, "interim_ci": [interim.ci_low, interim.ci_high],
-                        "asymptotic": asym.mean, "asymptotic_ci": [asym.ci_low, asym.ci_high]}  # fmt: skip
+        summary[alg] = {
+            "interim": interim.mean, "interim_ci": [interim.ci_low, interim.ci_high],
+            "asymptotic": asym.mean, "asymptotic_ci": [asym.ci_low, asym.ci_high],
+        }  # fmt: skip
         table[f"{alg}_interim"], table[f"{alg}_asymptotic"] = interim.mean, asym.mean
         print(f"{label:15s} interim    " + " ".join(f"{x:7.1f}" for x in interim.mean))
         print(f"{'':15s} asymptotic " + " ".join(f"{x:7.1f}" for x in asym.mean))

@@ -4,7 +4,9 @@ epsilon-greedy SARSA (epsilon 0.1, alpha 0.5, Q = 0) for 170 episodes. Left: epi
 completed against time steps (mean over runs, 95% bootstrap band), as in the book's figure.
 Right: the greedy path of one run after training. Printed: time steps taken by the 170
 episodes, the late episodes' epsilon-greedy length (the book: about 17), and the greedy path
-length (optimal: 15).
+length (optimal: 15). With alpha 0.5 the estimates stay noisy, and after 170 episodes the
+greedy policy of many runs prefers an action that the wind turns into a self-loop (its value
+is only about 1 below the best one), so the greedy path is reported as a distribution.
 
     python -m experiments.tabular_windy [--num-seeds 1000]
 """

@@ -106,9 +106,10 @@ def test_deterministic_q_learning_is_exact_in_both_modes():
     episodes = TabularConfig(num_episodes=300, alpha=1.0, epsilon=1.0, episode_chunk=3)
     steps = dataclasses.replace(episodes, num_steps=6000, steps_per_update=500, scan_unroll=2)
     nonterminal = ~np.asarray(mdp.terminal)
-    for cfg in (episodes, steps):
+    for cfg in (episodes, steps, dataclasses.replace(steps, count_visits=False)):
         result = jax.jit(make_train(env, env.default_params, cfg))(jax.random.key(1))
         np.testing.assert_array_equal(np.asarray(result.q)[nonterminal], q_star[nonterminal])
+        assert (result.counts is None) == (not cfg.count_visits)
     assert result.episode_returns.shape == (12,)  # step mode: one mean per update
     assert int(result.env_steps[-1]) == 6000
 
@@ -170,11 +171,8 @@ def test_sweep_equals_individual_runs(problem):
         alone = jax.jit(make_train(env, env.default_params, cfg))
         for k in range(3):
             out = alone(jax.random.fold_in(jax.random.key(11), k))
-            jax.tree.map(
-                lambda s, a: np.testing.assert_allclose(s[i, 1, k], a, rtol=1e-5, atol=1e-6),
-                res.values,
-                out,
-            )
+            swept = jax.tree.map(lambda x, i=i, k=k: x[i, 1, k], res.values)
+            jax.tree.map(np.testing.assert_array_equal, swept, out)
 
 
 def test_initialisation_options(problem):

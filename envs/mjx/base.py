@@ -186,7 +186,12 @@ class MJXEnv(Environment[MJXState, MJXParams]):
             key_q, (self.mj_model.nq,), minval=-scale, maxval=scale
         )
         qvel = self.reset_qvel(key_qd, self.mj_model.nv, scale)
-        data = mjx.forward(model, self._data0.replace(qpos=qpos, qvel=qvel))
+        # Kinematics only: all the observation needs. The next step starts with a full
+        # forward pass (collisions, constraints, accelerations), so the dynamics are those
+        # of brax's reset (``mjx.forward``), while a reset computed under ``vmap`` every
+        # step (auto-reset) costs a fraction of one.
+        data = self._data0.replace(qpos=qpos, qvel=qvel)
+        data = mjx.com_vel(model, mjx.com_pos(model, mjx.kinematics(model, data)))
         zero_ctrl = jnp.zeros(self.mj_model.nu, dtype=jnp.float32)
         obs = self._observation(model, data, zero_ctrl, params)
         return obs, MJXState(data=data, time=jnp.zeros((), jnp.int32))

@@ -9,8 +9,9 @@ spaces (every :mod:`envs.tabular` problem through :class:`envs.tabular.TabularEn
 
 Modules: :mod:`~jaxrl.tabular.updates` (one-transition update rules), :mod:`~jaxrl.tabular.
 policies` (epsilon-greedy, Boltzmann), :mod:`~jaxrl.tabular.model_based` (count model +
-planning), :mod:`~jaxrl.tabular.train` (episode and step loops), :mod:`~jaxrl.tabular.
-evaluate` (greedy rollouts).
+planning), :mod:`~jaxrl.tabular.learner` (tables, behaviour, one learning transition),
+:mod:`~jaxrl.tabular.train` (episode and step loops), :mod:`~jaxrl.tabular.evaluate`
+(greedy rollouts).
 """
 
 from jaxrl.tabular.config import ALGORITHMS, TabularConfig

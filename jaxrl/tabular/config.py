@@ -54,6 +54,9 @@ class TabularConfig:
         argmaxes use legal actions only (e.g. Example 6.7's two actions in A). Not part of
         equality/hash.
       mc_first_visit: first-visit instead of every-visit Monte Carlo.
+      count_visits: keep the ``[S, A]`` (``[S]``) update counts (``TabularResult.counts``).
+        Always on when the step size needs them (``alpha_schedule="visit"``); turning it off
+        saves one scatter per step (throughput benchmarks).
       planning_sweeps: ``model_based``: value-iteration sweeps (warm-started) at the end of
         every episode (step mode: every update).
       num_steps: when set, train by steps instead of episodes: a continuing stream with
@@ -81,6 +84,7 @@ class TabularConfig:
     policy: Any = dataclasses.field(default=None, compare=False)
     action_mask: Any = dataclasses.field(default=None, compare=False)
     mc_first_visit: bool = False
+    count_visits: bool = True
     planning_sweeps: int = 25
     num_steps: int | None = None
     steps_per_update: int = 1000
@@ -101,8 +105,9 @@ class TabularConfig:
             check_range("gamma", self.gamma, 0.0, 1.0)
         check_choice("q_init", self.q_init, Q_INITS)
         check_range("q_init_scale", self.q_init_scale, 0.0)
-        if not isinstance(self.mc_first_visit, bool):
-            raise ValueError(f"mc_first_visit must be a bool, got {self.mc_first_visit!r}")
+        for flag in ("mc_first_visit", "count_visits"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ValueError(f"{flag} must be a bool, got {getattr(self, flag)!r}")
         check_positive_int("planning_sweeps", self.planning_sweeps)
         check_positive_int("steps_per_update", self.steps_per_update)
         check_positive_int("scan_unroll", self.scan_unroll)
@@ -130,6 +135,11 @@ class TabularConfig:
                     f"action_mask: state {int(np.argmin(mask.any(-1)))} has no legal action"
                 )
             object.__setattr__(self, "action_mask", mask)
+
+    @property
+    def tracks_counts(self) -> bool:
+        """Whether the learner keeps update counts (``count_visits`` or the visit schedule)."""
+        return self.count_visits or self.alpha_schedule == "visit"
 
     @property
     def is_prediction(self) -> bool:

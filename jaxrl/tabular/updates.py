@@ -123,7 +123,7 @@ def discounted_returns(rewards, discounts, bootstrap):
 
 
 def first_visits(states, mask, num_states: int):
-    """``[T]`` bool: step ``t`` is in the episode (``mask``) and ``states[t]`` first occurs there."""
+    """``[T]`` bool: step ``t`` is in the episode (``mask``) and is ``states[t]``'s first visit."""
     T = states.shape[0]
     t_idx = jnp.arange(T)
     first_t = jnp.full((num_states,), T).at[states].min(jnp.where(mask, t_idx, T))

@@ -1,0 +1,352 @@
+"""jaxrl's PPO / SAC vs brax's trainers on the MJX envs: same settings, budget and device.
+
+For each env both libraries train from :mod:`experiments.mjx_configs` (brax's published
+settings; ``--steps`` shrinks the budget) split the same way, into ``--epochs`` training
+epochs of equal size (brax: ``num_evals = epochs + 1``; jaxrl: ``trainer.run(carry, k)``
+chunks of ``k`` updates). Reported per run:
+
+* steady-state env steps / s: the last epoch (compilation is in the first one);
+* compile time: jaxrl ``lower().compile()`` of ``init`` + one epoch; brax (whose trainer
+  hides it) first epoch time minus last epoch time;
+* time to the end of the first epoch from the start of the call (setup, compile, brax's
+  initial evaluation included) and the whole call's wall time;
+* evaluation return: ``--eval-episodes`` episodes with the deterministic policy after
+  training (brax: its own evaluator, ``deterministic_eval=True``; jaxrl:
+  ``jaxrl.evaluate`` on the greedy policy).
+
+Algorithms differ in details neither library lets you switch (brax PPO: tanh-Gaussian
+policy with learned std, GAE per unroll; jaxrl PPO: Gaussian with state-independent
+log-std clipped to the bounds, GAE over all unrolls of an update); networks are the same
+sizes (``hidden_sizes`` for policy and value in both).
+
+brax 0.14.2's trainers call ``jax.device_put_replicated`` / ``jax.device_put_sharded``,
+removed in jax 0.11: :func:`patch_jax_for_brax` puts equivalents (stack, then
+``device_put`` onto a 1-D mesh ``NamedSharding``) on the ``jax`` module before brax's
+trainers are imported.
+
+Writes ``results/bench_mjx_ppo/bench_mjx_ppo.json`` and ``.png`` and prints a table.
+
+    python -m experiments.bench_mjx_ppo                          # GPU: PPO ant + humanoid
+    python -m experiments.bench_mjx_ppo --suite sac              # GPU: SAC hopper
+    python -m experiments.bench_mjx_ppo --suite ppo sac --envs ant --sac-envs hopper \\
+        --steps 160 --num-envs 8 --batch-size 8 --num-minibatches 2 --unroll-length 5 \\
+        --sac-steps 512 --sac-num-envs 8 --sac-min-replay 64 --sac-batch-size 16 \\
+        --sac-grad-updates 2 --hidden 16 --eval-episodes 2 --episode-length 20   # CPU smoke
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import json
+import math
+import os
+import time
+import warnings
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from experiments.mjx_configs import BraxPPO, BraxSAC, ppo_settings, sac_settings
+from experiments.mjx_train import add_precision_arg, add_size_args, evaluate_greedy, sized
+from jaxrl.agents import ppo, sac
+
+DEFAULT_PPO_STEPS = {"ant": 10_000_000, "humanoid": 5_000_000}
+DEFAULT_SAC_STEPS = 200_000
+
+
+def patch_jax_for_brax() -> None:
+    """Give ``jax`` the two device-placement helpers brax's trainers call (gone in 0.11)."""
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    def sharding(devices):
+        return NamedSharding(Mesh(np.array(devices), ("d",)), PartitionSpec("d"))
+
+    def device_put_replicated(x, devices):
+        s = sharding(devices)
+        return jax.tree.map(lambda a: jax.device_put(jnp.stack([a] * len(devices)), s), x)
+
+    def device_put_sharded(shards, devices):
+        s = sharding(devices)
+        return jax.tree.map(lambda *xs: jax.device_put(jnp.stack(xs), s), *shards)
+
+    jax.device_put_replicated = device_put_replicated
+    jax.device_put_sharded = device_put_sharded
+
+
+def _brax_env(name: str):
+    from brax import envs as brax_envs
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return brax_envs.get_environment(name, backend="mjx")
+
+
+def _epoch_updates(num_timesteps: int, epochs: int, steps_per_update: int) -> int:
+    """brax's ``num_training_steps_per_epoch``: ceil(steps / (epochs * steps per update))."""
+    return max(1, math.ceil(num_timesteps / (epochs * steps_per_update)))
+
+
+def run_jaxrl(
+    trainer,
+    policy,
+    env,
+    params,
+    k: int,
+    epochs: int,
+    steps_per_update: int,
+    eval_episodes: int,
+    seed: int,
+) -> dict:
+    """jaxrl: AOT-compile ``init`` and a ``k``-update epoch, run ``epochs`` epochs, evaluate."""
+    t_start = time.perf_counter()
+    key = jax.random.key(seed)
+    init = jax.jit(trainer.init).lower(key).compile()
+    carry_shape = jax.eval_shape(trainer.init, key)
+    epoch = jax.jit(lambda c: trainer.run(c, k)).lower(carry_shape).compile()
+    compile_s = time.perf_counter() - t_start
+    carry = jax.block_until_ready(init(key))
+    epoch_s, returns = [], []
+    for _ in range(epochs):
+        t0 = time.perf_counter()
+        carry, metrics = jax.block_until_ready(epoch(carry))
+        epoch_s.append(time.perf_counter() - t0)
+        returns.append(float(np.nanmean(np.asarray(metrics["episode_return"]))))
+        if len(epoch_s) == 1:
+            first_epoch_done_s = time.perf_counter() - t_start
+    train_done = time.perf_counter()
+    carries = jax.tree.map(lambda x: x[None], carry)
+    eval_return = float(
+        evaluate_greedy(policy, env, params, carries, jax.random.key(seed + 1), eval_episodes)[0]
+    )
+    return {
+        "compile_s": compile_s,
+        "epoch_s": epoch_s,
+        "steady_env_steps_per_s": k * steps_per_update / epoch_s[-1],
+        "time_to_first_epoch_s": first_epoch_done_s,
+        "train_wall_s": train_done - t_start,
+        "eval_s": time.perf_counter() - train_done,
+        "env_steps": k * steps_per_update * epochs,
+        "train_episode_return": returns[-1],
+        "eval_return": eval_return,
+    }
+
+
+def run_brax(train_fn, epochs: int, **kwargs: Any) -> dict:
+    """brax: ``train_fn(num_evals=epochs + 1, ...)``, timed through ``progress_fn``."""
+    events = []
+    t_start = time.perf_counter()
+
+    def progress(step, metrics):
+        events.append(
+            (time.perf_counter() - t_start, int(step), {k: float(v) for k, v in metrics.items()})
+        )
+
+    train_fn(num_evals=epochs + 1, progress_fn=progress, seed=0, **kwargs)
+    wall = time.perf_counter() - t_start
+    epochs_m = [m for _, step, m in events if step > 0]
+    # training/walltime is cumulative over epochs (evaluations excluded).
+    walltimes = [m["training/walltime"] for m in epochs_m]
+    epoch_s = list(np.diff([0.0] + walltimes))
+    # brax evaluates at step 0 and after every epoch (eval/walltime is cumulative): the
+    # first epoch ended before its evaluation; the initial evaluation is counted in.
+    t_first, initial = next(t for t, step, _ in events if step > 0), events[0][2]
+    first_epoch_done = t_first - (
+        epochs_m[0].get("eval/walltime", 0.0) - initial.get("eval/walltime", 0.0)
+    )
+    return {
+        "compile_s": epoch_s[0] - epoch_s[-1],
+        "epoch_s": epoch_s,
+        "steady_env_steps_per_s": epochs_m[-1]["training/sps"],
+        "time_to_first_epoch_s": first_epoch_done,
+        "train_wall_s": wall,
+        "env_steps": events[-1][1],
+        "eval_return": epochs_m[-1]["eval/episode_reward"],
+    }
+
+
+def bench_ppo(
+    name: str, settings: BraxPPO, epochs: int, eval_episodes: int, brax: bool
+) -> list[dict]:
+    k = _epoch_updates(settings.num_timesteps, epochs, settings.steps_per_update)
+    config = settings.ppo_config(total_timesteps=k * epochs * settings.steps_per_update)
+    env, params = envs.make(name, max_steps=settings.episode_length)
+    trainer = ppo.make_train(config, env, params)
+    policy = ppo.make_policy(config, env, params)
+    ours = run_jaxrl(
+        trainer, policy, env, params, k, epochs, settings.steps_per_update, eval_episodes, 0
+    )
+    rows = [dict(algo="ppo", env=name, impl="jaxrl", **ours)]
+    if not brax:
+        return rows
+
+    from brax.training.agents.ppo import networks as ppo_networks
+    from brax.training.agents.ppo import train as brax_ppo
+    from flax import linen
+
+    network = functools.partial(
+        ppo_networks.make_ppo_networks,
+        policy_hidden_layer_sizes=settings.hidden_sizes,
+        value_hidden_layer_sizes=settings.hidden_sizes,
+        activation=getattr(linen, settings.activation),
+    )
+    theirs = run_brax(
+        brax_ppo.train,
+        epochs,
+        environment=_brax_env(name),
+        network_factory=network,
+        num_eval_envs=eval_episodes,
+        deterministic_eval=True,
+        **settings.brax_kwargs(num_timesteps=k * epochs * settings.steps_per_update),
+    )
+    return rows + [dict(algo="ppo", env=name, impl="brax", **theirs)]
+
+
+def bench_sac(
+    name: str, settings: BraxSAC, epochs: int, eval_episodes: int, brax: bool
+) -> list[dict]:
+    # brax: prefill min_replay_size steps, then epochs of num_envs-step actor steps.
+    prefill = math.ceil(settings.min_replay_size / settings.num_envs) * settings.num_envs
+    k = _epoch_updates(settings.num_timesteps - prefill, epochs, settings.num_envs)
+    total = prefill + k * epochs * settings.num_envs
+    config = settings.sac_config(total_timesteps=total)
+    env, params = envs.make(name, max_steps=settings.episode_length)
+    trainer = sac.make_train(config, env, params)
+    policy = sac.make_policy(config, env, params)
+    # jaxrl: one update = one vectorised env step; the first epoch also fills the buffer.
+    k_ours = config.num_updates // epochs
+    ours = run_jaxrl(
+        trainer, policy, env, params, k_ours, epochs, settings.num_envs, eval_episodes, 0
+    )
+    rows = [dict(algo="sac", env=name, impl="jaxrl", **ours)]
+    if not brax:
+        return rows
+
+    from brax.training.agents.sac import networks as sac_networks
+    from brax.training.agents.sac import train as brax_sac
+
+    network = functools.partial(
+        sac_networks.make_sac_networks, hidden_layer_sizes=settings.hidden_sizes
+    )
+    theirs = run_brax(
+        brax_sac.train,
+        epochs,
+        environment=_brax_env(name),
+        network_factory=network,
+        num_eval_envs=eval_episodes,
+        deterministic_eval=True,
+        **settings.brax_kwargs(num_timesteps=total),
+    )
+    return rows + [dict(algo="sac", env=name, impl="brax", **theirs)]
+
+
+def _plot(rows: list[dict], path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [f"{r['algo']} {r['env']}\n{r['impl']}" for r in rows]
+    colors = ["tab:blue" if r["impl"] == "jaxrl" else "tab:gray" for r in rows]
+    fig, axes = plt.subplots(1, 3, figsize=(max(9, 2.2 * len(rows)), 3.8))
+    for ax, key, title in zip(
+        axes,
+        ("steady_env_steps_per_s", "compile_s", "eval_return"),
+        ("steady env steps / s", "compile (s)", "eval return"),
+        strict=True,
+    ):
+        ax.bar(range(len(rows)), [r[key] for r in rows], color=colors)
+        ax.set_xticks(range(len(rows)), labels, fontsize=7)
+        ax.set_title(title)
+    fig.suptitle(f"jaxrl vs brax trainers on MJX, {rows[0]['device']}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--suite", nargs="+", default=["ppo"], choices=["ppo", "sac"])
+    parser.add_argument("--envs", nargs="+", default=["ant", "humanoid"], help="PPO envs")
+    parser.add_argument(
+        "--steps", type=int, default=None, help=f"PPO env steps (default {DEFAULT_PPO_STEPS})"
+    )
+    parser.add_argument("--epochs", type=int, default=2, help="equal training epochs (>= 2)")
+    parser.add_argument("--eval-episodes", type=int, default=128)
+    parser.add_argument("--sac-envs", nargs="+", default=["hopper"])
+    parser.add_argument("--sac-steps", type=int, default=DEFAULT_SAC_STEPS)
+    parser.add_argument("--sac-num-envs", type=int, default=None)
+    parser.add_argument("--sac-batch-size", type=int, default=None)
+    parser.add_argument("--sac-grad-updates", type=int, default=None, help="grad_updates_per_step")
+    parser.add_argument("--sac-min-replay", type=int, default=None, help="min_replay_size")
+    parser.add_argument("--no-brax", action="store_true", help="only run jaxrl")
+    parser.add_argument("--out", default=os.path.join("results", "bench_mjx_ppo"))
+    add_size_args(parser)
+    add_precision_arg(parser)
+    args = parser.parse_args(argv)
+    if args.epochs < 2:
+        raise ValueError("--epochs must be >= 2 (the first epoch holds the compilation)")
+    jax.config.update("jax_default_matmul_precision", args.matmul_precision)
+    patch_jax_for_brax()
+    device = jax.devices()[0].device_kind
+
+    rows: list[dict] = []
+    if "ppo" in args.suite:
+        for name in args.envs:
+            settings = sized(
+                ppo_settings(name), args, args.steps or DEFAULT_PPO_STEPS.get(name, 5_000_000)
+            )
+            rows += bench_ppo(name, settings, args.epochs, args.eval_episodes, not args.no_brax)
+            print(*rows[-2:], sep="\n", flush=True)
+    if "sac" in args.suite:
+        for name in args.sac_envs:
+            changes = {"num_timesteps": args.sac_steps}
+            for flag, field in (
+                ("sac_num_envs", "num_envs"),
+                ("sac_batch_size", "batch_size"),
+                ("sac_grad_updates", "grad_updates_per_step"),
+                ("sac_min_replay", "min_replay_size"),
+                ("episode_length", "episode_length"),
+            ):
+                if getattr(args, flag) is not None:
+                    changes[field] = getattr(args, flag)
+            if args.hidden is not None:
+                changes["hidden_sizes"] = tuple(args.hidden)
+            settings = dataclasses.replace(sac_settings(name), **changes)
+            rows += bench_sac(name, settings, args.epochs, args.eval_episodes, not args.no_brax)
+            print(*rows[-2:], sep="\n", flush=True)
+    for r in rows:
+        r["device"] = device
+        peer = [
+            p
+            for p in rows
+            if p["impl"] == "brax" and (p["algo"], p["env"]) == (r["algo"], r["env"])
+        ]
+        r["speed_vs_brax"] = (
+            r["steady_env_steps_per_s"] / peer[0]["steady_env_steps_per_s"] if peer else None
+        )
+
+    os.makedirs(args.out, exist_ok=True)
+    meta = {"device": device, "jax": jax.__version__, "matmul_precision": args.matmul_precision}
+    with open(os.path.join(args.out, "bench_mjx_ppo.json"), "w") as f:
+        json.dump({**meta, "args": vars(args), "rows": rows}, f, indent=2)
+    _plot(rows, os.path.join(args.out, "bench_mjx_ppo.png"))
+    print(
+        "\n| algo | env | impl | steady env steps/s | vs brax | compile s | first epoch done s | wall s | env steps | eval return |"
+    )
+    print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(
+            f"| {r['algo']} | {r['env']} | {r['impl']} | {r['steady_env_steps_per_s']:,.0f} | "
+            f"{(format(r['speed_vs_brax'], '.2f') + 'x') if r['speed_vs_brax'] else '-'} | {r['compile_s']:.1f} | {r['time_to_first_epoch_s']:.1f} | "
+            f"{r['train_wall_s']:.1f} | {r['env_steps']:,} | {r['eval_return']:.1f} |"
+        )
+    return rows
+
+
+if __name__ == "__main__":
+    main()
