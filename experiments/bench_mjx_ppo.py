@@ -20,9 +20,9 @@ log-std clipped to the bounds, GAE over all unrolls of an update); networks are 
 sizes (``hidden_sizes`` for policy and value in both).
 
 brax 0.14.2's trainers call ``jax.device_put_replicated`` / ``jax.device_put_sharded``,
-removed in jax 0.11: :func:`patch_jax_for_brax` puts equivalents (stack, then
-``device_put`` onto a 1-D mesh ``NamedSharding``) on the ``jax`` module before brax's
-trainers are imported.
+removed in jax 0.11: :func:`patch_jax_for_brax` puts equivalents (stack, then an identity
+``jax.pmap``) on the ``jax`` module before brax's trainers run (also on older jax, so the
+CPU smoke run exercises the same code).
 
 Writes ``results/bench_mjx_ppo/bench_mjx_ppo.json`` and ``.png`` and prints a table.
 
@@ -60,19 +60,19 @@ DEFAULT_SAC_STEPS = 200_000
 
 
 def patch_jax_for_brax() -> None:
-    """Give ``jax`` the two device-placement helpers brax's trainers call (gone in 0.11)."""
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    """Give ``jax`` the two device-placement helpers brax's trainers call (gone in 0.11).
 
-    def sharding(devices):
-        return NamedSharding(Mesh(np.array(devices), ("d",)), PartitionSpec("d"))
-
-    def device_put_replicated(x, devices):
-        s = sharding(devices)
-        return jax.tree.map(lambda a: jax.device_put(jnp.stack([a] * len(devices)), s), x)
+    Both stack the values along a new leading device axis and place them with an identity
+    ``jax.pmap``, so the arrays carry exactly the sharding brax's ``pmap``-ed training
+    epochs return (a different input sharding in the second epoch would recompile it).
+    """
 
     def device_put_sharded(shards, devices):
-        s = sharding(devices)
-        return jax.tree.map(lambda *xs: jax.device_put(jnp.stack(xs), s), *shards)
+        stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *shards)
+        return jax.pmap(lambda x: x, devices=devices)(stacked)
+
+    def device_put_replicated(x, devices):
+        return device_put_sharded([x] * len(devices), devices)
 
     jax.device_put_replicated = device_put_replicated
     jax.device_put_sharded = device_put_sharded

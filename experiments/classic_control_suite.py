@@ -31,22 +31,32 @@ import argparse
 import csv
 import dataclasses
 import os
+import threading
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
-import jax
-import numpy as np
+# jaxlib 0.10's CPU runtime can deadlock when a batched QR (orthogonal initialisers under
+# vmap over seeds) runs its LAPACK batch loop on the intra-op pool while every pool thread is
+# busy with concurrently scheduled thunks (seen on 2 cores); XLA's default scheduler is safe.
+# Must be set before JAX starts its backend.
+os.environ["XLA_FLAGS"] = (
+    os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_concurrency_optimized_scheduler=false"
+).strip()
 
-import envs
-from experiments.suite_configs import SuiteEntry, select
-from jaxrl.algorithms import get_algorithm
-from jaxrl.evaluate import evaluate
-from jaxrl.runs import iqm_ci, plain, write_json
-from jaxrl.stats import aggregate
-from jaxrl.sweep import run_sweep
-from jaxrl.training import Trainer
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+import envs  # noqa: E402
+from experiments.suite_configs import SuiteEntry, select  # noqa: E402
+from jaxrl.algorithms import get_algorithm  # noqa: E402
+from jaxrl.evaluate import evaluate  # noqa: E402
+from jaxrl.runs import iqm_ci, plain, write_json  # noqa: E402
+from jaxrl.stats import aggregate  # noqa: E402
+from jaxrl.sweep import run_sweep  # noqa: E402
+from jaxrl.training import Trainer  # noqa: E402
 
 CURVE_COLUMNS = ("agent", "env", "seed", "update", "env_steps", "episode_return")
 _COMPILE_EVENTS = (
@@ -104,15 +114,18 @@ def with_final_evaluation(
 
 
 class _CompileTimer:
-    """Seconds JAX spends tracing, lowering and compiling while the context is open."""
+    """Seconds JAX spends tracing, lowering and compiling in this thread while the context
+    is open (JAX compiles synchronously in the calling thread, so pairs run by several
+    ``--workers`` are timed apart)."""
 
     def __enter__(self) -> _CompileTimer:
         self.seconds = 0.0
+        self.thread = threading.get_ident()
         jax.monitoring.register_event_duration_secs_listener(self._listen)
         return self
 
     def _listen(self, event: str, duration: float, **_: Any) -> None:
-        if event in _COMPILE_EVENTS:
+        if event in _COMPILE_EVENTS and threading.get_ident() == self.thread:
             self.seconds += duration
 
     def __exit__(self, *exc: Any) -> None:
@@ -337,13 +350,22 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--eval-episodes", type=int, default=32, help="greedy episodes per seed")
     p.add_argument("--curve-points", type=int, default=200, help="points per learning curve")
     p.add_argument("--base-seed", type=int, default=0)
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="pairs traced, compiled and run concurrently in threads (default 1; --gpu 4); "
+        "with more than 1 the per-pair timings overlap",
+    )
     p.add_argument("--out", default="results/classic_control_suite")
     args = p.parse_args(argv)
     if args.gpu and args.quick:
         p.error("--gpu runs the full budgets; drop --quick")
     if args.seeds is None:
         args.seeds = 16 if args.gpu else 4
-    for name in ("seeds", "eval_episodes", "curve_points"):
+    if args.workers is None:
+        args.workers = 4 if args.gpu else 1
+    for name in ("seeds", "eval_episodes", "curve_points", "workers"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1")
     return args
@@ -359,14 +381,20 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     os.makedirs(out, exist_ok=True)
     budget = "quick" if args.quick else "full"
     print(
-        f"{len(entries)} pairs x {args.seeds} seeds, {budget} budgets, on "
+        f"{len(entries)} pairs x {args.seeds} seeds, {budget} budgets, {args.workers} "
+        f"worker(s), on "
         f"{jax.devices()[0].device_kind} ({jax.default_backend()})",
         flush=True,
     )
     results, summaries, rows = [], [], []
     t_all = time.perf_counter()
-    for entry in entries:
-        r = run_pair(entry, args.seeds, args.quick, args.eval_episodes, args.base_seed)
+    pool = ThreadPoolExecutor(args.workers)
+    futures = [
+        pool.submit(run_pair, entry, args.seeds, args.quick, args.eval_episodes, args.base_seed)
+        for entry in entries
+    ]
+    for entry, future in zip(entries, futures, strict=True):
+        r = future.result()
         s = summarize(r)
         results.append(r)
         summaries.append(s)
@@ -379,6 +407,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
             f"run {r.run_seconds:6.1f}s  {s['env_steps_per_second']:,.0f} steps/s",
             flush=True,
         )
+    pool.shutdown()
     total = time.perf_counter() - t_all
     write_curves(out / "curves.csv", rows)
     for env in dict.fromkeys(e.env for e in entries):

@@ -11,6 +11,7 @@ distribution from :mod:`jaxrl.distributions`, :class:`ValueNet` returns ``V(s)``
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -23,8 +24,34 @@ from jaxrl.distributions import Categorical, DiagGaussian
 Activation = Callable[[jax.Array], jax.Array]
 
 
-def _orthogonal(scale: float = np.sqrt(2.0)) -> nn.initializers.Initializer:
-    return nn.initializers.orthogonal(scale)
+def orthogonal(scale: float = np.sqrt(2.0)) -> nn.initializers.Initializer:
+    """Orthogonal initialiser (Saxe et al. 2014), Haar-distributed like flax's ``orthogonal``.
+
+    Built from Gram-Schmidt (twice, for float32 accuracy) on a Gaussian matrix instead of
+    ``jnp.linalg.qr``: on jaxlib 0.10 CPU a vmapped LAPACK QR fused with a following
+    ``lax.scan`` (``jit(vmap(trainer))`` over seeds) can deadlock the XLA runtime. Columns
+    get a positive ``diag(R)``, the same sign convention as flax.
+    """
+
+    def init(key: jax.Array, shape: Sequence[int], dtype: Any = jnp.float32) -> jax.Array:
+        n_rows, n_cols = int(np.prod(shape[:-1])), int(shape[-1])
+        m, k = max(n_rows, n_cols), min(n_rows, n_cols)
+        a = jax.random.normal(key, (m, k), jnp.float32)
+
+        def column(j, q):
+            v = jax.lax.dynamic_index_in_dim(a, j, axis=1, keepdims=False)
+            for _ in range(2):
+                v = v - q @ (q.T @ v)  # q's columns >= j are still zero
+            return jax.lax.dynamic_update_index_in_dim(q, v / jnp.linalg.norm(v), j, axis=1)
+
+        q = jax.lax.fori_loop(0, k, column, jnp.zeros((m, k), jnp.float32))
+        q = q.T if n_rows < n_cols else q
+        return (scale * q).reshape(tuple(shape)).astype(dtype)
+
+    return init
+
+
+_orthogonal = orthogonal
 
 
 class MLP(nn.Module):
@@ -189,6 +216,7 @@ __all__ = [
     "ValueNet",
     "activation_fn",
     "actor_critic_for",
+    "orthogonal",
     "policy_for",
     "torso_for",
 ]

@@ -28,12 +28,18 @@ def tail_mean(episode_return: np.ndarray, frac: float = 0.1) -> float:
     return float(np.mean(np.nanmean(er[..., -k:], axis=-1)))
 
 
+def as_numpy(x) -> np.ndarray:
+    if jnp.issubdtype(x.dtype, jax.dtypes.prng_key):
+        x = jax.random.key_data(x)
+    return np.asarray(x)
+
+
 def assert_trees_equal(a, b, exact: bool = True):
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
         if exact:
-            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+            np.testing.assert_array_equal(as_numpy(x), as_numpy(y))
         else:
-            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+            np.testing.assert_allclose(as_numpy(x), as_numpy(y), rtol=1e-5, atol=1e-6)
 
 
 def float_leaves(tree):
@@ -338,3 +344,12 @@ def test_make_policy_greedy_and_sampled_discrete():
     np.testing.assert_array_equal(greedy, act(carry, obs, None))
     sampled = act(carry, jnp.zeros((1000, 4)), jax.random.key(1))
     assert 0.3 < float(jnp.mean(sampled)) < 0.7  # near-uniform initial policy
+
+
+def test_orthogonal_init_is_orthogonal_and_scaled():
+    from jaxrl.nets import orthogonal
+
+    for shape in [(64, 4), (4, 64), (3, 3, 2, 8)]:
+        w = np.asarray(orthogonal(2.0)(jax.random.key(0), shape)).reshape(-1, shape[-1])
+        gram = w.T @ w if w.shape[0] >= w.shape[1] else w @ w.T
+        np.testing.assert_allclose(gram, 4.0 * np.eye(min(w.shape)), atol=1e-5)
