@@ -189,6 +189,15 @@ def test_segmented_run_equals_fused(tiny_single):
     metrics = jax.tree.map(lambda *xs: jnp.stack(xs), *metrics)
     assert_trees_equal((carry, metrics), fused)
 
+    # make_policy acts with the trained carry (or its params: no obs normalisation here)
+    act = ppo.make_policy(TINY_PPO, CARTPOLE, CARTPOLE_PARAMS)
+    obs = jnp.zeros((3, 4))
+    greedy = act(carry.params, obs, None)
+    assert greedy.shape == (3,) and greedy.dtype == jnp.int32
+    np.testing.assert_array_equal(greedy, act(carry, obs, None))
+    sampled = act(carry, jnp.zeros((1000, 4)), jax.random.key(1))
+    assert 0.3 < float(jnp.mean(sampled)) < 0.7  # still a near-uniform policy
+
 
 def test_reinforce_segmented_equals_fused_without_baseline():
     config = reinforce.ReinforceConfig(
@@ -197,12 +206,13 @@ def test_reinforce_segmented_equals_fused_without_baseline():
     trainer = reinforce.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
     key = jax.random.key(5)
     fused_carry, fused_metrics = jax.jit(trainer)(key)
-    carry = jax.jit(trainer.init)(key)
-    carry, m1 = jax.jit(lambda c: trainer.run(c, 1))(carry)
-    carry, m2 = jax.jit(lambda c: trainer.run(c, 2))(carry)
+    carry, run_one, metrics = jax.jit(trainer.init)(key), jax.jit(lambda c: trainer.run(c, 1)), []
+    for _ in range(config.num_updates):
+        carry, m = run_one(carry)
+        metrics.append(m)
     assert carry.value_params is None
     assert_trees_equal(carry, fused_carry)
-    assert_trees_equal(jax.tree.map(lambda a, b: jnp.concatenate([a, b]), m1, m2), fused_metrics)
+    assert_trees_equal(jax.tree.map(lambda *xs: jnp.concatenate(xs), *metrics), fused_metrics)
     assert int(fused_carry.update_step) == 3
 
 
@@ -332,18 +342,6 @@ def test_from_brax_step_arithmetic():
     assert config.minibatch_size == 2048 * 5
     assert config.num_unrolls == 16 and config.update_epochs == 4
     assert (config.gamma, config.ent_coef, config.total_timesteps) == (0.97, 1e-2, 50_000_000)
-
-
-def test_make_policy_greedy_and_sampled_discrete():
-    config = a2c.A2CConfig(num_envs=2, unroll_length=4, total_timesteps=8)
-    carry = jax.jit(a2c.make_train(config, CARTPOLE, CARTPOLE_PARAMS).init)(jax.random.key(0))
-    act = a2c.make_policy(config, CARTPOLE, CARTPOLE_PARAMS)
-    obs = jnp.zeros((3, 4))
-    greedy = act(carry.params, obs, None)
-    assert greedy.shape == (3,) and greedy.dtype == jnp.int32
-    np.testing.assert_array_equal(greedy, act(carry, obs, None))
-    sampled = act(carry, jnp.zeros((1000, 4)), jax.random.key(1))
-    assert 0.3 < float(jnp.mean(sampled)) < 0.7  # near-uniform initial policy
 
 
 def test_orthogonal_init_is_orthogonal_and_scaled():
