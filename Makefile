@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 test: $(STAMP)
-	$(PY) -m pytest -n 2 -q $(PYTEST_ARGS)
+	$(PY) -m pytest -n 2 -q --durations=25 $(PYTEST_ARGS)
 
 run: $(STAMP)
 	$(PY) -m experiments.dp_solve $(RUN_ARGS)

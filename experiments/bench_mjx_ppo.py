@@ -57,19 +57,21 @@ from jaxrl.agents import ppo, sac
 
 DEFAULT_PPO_STEPS = {"ant": 10_000_000, "humanoid": 5_000_000}
 DEFAULT_SAC_STEPS = 200_000
+BRAX_PMAP_AXIS = "i"  # brax.training.agents.{ppo,sac}.train._PMAP_AXIS_NAME
 
 
 def patch_jax_for_brax() -> None:
     """Give ``jax`` the two device-placement helpers brax's trainers call (gone in 0.11).
 
     Both stack the values along a new leading device axis and place them with an identity
-    ``jax.pmap``, so the arrays carry exactly the sharding brax's ``pmap``-ed training
-    epochs return (a different input sharding in the second epoch would recompile it).
+    ``jax.pmap`` over brax's axis name ``"i"``, so the arrays carry exactly the sharding
+    brax's ``pmap``-ed training epochs return: with any other sharding the second epoch
+    sees new input shardings and compiles again.
     """
 
     def device_put_sharded(shards, devices):
         stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *shards)
-        return jax.pmap(lambda x: x, devices=devices)(stacked)
+        return jax.pmap(lambda x: x, axis_name=BRAX_PMAP_AXIS, devices=devices)(stacked)
 
     def device_put_replicated(x, devices):
         return device_put_sharded([x] * len(devices), devices)
