@@ -7,7 +7,7 @@ chunks of ``k`` updates). Reported per run:
 
 * steady-state env steps / s: the last epoch (compilation is in the first one);
 * compile time: jaxrl ``lower().compile()`` of ``init`` + one epoch; brax (whose trainer
-  hides it) first epoch time minus last epoch time;
+  hides it) the time of all epochs in excess of the last one;
 * time to the end of the first epoch from the start of the call (setup, compile, brax's
   initial evaluation included) and the whole call's wall time;
 * evaluation return: ``--eval-episodes`` episodes with the deterministic policy after
@@ -161,8 +161,8 @@ def run_brax(train_fn, epochs: int, **kwargs: Any) -> dict:
         epochs_m[0].get("eval/walltime", 0.0) - initial.get("eval/walltime", 0.0)
     )
     return {
-        "compile_s": epoch_s[0] - epoch_s[-1],
-        "epoch_s": epoch_s,
+        "compile_s": float(sum(e - epoch_s[-1] for e in epoch_s)),  # excess over steady
+        "epoch_s": [float(e) for e in epoch_s],
         "steady_env_steps_per_s": epochs_m[-1]["training/sps"],
         "time_to_first_epoch_s": first_epoch_done,
         "train_wall_s": wall,
@@ -277,7 +277,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument(
         "--steps", type=int, default=None, help=f"PPO env steps (default {DEFAULT_PPO_STEPS})"
     )
-    parser.add_argument("--epochs", type=int, default=2, help="equal training epochs (>= 2)")
+    parser.add_argument("--epochs", type=int, default=3, help="equal training epochs (>= 2)")
     parser.add_argument("--eval-episodes", type=int, default=128)
     parser.add_argument("--sac-envs", nargs="+", default=["hopper"])
     parser.add_argument("--sac-steps", type=int, default=DEFAULT_SAC_STEPS)

@@ -50,7 +50,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import envs  # noqa: E402
-from experiments.suite_configs import SuiteEntry, select  # noqa: E402
+from experiments.suite_configs import SuiteEntry, select, sequential_work  # noqa: E402
 from jaxrl.algorithms import get_algorithm  # noqa: E402
 from jaxrl.evaluate import evaluate  # noqa: E402
 from jaxrl.runs import iqm_ci, plain, write_json  # noqa: E402
@@ -295,6 +295,24 @@ def markdown_table(summaries: Sequence[dict[str, Any]]) -> str:
     return head + "\n".join(rows) + "\n"
 
 
+def plan_table(entries: Sequence[SuiteEntry], quick: bool) -> str:
+    """Markdown: each pair's budget, updates and sequential work (see ``sequential_work``)."""
+    lines = [
+        "| agent | env | config | env steps | updates | env-step iterations | grad steps |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for e in entries:
+        config = e.get(quick)
+        env_iters, grads = sequential_work(config)
+        steps = getattr(config, "total_timesteps", None)
+        steps = f"{steps:,}" if steps else f"{config.total_episodes:,} episodes"
+        lines.append(
+            f"| {e.agent} | {e.env} | {type(config).__name__} | {steps} | "
+            f"{config.num_updates:,} | {env_iters:,} | {grads:,} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 # --------------------------------------------------------------------------- outputs
 
 
@@ -358,6 +376,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "with more than 1 the per-pair timings overlap",
     )
     p.add_argument("--out", default="results/classic_control_suite")
+    p.add_argument(
+        "--dry-run", action="store_true", help="list the pairs and their budgets; train nothing"
+    )
     args = p.parse_args(argv)
     if args.gpu and args.quick:
         p.error("--gpu runs the full budgets; drop --quick")
@@ -377,9 +398,12 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
         entries = select(args.agents, args.envs)
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
+    budget = "quick" if args.quick else "full"
+    if args.dry_run:
+        print(plan_table(entries, args.quick))
+        return []
     out = Path(args.out)
     os.makedirs(out, exist_ok=True)
-    budget = "quick" if args.quick else "full"
     print(
         f"{len(entries)} pairs x {args.seeds} seeds, {budget} budgets, {args.workers} "
         f"worker(s), on "

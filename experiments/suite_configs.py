@@ -56,6 +56,23 @@ def env_steps_budget(config: Any) -> int:
     return int(config.total_timesteps)
 
 
+def sequential_work(config: Any) -> tuple[int, int]:
+    """``(env-step iterations, gradient steps)`` one seed runs one after the other: the
+    length of the program's critical path, which sets its GPU run time (seeds run in
+    parallel). Env steps of all ``num_envs`` envs happen in one iteration."""
+    if isinstance(config, ReinforceConfig):
+        return config.num_updates * config.max_episode_steps, 2 * config.num_updates
+    if isinstance(config, PPOConfig):
+        sgd = config.num_minibatches * config.update_epochs
+        return config.num_updates * config.rollout_length, config.num_updates * sgd
+    if isinstance(config, A2CConfig):
+        return config.num_updates * config.rollout_length, config.num_updates
+    return (
+        config.num_updates * config.train_frequency,
+        config.num_updates * config.grad_updates_per_step,
+    )
+
+
 def _shorter(config: Any, steps: int) -> Any:
     """``config`` with a budget of about ``steps`` env steps (REINFORCE: episodes)."""
     if isinstance(config, ReinforceConfig):
@@ -71,44 +88,95 @@ def _shorter(config: Any, steps: int) -> Any:
 # --------------------------------------------------------------------------- discrete
 
 # purejaxrl / CleanRL's CartPole PPO (4 envs x 128 steps, 4 x 4 minibatch passes, annealed
-# lr). Acrobot and MountainCar use the same settings.
+# lr) with lr 1e-3 instead of 2.5e-4 (2.5e-4: one seed of two at 245 after 500k steps).
 _PPO_DISCRETE = PPOConfig(
     num_envs=4,
     unroll_length=128,
     num_minibatches=4,
     update_epochs=4,
     total_timesteps=500_000,
-    learning_rate=2.5e-4,
+    learning_rate=1e-3,
 )
 
+# The agent's defaults (16 envs x 8 steps, one step per update) with lr 3e-3.
 _A2C_DISCRETE = A2CConfig(
     num_envs=16,
     unroll_length=8,
     total_timesteps=500_000,
-    learning_rate=1e-3,
+    learning_rate=3e-3,
 )
 
-_REINFORCE = ReinforceConfig(
+# Sutton & Barto's REINFORCE with a learned baseline, 16 whole episodes per update.
+_REINFORCE_CARTPOLE = ReinforceConfig(
     num_envs=16,
     max_episode_steps=500,
     total_episodes=3200,
-    learning_rate=1e-3,
+    learning_rate=3e-3,
     value_learning_rate=1e-3,
     baseline=True,
 )
+_REINFORCE_ACROBOT = dataclasses.replace(_REINFORCE_CARTPOLE)
 
-_DQN_CARTPOLE = DQNConfig(total_timesteps=500_000)
-_DQN_ACROBOT = DQNConfig(total_timesteps=500_000)
-_DQN_MOUNTAINCAR = DQNConfig(total_timesteps=500_000)
+# rl-baselines3-zoo's CartPole DQN made batch-friendly (4 envs x 64 steps, then 128 SGD
+# steps; jaxrl's off-policy helper measured it at 500 on 4 seeds after 50k steps).
+_DQN_CARTPOLE = DQNConfig(
+    num_envs=4,
+    total_timesteps=100_000,
+    learning_rate=1e-3,
+    batch_size=64,
+    buffer_size=100_000,
+    learning_starts=1_000,
+    train_frequency=64,
+    grad_updates_per_step=128,
+    target_update_period=1,
+    tau=0.02,
+    exploration_fraction=0.16,
+    end_e=0.04,
+    hidden_sizes=(64, 64),
+)
+# rl-baselines3-zoo's Acrobot DQN (one SGD step per env step, target copy every 250),
+# 4 envs x 16 steps per update, (64, 64) instead of (256, 256).
+_DQN_ACROBOT = DQNConfig(
+    num_envs=4,
+    total_timesteps=100_000,
+    learning_rate=6.3e-4,
+    batch_size=128,
+    buffer_size=50_000,
+    learning_starts=1_000,
+    train_frequency=16,
+    grad_updates_per_step=64,
+    target_update_period=250,
+    exploration_fraction=0.12,
+    end_e=0.1,
+    hidden_sizes=(64, 64),
+)
+# rl-baselines3-zoo's MountainCar DQN (16 env steps then 8 SGD steps, gamma 0.98, target
+# copy every 600 env steps), (64, 64) instead of (256, 256).
+_DQN_MOUNTAINCAR = DQNConfig(
+    total_timesteps=300_000,
+    learning_rate=4e-3,
+    gamma=0.98,
+    batch_size=128,
+    buffer_size=10_000,
+    learning_starts=1_000,
+    train_frequency=16,
+    grad_updates_per_step=8,
+    target_update_period=300,
+    exploration_fraction=0.2,
+    end_e=0.07,
+    hidden_sizes=(64, 64),
+)
 
 # --------------------------------------------------------------------------- continuous
 
+# 16 envs x 128 steps, 8 minibatches x 10 epochs, observation normalisation; Pendulum adds
+# gamma 0.95 and reward scaling 0.1 (rewards down to -16 per step).
 _PPO_PENDULUM = PPOConfig(
     num_envs=16,
     unroll_length=128,
     num_minibatches=8,
     update_epochs=10,
-    total_timesteps=1_000_000,
+    total_timesteps=500_000,
     learning_rate=1e-3,
     gamma=0.95,
     ent_coef=0.0,
@@ -120,34 +188,72 @@ _PPO_MCC = PPOConfig(
     unroll_length=128,
     num_minibatches=8,
     update_epochs=10,
-    total_timesteps=1_000_000,
+    total_timesteps=500_000,
     learning_rate=3e-4,
-    gamma=0.99,
     ent_coef=0.0,
     normalize_observations=True,
 )
-_OFF_PENDULUM = dict(total_timesteps=20_000, learning_starts=1_000, learning_rate=1e-3)
-_OFF_MCC = dict(total_timesteps=100_000, learning_starts=10_000, learning_rate=3e-4)
+# (128, 128) networks, batch 128, lr 1e-3 for actor and critics (jaxrl's off-policy helper).
+_OFF_PENDULUM = dict(
+    total_timesteps=30_000,
+    learning_starts=1_000,
+    learning_rate=1e-3,
+    batch_size=128,
+    hidden_sizes=(128, 128),
+)
+_OFF_MCC = dict(
+    total_timesteps=50_000,
+    learning_starts=5_000,
+    learning_rate=1e-3,
+    batch_size=128,
+    hidden_sizes=(64, 64),
+)
+
+_MCC_NOTE = (
+    "MountainCarContinuous is an exploration problem: the goal (+100) must be found before "
+    "the action cost teaches the agent to stand still (return ~0)."
+)
 
 
 def _entries() -> tuple[SuiteEntry, ...]:
     e = []
-    for env in ("CartPole-v1", "Acrobot-v1"):
-        e.append(SuiteEntry("ppo", env, _PPO_DISCRETE, _shorter(_PPO_DISCRETE, 100_000)))
-        e.append(SuiteEntry("a2c", env, _A2C_DISCRETE, _shorter(_A2C_DISCRETE, 100_000)))
-        e.append(SuiteEntry("reinforce", env, _REINFORCE, _shorter(_REINFORCE, 640)))
-    e.append(SuiteEntry("dqn", "CartPole-v1", _DQN_CARTPOLE, _shorter(_DQN_CARTPOLE, 100_000)))
-    e.append(SuiteEntry("dqn", "Acrobot-v1", _DQN_ACROBOT, _shorter(_DQN_ACROBOT, 100_000)))
+    for env, target in (("CartPole-v1", 475.0), ("Acrobot-v1", -100.0)):
+        e.append(SuiteEntry("ppo", env, _PPO_DISCRETE, _shorter(_PPO_DISCRETE, 100_000), target))
+    for env, target in (("CartPole-v1", 450.0), ("Acrobot-v1", -100.0)):
+        e.append(SuiteEntry("a2c", env, _A2C_DISCRETE, _shorter(_A2C_DISCRETE, 100_000), target))
+    for env, config, target in (
+        ("CartPole-v1", _REINFORCE_CARTPOLE, 450.0),
+        ("Acrobot-v1", _REINFORCE_ACROBOT, None),
+    ):
+        e.append(SuiteEntry("reinforce", env, config, _shorter(config, 640), target))
+    for env, config, target in (
+        ("CartPole-v1", _DQN_CARTPOLE, 450.0),
+        ("Acrobot-v1", _DQN_ACROBOT, -100.0),
+        ("MountainCar-v0", _DQN_MOUNTAINCAR, None),
+    ):
+        e.append(SuiteEntry("dqn", env, config, _shorter(config, 30_000), target))
     e.append(
-        SuiteEntry("dqn", "MountainCar-v0", _DQN_MOUNTAINCAR, _shorter(_DQN_MOUNTAINCAR, 100_000))
+        SuiteEntry("ppo", "Pendulum-v1", _PPO_PENDULUM, _shorter(_PPO_PENDULUM, 100_000), -250.0)
     )
-    e.append(SuiteEntry("ppo", "Pendulum-v1", _PPO_PENDULUM, _shorter(_PPO_PENDULUM, 100_000)))
-    e.append(SuiteEntry("ppo", "MountainCarContinuous-v0", _PPO_MCC, _shorter(_PPO_MCC, 100_000)))
+    e.append(
+        SuiteEntry(
+            "ppo",
+            "MountainCarContinuous-v0",
+            _PPO_MCC,
+            _shorter(_PPO_MCC, 100_000),
+            None,
+            _MCC_NOTE,
+        )
+    )
     for cls, name in ((DDPGConfig, "ddpg"), (TD3Config, "td3"), (SACConfig, "sac")):
         pend = cls(**_OFF_PENDULUM)
-        e.append(SuiteEntry(name, "Pendulum-v1", pend, _shorter(pend, 5_000)))
+        e.append(SuiteEntry(name, "Pendulum-v1", pend, _shorter(pend, 5_000), -200.0))
         mcc = cls(**_OFF_MCC)
-        e.append(SuiteEntry(name, "MountainCarContinuous-v0", mcc, _shorter(mcc, 20_000)))
+        e.append(
+            SuiteEntry(
+                name, "MountainCarContinuous-v0", mcc, _shorter(mcc, 10_000), None, _MCC_NOTE
+            )
+        )
     return tuple(e)
 
 
@@ -193,4 +299,5 @@ __all__ = [
     "env_steps_budget",
     "get_entry",
     "select",
+    "sequential_work",
 ]

@@ -1,8 +1,8 @@
 """MJX locomotion envs: protocol, equality with brax's ``backend="mjx"`` envs, params, PPO.
 
 MJX compiles slowly on CPU, so each env is compiled once (with XLA options for fast
-compilation), in one program: a jitted
-rollout of ``N`` vmapped envs for ``T`` steps from one reset, with a batch of params:
+compilation), in one program: a jitted rollout of ``N`` vmapped envs for ``T`` steps from
+one reset, with a batch of params:
 
 * env 0: default params, random actions  (compared with brax)
 * env 1: heavier bodies, less friction, ``max_steps=2``  (physics differs; truncation)
@@ -36,6 +36,11 @@ brax_envs = pytest.importorskip("brax.envs")
 from brax.base import Motion, Transform  # noqa: E402
 from brax.envs.base import State as BraxState  # noqa: E402
 from brax.mjx.base import State as BraxPipelineState  # noqa: E402
+
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::DeprecationWarning:brax"),  # brax's MJX pipeline
+    pytest.mark.filterwarnings("ignore:.*(DISPLAY|GLFW)"),  # no display: GL falls back
+]
 
 NAMES = ("ant", "halfcheetah", "hopper", "walker2d", "humanoid")
 REAL_BRAX = ("ant",)  # envs also compared with brax's jitted env, physics included
@@ -175,7 +180,7 @@ def _check_brax_code(env, benv, key, obs0, state0, traj, actions):
     step_on = jit(jax.vmap(jax.vmap(functools.partial(_brax_step_on, benv))))
     b_obs, b_reward, b_done, b_ctrl = step_on(prev, data, actions)
     b_q = np.array(b_q, np.float64)
-    mujoco.mj_normalizeQuat(env.mj_model, b_q)  # mjx.forward normalises quaternions in qpos
+    mujoco.mj_normalizeQuat(env.mj_model, b_q)  # mjx.kinematics normalises qpos quaternions
     for e in (0, 3):  # default physics
         np.testing.assert_allclose(state0.data.qpos[e], b_q, rtol=1e-6, atol=1e-7)
         np.testing.assert_allclose(state0.data.qvel[e], b_qd, rtol=1e-6, atol=1e-7)

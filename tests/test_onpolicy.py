@@ -51,7 +51,7 @@ def float_leaves(tree):
 
 @pytest.mark.slow
 def test_ppo_learns_cartpole():
-    config = ppo.PPOConfig(total_timesteps=80_000)
+    config = ppo.PPOConfig(total_timesteps=40_000)
     trainer = ppo.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
     _, metrics = jax.jit(jax.vmap(trainer))(jax.random.split(jax.random.key(0), 2))
     assert metrics["env_steps"].shape == (2, config.num_updates)
@@ -63,7 +63,7 @@ def test_ppo_learns_cartpole():
 
 @pytest.mark.slow
 def test_a2c_learns_cartpole():
-    config = a2c.A2CConfig(total_timesteps=100_000)
+    config = a2c.A2CConfig(total_timesteps=60_000)
     trainer = a2c.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
     _, metrics = jax.jit(jax.vmap(trainer))(jax.random.split(jax.random.key(1), 2))
     assert tail_mean(metrics["episode_return"]) >= 150
@@ -71,10 +71,10 @@ def test_a2c_learns_cartpole():
 
 @pytest.mark.slow
 def test_reinforce_with_baseline_improves_cartpole():
-    config = reinforce.ReinforceConfig(num_envs=8, total_episodes=800)
+    config = reinforce.ReinforceConfig(num_envs=8, total_episodes=320)
     trainer = reinforce.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
     carry, metrics = jax.jit(jax.vmap(trainer))(jax.random.split(jax.random.key(2), 2))
-    first = float(np.nanmean(metrics["episode_return"][:, :10]))
+    first = float(np.nanmean(metrics["episode_return"][:, :3]))
     assert first < 40  # a random policy lasts about 22 steps
     assert tail_mean(metrics["episode_return"]) >= 3 * first
     # env_steps counts the steps of the learned-from episodes

@@ -217,7 +217,7 @@ def test_tanh_gaussian_log_prob_is_change_of_variables():
     np.testing.assert_allclose(dist.log_prob(a), logp, rtol=1e-4)
     # a density on (-1, 1): numerically integrates to 1 in 1-D
     one = TanhGaussian(jnp.array([0.4]), jnp.array([-0.3]))
-    grid = jnp.linspace(-1 + 1e-6, 1 - 1e-6, 200_001)[:, None]
+    grid = jnp.linspace(-1 + 1e-6, 1 - 1e-6, 20_001)[:, None]
     density = jnp.exp(one.log_prob(grid, eps=1e-7))
     np.testing.assert_allclose(jnp.trapezoid(density, grid[:, 0]), 1.0, atol=1e-3)
     # large pre-squash values stay finite

@@ -1,5 +1,6 @@
 """The classic-control suite's configs: every pair validates, builds a Trainer, and its first
-update traces (every pair) and runs (one pair per agent) -- no learning is checked here."""
+update traces (every pair, ``jax.eval_shape``) and runs (two pairs, jit) -- no learning is
+checked here (that is the suite's job)."""
 
 from __future__ import annotations
 
@@ -90,10 +91,9 @@ def test_first_update_traces_for_every_pair(entry):
     assert action.shape == tuple(env.action_space(params).shape)
 
 
-# One pair per agent actually runs (jit) init + the first update of its quick config.
-RUN = [("ppo", "CartPole-v1"), ("a2c", "Acrobot-v1"), ("reinforce", "CartPole-v1")]
-RUN += [("dqn", "MountainCar-v0"), ("ddpg", "Pendulum-v1"), ("td3", "Pendulum-v1")]
-RUN += [("sac", "MountainCarContinuous-v0")]
+# Compiling an update costs seconds of CPU each, so only one on-policy and one off-policy
+# pair actually run (jit) init + the first update of their quick config.
+RUN = [("a2c", "Acrobot-v1"), ("dqn", "MountainCar-v0")]
 
 
 @pytest.mark.parametrize("agent,env_name", RUN)

@@ -55,7 +55,7 @@ class A2CConfig:
     num_envs: int = 16
     unroll_length: int = 8  # steps per env per update
     total_timesteps: int = 200_000  # per replica when pmean_axis is set
-    learning_rate: float = 1e-3
+    learning_rate: float = 5e-4
     gamma: float = 0.99
     gae_lambda: float = 0.95
     ent_coef: float = 0.01

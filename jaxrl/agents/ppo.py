@@ -58,7 +58,8 @@ _BRAX_ALIASES = {
 
 @dataclasses.dataclass(frozen=True)
 class PPOConfig:
-    """PPO hyperparameters. Defaults: purejaxrl's CartPole settings (about 500 in 500k steps).
+    """PPO hyperparameters. Defaults: purejaxrl's CartPole settings, except ``learning_rate``
+    1e-3 (purejaxrl: 2.5e-4): CartPole-v1 return 500 on 16 of 16 seeds after 500k steps.
 
     Structural: ``num_envs, unroll_length, num_unrolls, num_minibatches, update_epochs,
     total_timesteps, normalize_observations, hidden_sizes, activation, anneal_lr,
@@ -71,7 +72,7 @@ class PPOConfig:
     num_minibatches: int = 4
     update_epochs: int = 4
     total_timesteps: int = 500_000  # per replica when pmean_axis is set
-    learning_rate: float = 2.5e-4
+    learning_rate: float = 1e-3
     gamma: float = 0.99
     gae_lambda: float = 0.95
     clip_eps: float = 0.2

@@ -70,8 +70,8 @@ class ReinforceConfig:
     num_envs: int = 16  # episodes per update
     max_episode_steps: int = 500  # steps simulated per episode (>= the env's time limit)
     total_episodes: int = 3200  # per replica when pmean_axis is set
-    learning_rate: float = 1e-3  # policy step size (alpha^theta)
-    value_learning_rate: float = 1e-3  # baseline step size (alpha^w)
+    learning_rate: float = 3e-3  # policy step size (alpha^theta)
+    value_learning_rate: float = 3e-3  # baseline step size (alpha^w)
     gamma: float = 0.99
     baseline: bool = True  # learned v(s, w) baseline
     discount_weighting: bool = True  # the gamma^t factor of the episodic gradient
