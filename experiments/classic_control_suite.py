@@ -38,25 +38,17 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
-# jaxlib 0.10's CPU runtime can deadlock when a batched QR (orthogonal initialisers under
-# vmap over seeds) runs its LAPACK batch loop on the intra-op pool while every pool thread is
-# busy with concurrently scheduled thunks (seen on 2 cores); XLA's default scheduler is safe.
-# Must be set before JAX starts its backend.
-os.environ["XLA_FLAGS"] = (
-    os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_concurrency_optimized_scheduler=false"
-).strip()
+import jax
+import numpy as np
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-
-import envs  # noqa: E402
-from experiments.suite_configs import SuiteEntry, select, sequential_work  # noqa: E402
-from jaxrl.algorithms import get_algorithm  # noqa: E402
-from jaxrl.evaluate import evaluate  # noqa: E402
-from jaxrl.runs import iqm_ci, plain, write_json  # noqa: E402
-from jaxrl.stats import aggregate  # noqa: E402
-from jaxrl.sweep import run_sweep  # noqa: E402
-from jaxrl.training import Trainer  # noqa: E402
+import envs
+from experiments.suite_configs import SuiteEntry, select, sequential_work
+from jaxrl.algorithms import get_algorithm
+from jaxrl.evaluate import evaluate
+from jaxrl.runs import iqm_ci, plain, write_json
+from jaxrl.stats import aggregate
+from jaxrl.sweep import run_sweep
+from jaxrl.training import Trainer
 
 CURVE_COLUMNS = ("agent", "env", "seed", "update", "env_steps", "episode_return")
 _COMPILE_EVENTS = (

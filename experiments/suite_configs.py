@@ -115,7 +115,13 @@ _REINFORCE_CARTPOLE = ReinforceConfig(
     value_learning_rate=1e-3,
     baseline=True,
 )
-_REINFORCE_ACROBOT = dataclasses.replace(_REINFORCE_CARTPOLE)
+# Acrobot's -1 per step gives every timed-out episode the same returns, so the gradient
+# vanishes while no episode reaches the goal: an entropy bonus keeps exploring, normalised
+# advantages and no gamma^t weighting keep the late steps' gradient (with the CartPole
+# settings one seed of two stayed at -500).
+_REINFORCE_ACROBOT = dataclasses.replace(
+    _REINFORCE_CARTPOLE, ent_coef=0.01, normalize_advantages=True, discount_weighting=False
+)
 
 # rl-baselines3-zoo's CartPole DQN made batch-friendly (4 envs x 64 steps, then 128 SGD
 # steps; jaxrl's off-policy helper measured it at 500 on 4 seeds after 50k steps).
@@ -223,13 +229,13 @@ def _entries() -> tuple[SuiteEntry, ...]:
         e.append(SuiteEntry("a2c", env, _A2C_DISCRETE, _shorter(_A2C_DISCRETE, 100_000), target))
     for env, config, target in (
         ("CartPole-v1", _REINFORCE_CARTPOLE, 450.0),
-        ("Acrobot-v1", _REINFORCE_ACROBOT, None),
+        ("Acrobot-v1", _REINFORCE_ACROBOT, -100.0),
     ):
         e.append(SuiteEntry("reinforce", env, config, _shorter(config, 640), target))
     for env, config, target in (
         ("CartPole-v1", _DQN_CARTPOLE, 450.0),
         ("Acrobot-v1", _DQN_ACROBOT, -100.0),
-        ("MountainCar-v0", _DQN_MOUNTAINCAR, None),
+        ("MountainCar-v0", _DQN_MOUNTAINCAR, -160.0),
     ):
         e.append(SuiteEntry("dqn", env, config, _shorter(config, 30_000), target))
     e.append(
@@ -248,7 +254,10 @@ def _entries() -> tuple[SuiteEntry, ...]:
     for cls, name in ((DDPGConfig, "ddpg"), (TD3Config, "td3"), (SACConfig, "sac")):
         pend = cls(**_OFF_PENDULUM)
         e.append(SuiteEntry(name, "Pendulum-v1", pend, _shorter(pend, 5_000), -200.0))
-        mcc = cls(**_OFF_MCC)
+        # Deterministic actors explore only through their Gaussian noise: std 1.0 (0.3
+        # never found the goal in 50k steps on 2 seeds).
+        noise = {} if cls is SACConfig else {"exploration_noise": 1.0}
+        mcc = cls(**_OFF_MCC, **noise)
         e.append(
             SuiteEntry(
                 name, "MountainCarContinuous-v0", mcc, _shorter(mcc, 10_000), None, _MCC_NOTE

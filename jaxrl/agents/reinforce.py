@@ -24,8 +24,9 @@ The carry is a :class:`ReinforceState`; trained parameters are ``carry.policy_pa
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, NamedTuple
 
+import flax.linen as nn
 import flax.struct
 import jax
 import jax.numpy as jnp
@@ -33,7 +34,9 @@ import optax
 
 from envs.core import Environment
 from envs.spaces import Discrete
+from envs.wrappers import VecEnv
 from jaxrl.agents.rollout import (
+    Trajectory,
     check_spaces,
     encode_obs,
     encoded_obs_shape,
@@ -145,96 +148,133 @@ def first_episode_mask(done: jax.Array) -> jax.Array:
     return (jnp.cumsum(done, axis=0) - done) == 0
 
 
+class _Learner(NamedTuple):
+    """The static pieces of a run (modules, optimizers, env) that ``update`` closes over."""
+
+    policy: nn.Module
+    value: nn.Module
+    policy_opt: optax.GradientTransformation
+    value_opt: optax.GradientTransformation
+    vec_env: VecEnv
+    env_params: Any
+
+
+def monte_carlo_advantages(
+    traj: Trajectory, baseline: jax.Array, next_value: jax.Array, config: ReinforceConfig
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``(alive [T, N], returns G_t [T, N], advantages gamma^t (G_t - b(S_t)) [T, N])``."""
+    alive = first_episode_mask(traj.done)
+    returns_fn = jax.vmap(discounted_returns, in_axes=(1, 1, 1, 1, None), out_axes=1)
+    returns = returns_fn(traj.reward, next_value, traj.terminated, traj.truncated, config.gamma)
+    advantage = returns - baseline
+    if config.normalize_advantages:
+        advantage = normalize_advantages(advantage, alive, config.pmean_axis)
+    if config.discount_weighting:
+        t = jnp.arange(traj.reward.shape[0], dtype=jnp.float32)[:, None]
+        advantage = config.gamma**t * advantage
+    return alive, returns, advantage
+
+
+def reinforce_update(
+    state: ReinforceState, learner: _Learner, config: ReinforceConfig
+) -> tuple[ReinforceState, dict[str, jax.Array]]:
+    """One update: ``num_envs`` fresh episodes, one step for the policy and the baseline."""
+    policy, value, axis = learner.policy, learner.value, config.pmean_axis
+    key, key_reset, key_rollout = jax.random.split(state.key, 3)
+    env_state, obs = reset(key_reset, learner.vec_env, learner.env_params)
+
+    def act(key, obs):
+        return policy.apply(state.policy_params, obs).sample_and_log_prob(key)
+
+    _, _, traj = rollout(
+        key_rollout,
+        learner.vec_env,
+        learner.env_params,
+        env_state,
+        obs,
+        act,
+        config.max_episode_steps,
+    )
+    if config.baseline:
+        baseline = value.apply(state.value_params, traj.obs)
+        next_value = value.apply(state.value_params, traj.final_obs)
+    else:
+        baseline = next_value = jnp.zeros_like(traj.reward)
+    alive, returns, advantage = monte_carlo_advantages(traj, baseline, next_value, config)
+
+    def policy_loss(params):
+        dist = policy.apply(params, traj.obs)
+        pg = policy_gradient_loss(dist.log_prob(traj.action), advantage, alive)
+        entropy = -entropy_loss(dist.entropy(), alive)
+        return pg - config.ent_coef * entropy, {"policy_loss": pg, "entropy": entropy}
+
+    grads, metrics = jax.grad(policy_loss, has_aux=True)(state.policy_params)
+    updates, policy_opt_state = learner.policy_opt.update(
+        pmean(grads, axis), state.policy_opt_state, state.policy_params
+    )
+    state = state.replace(
+        policy_params=optax.apply_updates(state.policy_params, updates),
+        policy_opt_state=policy_opt_state,
+    )
+    if config.baseline:
+
+        def baseline_loss(params):
+            return value_loss(value.apply(params, traj.obs), returns, alive)
+
+        metrics["value_loss"], grads = jax.value_and_grad(baseline_loss)(state.value_params)
+        updates, value_opt_state = learner.value_opt.update(
+            pmean(grads, axis), state.value_opt_state, state.value_params
+        )
+        state = state.replace(
+            value_params=optax.apply_updates(state.value_params, updates),
+            value_opt_state=value_opt_state,
+        )
+    steps = psum(jnp.sum(alive.astype(jnp.int32)), axis)
+    state = state.replace(
+        key=key, update_step=state.update_step + 1, env_steps=state.env_steps + steps
+    )
+    lengths = jnp.sum(alive, axis=0).astype(jnp.float32)
+    metrics = {
+        **pmean(metrics, axis),
+        "env_steps": state.env_steps,
+        "episode_return": episode_return_mean(
+            traj.episode_return, jnp.logical_and(traj.done, alive), axis
+        ),
+        "episode_length": pmean(jnp.mean(lengths), axis),
+    }
+    return state, metrics
+
+
 def make_train(config: ReinforceConfig, env: Environment, env_params: Any = None) -> Trainer:
     """REINFORCE on the base env ``env`` (wrapped with AutoReset/EpisodeStatistics/VecEnv)."""
     env_params = env.default_params if env_params is None else env_params
     _, _, policy, value = _networks(config, env, env_params)
-    policy_opt = _optimizer(config, config.learning_rate)
-    value_opt = _optimizer(config, config.value_learning_rate)
-    vec_env = make_vec_env(env, config.num_envs)
-    axis = config.pmean_axis
+    learner = _Learner(
+        policy=policy,
+        value=value,
+        policy_opt=_optimizer(config, config.learning_rate),
+        value_opt=_optimizer(config, config.value_learning_rate),
+        vec_env=make_vec_env(env, config.num_envs),
+        env_params=env_params,
+    )
 
     def init(key: jax.Array) -> ReinforceState:
         key_policy, key_value, key_env, key_run = jax.random.split(key, 4)
-        _, obs = reset(key_env, vec_env, env_params)
+        _, obs = reset(key_env, learner.vec_env, env_params)
         policy_params = policy.init(key_policy, obs[0])
         value_params = value.init(key_value, obs[0]) if config.baseline else None
         return ReinforceState(
             policy_params=policy_params,
-            policy_opt_state=policy_opt.init(policy_params),
+            policy_opt_state=learner.policy_opt.init(policy_params),
             value_params=value_params,
-            value_opt_state=value_opt.init(value_params) if config.baseline else None,
-            key=replica_key(key_run, axis),
+            value_opt_state=learner.value_opt.init(value_params) if config.baseline else None,
+            key=replica_key(key_run, config.pmean_axis),
             update_step=jnp.zeros((), jnp.int32),
             env_steps=jnp.zeros((), jnp.int32),
         )
 
     def update(state: ReinforceState) -> tuple[ReinforceState, dict[str, jax.Array]]:
-        key, key_reset, key_rollout = jax.random.split(state.key, 3)
-        env_state, obs = reset(key_reset, vec_env, env_params)
-
-        def act(key, obs):
-            return policy.apply(state.policy_params, obs).sample_and_log_prob(key)
-
-        _, _, traj = rollout(
-            key_rollout, vec_env, env_params, env_state, obs, act, config.max_episode_steps
-        )
-        alive = first_episode_mask(traj.done)  # [T, N]
-        if config.baseline:
-            baseline = value.apply(state.value_params, traj.obs)
-            next_value = value.apply(state.value_params, traj.final_obs)
-        else:
-            baseline = next_value = jnp.zeros_like(traj.reward)
-        returns_fn = jax.vmap(discounted_returns, in_axes=(1, 1, 1, 1, None), out_axes=1)
-        returns = returns_fn(traj.reward, next_value, traj.terminated, traj.truncated, config.gamma)
-        advantage = returns - baseline
-        if config.normalize_advantages:
-            advantage = normalize_advantages(advantage, alive, axis)
-        if config.discount_weighting:
-            t = jnp.arange(config.max_episode_steps, dtype=jnp.float32)[:, None]
-            advantage = config.gamma**t * advantage
-
-        def policy_loss(params):
-            dist = policy.apply(params, traj.obs)
-            pg = policy_gradient_loss(dist.log_prob(traj.action), advantage, alive)
-            entropy = -entropy_loss(dist.entropy(), alive)
-            return pg - config.ent_coef * entropy, (pg, entropy)
-
-        grads, (pg, entropy) = jax.grad(policy_loss, has_aux=True)(state.policy_params)
-        updates, policy_opt_state = policy_opt.update(
-            pmean(grads, axis), state.policy_opt_state, state.policy_params
-        )
-        state = state.replace(
-            policy_params=optax.apply_updates(state.policy_params, updates),
-            policy_opt_state=policy_opt_state,
-        )
-        metrics = {"policy_loss": pg, "entropy": entropy}
-        if config.baseline:
-
-            def baseline_loss(params):
-                return value_loss(value.apply(params, traj.obs), returns, alive)
-
-            v_loss, grads = jax.value_and_grad(baseline_loss)(state.value_params)
-            updates, value_opt_state = value_opt.update(
-                pmean(grads, axis), state.value_opt_state, state.value_params
-            )
-            state = state.replace(
-                value_params=optax.apply_updates(state.value_params, updates),
-                value_opt_state=value_opt_state,
-            )
-            metrics["value_loss"] = v_loss
-        steps = psum(jnp.sum(alive.astype(jnp.int32)), axis)
-        state = state.replace(
-            key=key, update_step=state.update_step + 1, env_steps=state.env_steps + steps
-        )
-        ended = jnp.logical_and(traj.done, alive)
-        metrics = {
-            **pmean(metrics, axis),
-            "env_steps": state.env_steps,
-            "episode_return": episode_return_mean(traj.episode_return, ended, axis),
-            "episode_length": pmean(jnp.mean(jnp.sum(alive, axis=0).astype(jnp.float32)), axis),
-        }
-        return state, metrics
+        return reinforce_update(state, learner, config)
 
     return Trainer(init=init, update=update, num_updates=config.num_updates)
 
@@ -253,4 +293,12 @@ def make_policy(config: ReinforceConfig, env: Environment, env_params: Any = Non
     return act
 
 
-__all__ = ["ReinforceConfig", "ReinforceState", "first_episode_mask", "make_policy", "make_train"]
+__all__ = [
+    "ReinforceConfig",
+    "ReinforceState",
+    "first_episode_mask",
+    "make_policy",
+    "make_train",
+    "monte_carlo_advantages",
+    "reinforce_update",
+]
