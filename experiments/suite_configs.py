@@ -124,19 +124,23 @@ _REINFORCE_ACROBOT = dataclasses.replace(
 )
 
 # rl-baselines3-zoo's CartPole DQN made batch-friendly (4 envs x 64 steps, then 128 SGD
-# steps; jaxrl's off-policy helper measured it at 500 on 4 seeds after 50k steps).
+# steps; jaxrl's off-policy helper's version), made steadier for the final greedy policy:
+# double-DQN targets, a soft target update (tau 0.02) every SGD step, lr 5e-4 instead of
+# 2.3e-3, a buffer that keeps every transition. On CPU: 9 of 10 seeds at 500 after 200k
+# steps, one at 169 (the zoo settings: 3 of 4 at 500, one at 125, after 50k).
 _DQN_CARTPOLE = DQNConfig(
     num_envs=4,
-    total_timesteps=100_000,
-    learning_rate=1e-3,
+    total_timesteps=200_000,
+    learning_rate=5e-4,
     batch_size=64,
-    buffer_size=100_000,
+    buffer_size=200_000,
     learning_starts=1_000,
     train_frequency=64,
     grad_updates_per_step=128,
     target_update_period=1,
     tau=0.02,
-    exploration_fraction=0.16,
+    double_dqn=True,
+    exploration_fraction=0.1,
     end_e=0.04,
     hidden_sizes=(64, 64),
 )

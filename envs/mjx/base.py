@@ -12,7 +12,9 @@ solver options, frame skip, observation, reward, termination and defaults), rewr
 * reward weights, healthy ranges and the reset noise are params too (vmappable);
   switches that change shapes or control flow are constructor arguments.
 
-A subclass names its XML and frame skip and implements ``_observation`` and ``_reward``.
+A subclass names its XML, frame skip and root-position size, gives brax's default kwargs
+(``_param_defaults``) and implements ``_reward`` (and ``_observation`` unless it is
+``[qpos without the root position, qvel]``).
 """
 
 from __future__ import annotations
@@ -77,12 +79,13 @@ def reset_qvel_normal(key: jax.Array, nv: int, scale: jax.Array) -> jax.Array:
 class MJXEnv(Environment[MJXState, MJXParams]):
     """Base class of the MJX locomotion envs (see the module docstring).
 
-    Subclasses set the class attributes and implement :meth:`_observation` and
-    :meth:`_reward`; ``obs_size`` returns the observation length.
+    Subclasses set the class attributes, ``_param_defaults`` and ``_reward``, and override
+    ``_observation`` / ``obs_size`` when the observation is more than ``[qpos, qvel]``.
     """
 
     xml: ClassVar[str]  # file in brax/envs/assets
     n_frames: ClassVar[int]  # physics steps per env step
+    root_position_size: ClassVar[int]  # leading qpos entries hidden from the observation
     newton_one_iteration: ClassVar[bool] = False  # brax's mjx solver override (ant, humanoid)
     params_cls: ClassVar[type] = MJXParams
     reset_qvel = staticmethod(reset_qvel_uniform)
@@ -255,23 +258,30 @@ class MJXEnv(Environment[MJXState, MJXParams]):
         """Env step in seconds, float32 as in brax (``timestep * n_frames``)."""
         return model.opt.timestep * self.n_frames
 
-    def _x_velocity(self, model: mjx.Model, data0: mjx.Data, data: mjx.Data) -> jax.Array:
+    def _torso_velocity(self, model: mjx.Model, data0: mjx.Data, data: mjx.Data) -> jax.Array:
         """Torso (body 1) velocity ``[3]`` over the env step, by finite difference."""
         return (data.xpos[1] - data0.xpos[1]) / self._env_dt(model)
 
     def _ctrl_cost(self, ctrl: jax.Array, params: MJXParams) -> jax.Array:
         return params.ctrl_cost_weight * jnp.sum(jnp.square(ctrl))
 
+    def _qpos_obs(self, qpos: jax.Array) -> jax.Array:
+        """``qpos`` without the root position (unless the env was built to keep it)."""
+        return qpos[self.root_position_size :] if self.exclude_current_positions else qpos
+
     # --------------------------------------------------------------- subclass hooks
 
     @property
     def obs_size(self) -> int:
-        raise NotImplementedError
+        """Observation length (default: ``qpos`` without the root position, then ``qvel``)."""
+        skip = self.root_position_size if self.exclude_current_positions else 0
+        return self.mj_model.nq - skip + self.mj_model.nv
 
     def _observation(
         self, model: mjx.Model, data: mjx.Data, ctrl: jax.Array, params: MJXParams
     ) -> jax.Array:
-        raise NotImplementedError
+        """Default observation: ``[qpos (without the root position), qvel]``."""
+        return jnp.concatenate([self._qpos_obs(data.qpos), data.qvel])
 
     def _reward(
         self,

@@ -42,6 +42,7 @@ class Ant(MJXEnv):
 
     xml = "ant.xml"
     n_frames = 5
+    root_position_size = 2  # x, y
     newton_one_iteration = True
     params_cls = HealthyParams
     reset_qvel = staticmethod(reset_qvel_normal)
@@ -54,17 +55,8 @@ class Ant(MJXEnv):
             "reset_noise_scale": 0.1,
         }
 
-    @property
-    def obs_size(self) -> int:
-        skip = 2 if self.exclude_current_positions else 0
-        return self.mj_model.nq - skip + self.mj_model.nv
-
-    def _observation(self, model, data, ctrl, params):
-        qpos = data.qpos[2:] if self.exclude_current_positions else data.qpos
-        return jnp.concatenate([qpos, data.qvel])
-
     def _reward(self, model, data0, data, ctrl, params):
-        velocity = self._x_velocity(model, data0, data)
+        velocity = self._torso_velocity(model, data0, data)
         forward = params.forward_reward_weight * velocity[0]
         healthy = self._healthy_z(data, params)
         alive = self._alive_bonus(healthy, params)
@@ -87,22 +79,14 @@ class HalfCheetah(MJXEnv):
 
     xml = "half_cheetah.xml"
     n_frames = 5
+    root_position_size = 1  # x
     reset_qvel = staticmethod(reset_qvel_normal)
 
     def _param_defaults(self):
         return {"ctrl_cost_weight": 0.1, "reset_noise_scale": 0.1}
 
-    @property
-    def obs_size(self) -> int:
-        skip = 1 if self.exclude_current_positions else 0
-        return self.mj_model.nq - skip + self.mj_model.nv
-
-    def _observation(self, model, data, ctrl, params):
-        qpos = data.qpos[1:] if self.exclude_current_positions else data.qpos
-        return jnp.concatenate([qpos, data.qvel])
-
     def _reward(self, model, data0, data, ctrl, params):
-        x_velocity = self._x_velocity(model, data0, data)[0]
+        x_velocity = self._torso_velocity(model, data0, data)[0]
         forward = params.forward_reward_weight * x_velocity
         ctrl_cost = self._ctrl_cost(ctrl, params)
         info = _info(
@@ -118,17 +102,11 @@ class _PlanarWalker(MJXEnv):
     """Shared by Walker2d and Hopper: planar robots that fall out of a height/pitch range."""
 
     n_frames = 4
-
-    @property
-    def obs_size(self) -> int:
-        skip = 1 if self.exclude_current_positions else 0
-        return self.mj_model.nq - skip + self.mj_model.nv
+    root_position_size = 1  # x
 
     def _observation(self, model, data, ctrl, params):
         """qpos with the root z replaced by the torso height, then clipped qvel."""
-        qpos = data.qpos.at[1].set(data.xpos[1, 2])
-        if self.exclude_current_positions:
-            qpos = qpos[1:]
+        qpos = self._qpos_obs(data.qpos.at[1].set(data.xpos[1, 2]))
         return jnp.concatenate([qpos, jnp.clip(data.qvel, -10.0, 10.0)])
 
     def _healthy(self, data, params) -> jax.Array:
@@ -139,7 +117,7 @@ class _PlanarWalker(MJXEnv):
         return (z > z_low) & (z < z_high) & (angle > a_low) & (angle < a_high)
 
     def _reward(self, model, data0, data, ctrl, params):
-        x_velocity = self._x_velocity(model, data0, data)[0]
+        x_velocity = self._torso_velocity(model, data0, data)[0]
         forward = params.forward_reward_weight * x_velocity
         healthy = self._healthy(data, params)
         alive = self._alive_bonus(healthy, params)
@@ -200,6 +178,7 @@ class Humanoid(MJXEnv):
 
     xml = "humanoid.xml"
     n_frames = 5
+    root_position_size = 2  # x, y
     newton_one_iteration = True
     params_cls = HealthyParams
 
@@ -214,9 +193,8 @@ class Humanoid(MJXEnv):
 
     @property
     def obs_size(self) -> int:
-        m = self.mj_model
-        skip = 2 if self.exclude_current_positions else 0
-        return m.nq - skip + m.nv + (m.nbody - 1) * 16 + m.nv
+        """qpos, qvel, then per body (world excluded) 10 inertia + 6 velocity, then torques."""
+        return super().obs_size + (self.mj_model.nbody - 1) * 16 + self.mj_model.nv
 
     def _ctrl(self, model, action):
         """Scale ``[-1, 1]`` to the actuators' ``ctrlrange`` (brax's Humanoid)."""
@@ -247,7 +225,6 @@ class Humanoid(MJXEnv):
         return jnp.zeros(m.nv, force.dtype).at[m.jnt_dofadr[jnt]].add(force)
 
     def _observation(self, model, data, ctrl, params):
-        qpos = data.qpos[2:] if self.exclude_current_positions else data.qpos
         mass = model.body_mass[1:]  # [B]
         com = self._com(model, data)
         # Inertia of each body about the centre of mass, in the world frame (parallel axes).
@@ -263,6 +240,7 @@ class Humanoid(MJXEnv):
         vel = lin - jnp.cross(data.xipos[1:] - root_com, ang)
         com_velocity = jnp.concatenate([mass[:, None] * vel / jnp.sum(mass), ang], axis=1)
         torque = self._actuator_torque(model, data, ctrl)
+        qpos = self._qpos_obs(data.qpos)
         return jnp.concatenate([qpos, data.qvel, com_inertia.ravel(), com_velocity.ravel(), torque])
 
     def _reward(self, model, data0, data, ctrl, params):
