@@ -31,6 +31,7 @@ from typing import Any
 import flax.struct
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from envs.core import Environment, StepResult
 from envs.spaces import Box, Space
@@ -442,8 +443,13 @@ class RescaleAction(Wrapper):
         super().__init__(env)
         if not low < high:
             raise ValueError(f"RescaleAction needs low < high, got low={low}, high={high}")
-        env_low, env_high = _box_bounds(env.action_space(env.default_params), "RescaleAction")
-        if not bool(jnp.all(jnp.isfinite(env_low) & jnp.isfinite(env_high))):
+        space = env.action_space(env.default_params)
+        _box_bounds(space, "RescaleAction")  # type check only
+        # NumPy, not jnp: the wrapper may be built inside a jit trace (sweeps build the
+        # trainer there), where a jnp bool would be a tracer.
+        if not (
+            np.isfinite(np.asarray(space.low)).all() and np.isfinite(np.asarray(space.high)).all()
+        ):
             raise ValueError("RescaleAction needs a bounded Box action space")
         self.low, self.high = float(low), float(high)
 

@@ -433,3 +433,17 @@ def test_from_gymnax_cartpole_matches_gymnax_step():
         np.testing.assert_allclose(obs, gx_info["final_observation"])
         assert bool(term) == bool(gx_term) and bool(trunc) == bool(gx_trunc & ~gx_term)
         state = new if not (term | trunc) else env.reset(key, params)[1]
+
+
+def test_rescale_action_can_be_built_inside_jit():
+    """Sweeps build trainers (and so wrappers) inside a trace: the bounds check must not
+    turn a tracer into a bool. Inside and outside jit give the same step."""
+    env = Pendulum()
+    params = env.default_params
+
+    def run(a):
+        wrapped = RescaleAction(env)
+        _, state = wrapped.reset(jax.random.key(0), params)
+        return wrapped.step(jax.random.key(1), state, a[None], params)[2]
+
+    np.testing.assert_allclose(jax.jit(run)(jnp.float32(0.5)), run(jnp.float32(0.5)), rtol=1e-6)
