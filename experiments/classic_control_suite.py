@@ -13,12 +13,15 @@ final policy greedily on ``--eval-episodes`` episodes inside the same program
   CI, IQM with its CI, per-seed values), final training return, wall-clock, compile time,
   env steps/s, the config and the device; ``summary.json`` holds them all;
 * ``<env>.png``: learning curves per env, one line per agent, mean over seeds with a 95%
-  bootstrap band;
+  bootstrap band (a seed with no episode end in a bin keeps its previous value);
 * ``table.md``: the Markdown table that is also printed.
 
 Compile time is what JAX reports for tracing, lowering and XLA compilation
 (``jax.monitoring``) during the pair's call; the rest of the call is the run time that
-``env_steps/s`` divides by (it includes the final evaluation, a few % of the steps).
+``env_steps/s`` divides by (it includes the final evaluation: ``max_steps`` more sequential
+env steps). ``--workers K`` runs K pairs at once in threads, so that one pair's tracing and
+compilation overlap another's run (their timings then overlap too); ``--dry-run`` prints
+each pair's budget and sequential work without training.
 
     python -m experiments.classic_control_suite --quick --seeds 2            # CPU smoke run
     python -m experiments.classic_control_suite --agents ppo dqn --envs CartPole-v1
@@ -193,6 +196,14 @@ def bin_curves(
     return last + 1, env_steps[:, last], ret
 
 
+def forward_fill(x: np.ndarray) -> np.ndarray:
+    """``[S, B]`` with each NaN replaced by the last non-NaN value before it in its row
+    (leading NaNs stay)."""
+    index = np.where(np.isnan(x), 0, np.arange(x.shape[1]))
+    np.maximum.accumulate(index, axis=1, out=index)
+    return np.take_along_axis(x, index, axis=1)
+
+
 class _quiet:
     """Silence NumPy's 'mean of empty slice' warnings (NaN is the intended answer)."""
 
@@ -325,8 +336,10 @@ def plot_env(env: str, results: Sequence[PairResult], points: int, path: Path) -
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for r in results:
         _, steps, ret = bin_curves(r.values["env_steps"], r.values["episode_return"], points)
-        agg = aggregate(ret, axis=0)
-        ok = ~np.isnan(agg.mean)  # bins in which no seed finished an episode are skipped
+        # A seed whose bin saw no episode end keeps its last value, so every bin averages
+        # the same seeds (long episodes end in different bins for different seeds).
+        agg = aggregate(forward_fill(ret), axis=0)
+        ok = ~np.isnan(agg.mean)  # before any seed's first episode
         x = steps.mean(axis=0)[ok]
         label = f"{r.entry.agent} ({r.num_seeds} seeds)"
         (line,) = ax.plot(x, agg.mean[ok], label=label)

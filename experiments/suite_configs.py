@@ -80,8 +80,6 @@ def _shorter(config: Any, steps: int) -> Any:
     kw: dict[str, Any] = {"total_timesteps": steps}
     if hasattr(config, "learning_starts"):
         kw["learning_starts"] = min(config.learning_starts, steps // 4)
-    if hasattr(config, "exploration_fraction"):
-        kw["exploration_fraction"] = config.exploration_fraction
     return dataclasses.replace(config, **kw)
 
 
@@ -106,11 +104,12 @@ _A2C_DISCRETE = A2CConfig(
     learning_rate=3e-3,
 )
 
-# Sutton & Barto's REINFORCE with a learned baseline, 16 whole episodes per update.
+# Sutton & Barto's REINFORCE with a learned baseline, 16 whole episodes per update (lr
+# 3e-3; 4 CPU seeds: 500, 500, 500, 499 after 4800 episodes, one of 2 at 376 after 3200).
 _REINFORCE_CARTPOLE = ReinforceConfig(
     num_envs=16,
     max_episode_steps=500,
-    total_episodes=3200,
+    total_episodes=4800,
     learning_rate=3e-3,
     value_learning_rate=1e-3,
     baseline=True,
@@ -120,20 +119,24 @@ _REINFORCE_CARTPOLE = ReinforceConfig(
 # advantages and no gamma^t weighting keep the late steps' gradient (with the CartPole
 # settings one seed of two stayed at -500).
 _REINFORCE_ACROBOT = dataclasses.replace(
-    _REINFORCE_CARTPOLE, ent_coef=0.01, normalize_advantages=True, discount_weighting=False
+    _REINFORCE_CARTPOLE,
+    total_episodes=3200,
+    ent_coef=0.01,
+    normalize_advantages=True,
+    discount_weighting=False,
 )
 
 # rl-baselines3-zoo's CartPole DQN made batch-friendly (4 envs x 64 steps, then 128 SGD
 # steps; jaxrl's off-policy helper's version), made steadier for the final greedy policy:
 # double-DQN targets, a soft target update (tau 0.02) every SGD step, lr 5e-4 instead of
-# 2.3e-3, a buffer that keeps every transition. On CPU: 9 of 10 seeds at 500 after 200k
-# steps, one at 169 (the zoo settings: 3 of 4 at 500, one at 125, after 50k).
+# 2.3e-3, a buffer that keeps every transition, 300k steps. CPU, 4 seeds: 500, 489, 500,
+# 500 (at 200k steps one of them was at 137; with the zoo settings one of 4 ends at 125).
 _DQN_CARTPOLE = DQNConfig(
     num_envs=4,
-    total_timesteps=200_000,
+    total_timesteps=300_000,
     learning_rate=5e-4,
     batch_size=64,
-    buffer_size=200_000,
+    buffer_size=300_000,
     learning_starts=1_000,
     train_frequency=64,
     grad_updates_per_step=128,
@@ -145,10 +148,11 @@ _DQN_CARTPOLE = DQNConfig(
     hidden_sizes=(64, 64),
 )
 # rl-baselines3-zoo's Acrobot DQN (one SGD step per env step, target copy every 250),
-# 4 envs x 16 steps per update, (64, 64) instead of (256, 256).
+# 4 envs x 16 steps per update, (64, 64) instead of (256, 256), final epsilon 0.05 and 200k
+# steps (at 100k steps with epsilon 0.1 one greedy policy of two looped at -500).
 _DQN_ACROBOT = DQNConfig(
     num_envs=4,
-    total_timesteps=100_000,
+    total_timesteps=200_000,
     learning_rate=6.3e-4,
     batch_size=128,
     buffer_size=50_000,
@@ -157,7 +161,7 @@ _DQN_ACROBOT = DQNConfig(
     grad_updates_per_step=64,
     target_update_period=250,
     exploration_fraction=0.12,
-    end_e=0.1,
+    end_e=0.05,
     hidden_sizes=(64, 64),
 )
 # rl-baselines3-zoo's MountainCar DQN (16 env steps then 8 SGD steps, gamma 0.98, target
@@ -221,8 +225,14 @@ _OFF_MCC = dict(
 
 _MCC_NOTE = (
     "MountainCarContinuous is an exploration problem: the goal (+100) must be found before "
-    "the action cost teaches the agent to stand still (return ~0)."
+    "the action cost teaches the agent to stand still (return ~0). "
 )
+_MCC_NOTES = {
+    "ppo": _MCC_NOTE + "PPO's initial std-1 Gaussian finds it: 4 of 4 CPU runs at 93.6.",
+    "ddpg": _MCC_NOTE + "DDPG with noise std 1.0: 1 of 2 CPU runs solved (93.4), 1 at 0.",
+    "td3": _MCC_NOTE + "TD3 with noise std 1.0: 1 of 2 runs in tuning, 0 of 2 in the suite.",
+    "sac": _MCC_NOTE + "SAC (autotuned entropy): 0 of 6 CPU runs ever reached the goal.",
+}
 
 
 def _entries() -> tuple[SuiteEntry, ...]:
@@ -251,8 +261,8 @@ def _entries() -> tuple[SuiteEntry, ...]:
             "MountainCarContinuous-v0",
             _PPO_MCC,
             _shorter(_PPO_MCC, 100_000),
-            None,
-            _MCC_NOTE,
+            90.0,  # Gymnasium's "solved"
+            _MCC_NOTES["ppo"],
         )
     )
     for cls, name in ((DDPGConfig, "ddpg"), (TD3Config, "td3"), (SACConfig, "sac")):
@@ -264,7 +274,12 @@ def _entries() -> tuple[SuiteEntry, ...]:
         mcc = cls(**_OFF_MCC, **noise)
         e.append(
             SuiteEntry(
-                name, "MountainCarContinuous-v0", mcc, _shorter(mcc, 10_000), None, _MCC_NOTE
+                name,
+                "MountainCarContinuous-v0",
+                mcc,
+                _shorter(mcc, 10_000),
+                None,
+                _MCC_NOTES[name],
             )
         )
     return tuple(e)

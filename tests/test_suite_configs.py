@@ -1,5 +1,5 @@
 """The classic-control suite's configs: every pair validates, builds a Trainer, and its first
-update traces (every pair, ``jax.eval_shape``) and runs (two pairs, jit) -- no learning is
+update traces (every pair, ``jax.eval_shape``) and runs (three pairs, jit) -- no learning is
 checked here (that is the suite's job)."""
 
 from __future__ import annotations
@@ -91,9 +91,9 @@ def test_first_update_traces_for_every_pair(entry):
     assert action.shape == tuple(env.action_space(params).shape)
 
 
-# Compiling an update costs seconds of CPU each, so only one on-policy and one off-policy
-# pair actually run (jit) init + the first update of their quick config.
-RUN = [("a2c", "Acrobot-v1"), ("dqn", "MountainCar-v0")]
+# Compiling an update costs seconds of CPU each, so only one on-policy, one discrete and one
+# continuous off-policy pair actually run (jit) init + the first update of their quick config.
+RUN = [("a2c", "Acrobot-v1"), ("dqn", "MountainCar-v0"), ("sac", "Pendulum-v1")]
 
 
 @pytest.mark.parametrize("agent,env_name", RUN)
@@ -142,6 +142,12 @@ def test_bin_curves_hand_computed():
     update, _, r = suite.bin_curves(steps, ret, points=10)  # more points than updates
     np.testing.assert_array_equal(update, [1, 2, 3, 4, 5])
     np.testing.assert_array_equal(r, ret)
+
+
+def test_forward_fill():
+    x = np.array([[np.nan, 1.0, np.nan, 3.0, np.nan], [2.0, np.nan, np.nan, np.nan, 5.0]])
+    expected = np.array([[np.nan, 1.0, 1.0, 3.0, 3.0], [2.0, 2.0, 2.0, 2.0, 5.0]])
+    np.testing.assert_array_equal(suite.forward_fill(x), expected)
 
 
 def test_summary_statistics_of_a_fake_result():
