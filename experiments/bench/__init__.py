@@ -1,0 +1,1 @@
+"""Benchmarks: each module prints and saves JSON (and PNG) results; see docs/benchmarks.md."""
