@@ -23,6 +23,7 @@ _ALGORITHMS: dict[str, tuple[str, str, str]] = {
     "ddpg": ("jaxrl.agents.ddpg", "DDPGConfig", "config_first"),
     "td3": ("jaxrl.agents.td3", "TD3Config", "config_first"),
     "sac": ("jaxrl.agents.sac", "SACConfig", "config_first"),
+    "pqn": ("jaxrl.agents.pqn", "PQNConfig", "config_first"),
 }
 
 
