@@ -19,7 +19,8 @@ class Aggregate(NamedTuple):
     ci_low: np.ndarray  # 95% percentile-bootstrap interval of the mean
     ci_high: np.ndarray
     iqm: np.ndarray  # interquartile mean (Agarwal et al., 2021)
-    count: np.ndarray  # number of non-NaN seeds
+    count: np.ndarray  # number of non-NaN seeds (diverged runs excluded)
+    num_diverged: np.ndarray | int = 0  # seeds left out as diverged (``aggregate(diverged=)``)
 
 
 def _trimmed_mean_1d(x: np.ndarray) -> float:
@@ -69,16 +70,26 @@ class _nanwarn_off:
         return self._w.__exit__(*exc)
 
 
-def aggregate(x, axis: int = 0, num_resamples: int = 2000, seed: int = 0) -> Aggregate:
-    """Mean, standard error, 95% bootstrap CI and IQM of ``x`` along the seed ``axis``."""
+def aggregate(
+    x, axis: int = 0, num_resamples: int = 2000, seed: int = 0, diverged=None
+) -> Aggregate:
+    """Mean, standard error, 95% bootstrap CI and IQM of ``x`` along the seed ``axis``.
+
+    ``diverged``: bool, broadcastable to ``x``; those entries are left out (as NaN) and counted
+    in ``num_diverged``."""
     x = np.asarray(x, np.float64)
+    num_diverged = 0
+    if diverged is not None:
+        diverged = np.broadcast_to(np.asarray(diverged, bool), x.shape)
+        x = np.where(diverged, np.nan, x)
+        num_diverged = diverged.sum(axis=axis)
     with _nanwarn_off():
         count = np.sum(~np.isnan(x), axis=axis)
         mean = np.nanmean(x, axis=axis)
         std = np.nanstd(x, axis=axis, ddof=1) if x.shape[axis] > 1 else np.zeros_like(mean)
         stderr = std / np.sqrt(np.maximum(count, 1))
         lo, hi = bootstrap_ci(x, axis, num_resamples, seed=seed)
-        return Aggregate(mean, stderr, lo, hi, iqm(x, axis), count)
+        return Aggregate(mean, stderr, lo, hi, iqm(x, axis), count, num_diverged)
 
 
 __all__ = ["Aggregate", "aggregate", "bootstrap_ci", "iqm"]

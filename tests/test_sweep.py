@@ -95,7 +95,7 @@ def test_grid_validation_errors():
         run_sweep(fn, {"rate": [0.5, 1.5]}, 2)
     with pytest.raises(ValueError, match="'learning_rate' is not a field"):
         run_sweep(fn, {"learning_rate": [0.1]}, 2)
-    with pytest.raises(ValueError, match="must be numeric"):
+    with pytest.raises(ValueError, match="must be str"):
         run_sweep(fn, {"name": [1.0]}, 2)
     with pytest.raises(ValueError, match="num_seeds"):
         run_sweep(fn, GRID, 0)

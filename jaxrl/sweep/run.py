@@ -1,0 +1,306 @@
+"""``run_sweep``: the whole grid x seeds batch, one ``jit(vmap)`` program per structural group.
+
+Also the pieces shared with :class:`~jaxrl.sweep.SegmentedSweep`: the sharding of the batch
+axis, chunk inputs, memory-based chunk sizes, and the per-update divergence flag.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from jaxrl.sweep.grid import SweepPlan, normalize_grid, structural_fields, validate_grid
+from jaxrl.sweep.result import ChunkOutput, SweepResult, assemble, to_host
+
+log = logging.getLogger(__name__)
+
+SweepFn = Callable[[jax.Array, dict[str, Any]], Any]
+
+BATCH_AXIS = "batch"
+
+# What memory analysis raises where a backend lacks it (or returns None: AttributeError).
+_NO_MEMORY_ANALYSIS = (NotImplementedError, AttributeError, TypeError, jax.errors.JaxRuntimeError)
+
+
+def nonfinite(trainer: Any, carry: Any, metrics: Any) -> jax.Array:
+    """``[]`` bool: any non-finite value among the metrics named ``*loss*`` and the trained
+    parameters (``trainer.params(carry)`` when the Trainer has it, else every floating-point
+    leaf of ``carry``)."""
+    get = getattr(trainer, "params", None)
+    tree = get(carry) if callable(get) else carry
+    leaves = list(jax.tree.leaves(tree))
+    if isinstance(metrics, Mapping):
+        leaves += [v for k, v in metrics.items() if "loss" in k]
+    bad = jnp.zeros((), bool)
+    for x in leaves:
+        if hasattr(x, "dtype") and jnp.issubdtype(x.dtype, jnp.inexact):
+            bad = bad | ~jnp.all(jnp.isfinite(x))
+    return bad
+
+
+def _is_trainer(t: Any) -> bool:
+    return all(hasattr(t, a) for a in ("init", "update", "num_updates", "finalize"))
+
+
+def train_flagged(trainer: Any, key: jax.Array) -> tuple[Any, jax.Array]:
+    """``(trainer(key), diverged)``: the run, and whether :func:`nonfinite` held after any
+    update (the same ``init``/``update``/``finalize`` scan as ``Trainer.__call__``)."""
+
+    def body(state, _):
+        carry, bad = state
+        carry, metrics = trainer.update(carry)
+        return (carry, bad | nonfinite(trainer, carry, metrics)), metrics
+
+    init = (trainer.init(key), jnp.zeros((), bool))
+    (carry, bad), metrics = jax.lax.scan(body, init, None, length=trainer.num_updates)
+    return trainer.finalize(carry, metrics), bad
+
+
+def config_fn(make_trainer: Callable[[Any], Callable], base_config: Any) -> SweepFn:
+    """Turn ``config -> Trainer`` into a sweep function over the config's grid fields.
+
+    The returned function validates nothing itself (tracers skip checks); :func:`run_sweep`
+    validates every grid point concretely first through :func:`validate_grid`. Its
+    ``flagged(key, hparams) -> (result, diverged)`` is what :func:`run_sweep` runs when
+    ``make_trainer`` returns a :class:`~jaxrl.training.Trainer` (see :func:`train_flagged`).
+    """
+
+    def fn(key: jax.Array, hparams: dict[str, Any]) -> Any:
+        return make_trainer(dataclasses.replace(base_config, **hparams))(key)
+
+    def flagged(key: jax.Array, hparams: dict[str, Any]) -> tuple[Any, jax.Array | None]:
+        trainer = make_trainer(dataclasses.replace(base_config, **hparams))
+        if not _is_trainer(trainer):
+            return trainer(key), None
+        return train_flagged(trainer, key)
+
+    fn.base_config = base_config  # type: ignore[attr-defined]
+    fn.make_trainer = make_trainer  # type: ignore[attr-defined]
+    fn.flagged = flagged  # type: ignore[attr-defined]
+    return fn
+
+
+def _mesh(devices: Sequence[jax.Device] | None) -> Mesh:
+    devices = list(jax.devices() if devices is None else devices)
+    return Mesh(np.asarray(devices), (BATCH_AXIS,))
+
+
+def _round_up(n: int, multiple: int) -> int:
+    return -(-n // multiple) * multiple
+
+
+def _memory_need(compiled: Any) -> int | None:
+    """Device bytes of a compiled program from XLA's memory analysis (None: unavailable)."""
+    try:
+        stats = compiled.memory_analysis()
+        return stats.temp_size_in_bytes + stats.output_size_in_bytes + stats.argument_size_in_bytes
+    except _NO_MEMORY_ANALYSIS as exc:
+        log.debug("No memory analysis on this backend (%s: %s)", type(exc).__name__, exc)
+        return None
+
+
+def _bytes_per_run(batched: Callable, example: tuple) -> int:
+    """Device bytes per run, from XLA's memory analysis of a small batch (fallback: outputs x 4)."""
+    b = example[0].shape[0]
+    total = _memory_need(batched.lower(*example).compile())
+    if total:
+        return max(1, total // b)
+    out = jax.eval_shape(batched, *example)
+    nbytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(out))
+    return max(1, 4 * nbytes // b)
+
+
+def _device_memory(device: jax.Device) -> int:
+    stats = device.memory_stats() if hasattr(device, "memory_stats") else None
+    if stats and "bytes_limit" in stats:
+        return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+    try:
+        import psutil
+
+        return int(psutil.virtual_memory().available)
+    except ImportError:
+        return 4 << 30
+
+
+def _make_batched(fn: SweepFn, base_seed: int, static: Mapping[str, Any] | None = None):
+    """``jit(vmap(seed_index, hparams -> fn(key, {**hparams, **static})))``; with a
+    :func:`config_fn` it returns ``(outputs, diverged [B])``, else ``outputs``."""
+    static = dict(static or {})
+    flagged = getattr(fn, "flagged", None)
+
+    def one(seed_index, hparams):
+        key = jax.random.fold_in(jax.random.key(base_seed), seed_index)
+        return fn(key, {**hparams, **static})
+
+    def one_flagged(seed_index, hparams):
+        key = jax.random.fold_in(jax.random.key(base_seed), seed_index)
+        return flagged(key, {**hparams, **static})
+
+    return jax.jit(jax.vmap(one if flagged is None else one_flagged))
+
+
+def batch_sharding(devices: Sequence[jax.Device] | None = None) -> NamedSharding:
+    """Sharding of a batch's leading axis over ``devices`` (default: all, every process)."""
+    return NamedSharding(_mesh(devices), PartitionSpec(BATCH_AXIS))
+
+
+def put_global(x: np.ndarray, sharding: NamedSharding) -> jax.Array:
+    """A host array (the same on every process) as a global array sharded on its leading axis."""
+    x = np.asarray(x)
+    return jax.make_array_from_callback(x.shape, sharding, lambda index: x[index])
+
+
+class ChunkInputs(NamedTuple):
+    """The inputs of one chunk, padded to ``plan.chunk_size`` by repeating its first run."""
+
+    seeds: jax.Array  # [chunk_size] int32 seed index k of each run
+    hparams: dict[str, jax.Array]  # {numeric name: [chunk_size]} float32
+    valid: jax.Array  # [chunk_size] bool, False on padding
+    num_valid: int  # real runs (the first num_valid entries)
+    group: int = 0  # structural group (plan.groups[group] are its Python values)
+    runs: np.ndarray | None = None  # [num_valid] flat (point-major) run index of each real run
+
+
+def chunk_inputs(plan: SweepPlan, chunk: int, sharding: NamedSharding) -> ChunkInputs:
+    """Seeds, numeric hyperparameters and padding mask of ``chunk``, sharded on the batch."""
+    seeds, hparams = plan.flat_inputs()
+    runs = plan.chunk_runs(chunk)
+    n = len(runs)
+    pad = np.concatenate([runs, np.full(plan.chunk_size - n, runs[0])])
+    valid = np.arange(plan.chunk_size) < n
+    put = lambda x: put_global(x[pad], sharding)  # noqa: E731
+    return ChunkInputs(
+        put(seeds),
+        {k: put(v) for k, v in hparams.items()},
+        put_global(valid, sharding),
+        n,
+        plan.group_of_chunk(chunk),
+        runs,
+    )
+
+
+def plan_sweep(
+    fn: SweepFn,
+    grid: Mapping[str, Sequence[Any]] | None,
+    num_seeds: int,
+    base_seed: int = 0,
+    chunk_size: int | None = None,
+    devices: Sequence[jax.Device] | None = None,
+    memory_fraction: float = 0.5,
+) -> SweepPlan:
+    """Validate the grid, find its structural groups and choose a chunk size (a multiple of
+    the device count, at most the largest group; ``None``: fit the hungriest group)."""
+    if num_seeds < 1:
+        raise ValueError(f"num_seeds must be >= 1, got {num_seeds}")
+    base_config = getattr(fn, "base_config", None)
+    grid = normalize_grid(base_config, grid)
+    if base_config is not None:
+        validate_grid(base_config, grid)
+    n_dev = len(_mesh(devices).devices.ravel())
+    plan = SweepPlan(grid, num_seeds, base_seed, 1, structural_fields(base_config, grid))
+    if chunk_size is None:
+        seeds, hparams = plan.flat_inputs()
+        per_run = 1
+        for g, static in enumerate(plan.groups):
+            runs = plan.group_runs(g)[:1].repeat(n_dev)
+            example = (
+                jnp.asarray(seeds[runs]),
+                {k: jnp.asarray(v[runs]) for k, v in hparams.items()},
+            )
+            per_run = max(per_run, _bytes_per_run(_make_batched(fn, base_seed, static), example))
+        local = [
+            d for d in _mesh(devices).devices.ravel() if d.process_index == jax.process_index()
+        ]
+        fit = int(memory_fraction * _device_memory(local[0]) * n_dev // per_run)
+        chunk_size = max(1, fit)
+    elif chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    chunk_size = _round_up(min(chunk_size, _round_up(plan.max_group_runs, n_dev)), n_dev)
+    return dataclasses.replace(plan, chunk_size=chunk_size)
+
+
+def _run(
+    fn: SweepFn, batched: Callable, plan: SweepPlan, chunk: int, sharding: NamedSharding
+) -> ChunkOutput:
+    seeds, hparams, _, n, *_ = chunk_inputs(plan, chunk, sharding)
+    out = batched(seeds, hparams)
+    values, flags = out if hasattr(fn, "flagged") else (out, None)
+    trim = lambda x: to_host(x)[:n]  # noqa: E731
+    return ChunkOutput(jax.tree.map(trim, values), None if flags is None else trim(flags))
+
+
+def run_chunk(
+    fn: SweepFn,
+    plan: SweepPlan,
+    chunk: int,
+    devices: Sequence[jax.Device] | None = None,
+    _batched: Callable | None = None,
+) -> Any:
+    """Run one chunk (padded to ``plan.chunk_size`` so a group's chunks share one compilation);
+    its outputs, leaves ``[num_valid, ...]`` (the runs ``plan.chunk_runs(chunk)``)."""
+    static = plan.groups[plan.group_of_chunk(chunk)]
+    batched = _batched or _make_batched(fn, plan.base_seed, static)
+    return _run(fn, batched, plan, chunk, batch_sharding(devices)).values
+
+
+def run_sweep(
+    fn: SweepFn,
+    grid: Mapping[str, Sequence[Any]] | None = None,
+    num_seeds: int = 1,
+    base_seed: int = 0,
+    chunk_size: int | None = None,
+    devices: Sequence[jax.Device] | None = None,
+    completed: Mapping[int, Any] | None = None,
+    on_chunk: Callable[[int, ChunkOutput], None] | None = None,
+) -> SweepResult:
+    """Run the full ``grid x seeds`` product; see the package docstring.
+
+    Args:
+      fn: ``fn(key, hparams) -> pytree`` (e.g. from :func:`config_fn`).
+      grid: ``{field: values}``; numeric fields are vmapped, structural ones (see
+        :mod:`jaxrl.sweep.grid`) get one compiled program per combination (empty: seeds only).
+      num_seeds: seeds per grid point; seed ``k`` uses ``fold_in(key(base_seed), k)``.
+      chunk_size: runs per jitted call (rounded up to a multiple of the device count);
+        ``None`` picks the largest that fits half the free device memory.
+      devices: devices to shard the batch over (default: all).
+      completed: :class:`ChunkOutput` of chunks already done (e.g. loaded from disk): not
+        rerun (a plain pytree of outputs is accepted too; then ``diverged`` is unknown).
+      on_chunk: called with ``(chunk_index, ChunkOutput)`` after each chunk (e.g. to save it).
+    """
+    plan = plan_sweep(fn, grid, num_seeds, base_seed, chunk_size, devices)
+    sharding = batch_sharding(devices)
+    programs: dict[int, Callable] = {}
+    done = dict(completed or {})
+    for c in range(plan.num_chunks):
+        if c in done:
+            continue
+        g = plan.group_of_chunk(c)
+        if g not in programs:
+            programs[g] = _make_batched(fn, base_seed, plan.groups[g])
+        done[c] = _run(fn, programs[g], plan, c, sharding)
+        if on_chunk is not None:
+            on_chunk(c, done[c])
+    return assemble(plan, done)
+
+
+__all__ = [
+    "BATCH_AXIS",
+    "ChunkInputs",
+    "SweepFn",
+    "batch_sharding",
+    "chunk_inputs",
+    "config_fn",
+    "nonfinite",
+    "plan_sweep",
+    "put_global",
+    "run_chunk",
+    "run_sweep",
+    "train_flagged",
+]
