@@ -12,14 +12,14 @@ numbers drive both ``brax.training.agents.*.train`` (``.brax_kwargs()``) and jax
 Differences kept on purpose: brax's PPO has separate policy (4x32) and value (5x256)
 networks; jaxrl's ``PPOConfig`` has one ``hidden_sizes`` for both, so both libraries get
 ``hidden_sizes`` (benchmarks pass it to brax's ``network_factory``). brax does not clip
-gradients by default (``max_grad_norm=None``): jaxrl gets ``inf``. Neither anneals the
+gradients by default (``max_grad_norm=None``): jaxrl gets ``1e10`` (configs reject
+``inf``; no gradient norm comes near it, so nothing is clipped). Neither anneals the
 learning rate. ``num_timesteps`` is the published budget; scripts take a smaller one.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
 from jaxrl.agents.ppo import PPOConfig
@@ -76,7 +76,7 @@ class BraxPPO:
             hidden_sizes=self.hidden_sizes,
             activation=self.activation,
             vf_coef=0.5,  # brax's vf_loss_coefficient
-            max_grad_norm=math.inf,  # brax: no clipping
+            max_grad_norm=1e10,  # brax: no clipping (configs reject inf)
             anneal_lr=False,
             normalize_advantages=True,
         )
