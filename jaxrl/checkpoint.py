@@ -187,9 +187,19 @@ class Checkpointer:
 
     def _damaged(self, step: int, exc: BaseException) -> str:
         return (
-            f"Checkpoint {self.directory / str(step)} is damaged or unreadable ({_describe(exc)}). "
-            f"Delete that folder to resume from the previous checkpoint, or start afresh."
+            f"Checkpoint {self.directory / str(step)} is damaged or unreadable ({_describe(exc)})."
         )
+
+    def set_aside(self, step: int) -> Path:
+        """Rename a (damaged) step's folder to ``damaged-STEP-TIME`` so that it is no longer a
+        step (and a new save of that step can take its place); returns the new path."""
+        import time
+
+        src = self.directory / str(step)
+        dst = self.directory / f"damaged-{step}-{time.strftime('%Y%m%d-%H%M%S')}"
+        src.rename(dst)
+        self._manager.reload()
+        return dst
 
     def close(self) -> None:
         self._manager.wait_until_finished()

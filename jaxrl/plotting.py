@@ -4,7 +4,8 @@ Both read the tidy metrics table of one or several runs (:mod:`jaxrl.runs`): one
 (run, configuration), the mean over seeds of ``metric`` against ``x`` (default
 ``episode_return`` against ``env_steps``) with its 95% percentile-bootstrap band; bars show
 the final score per configuration (mean over the last 10% of updates, per seed), its mean
-and IQM over seeds, with 95% bootstrap intervals.
+and IQM over seeds, with 95% bootstrap intervals. Runs that diverged (the ``diverged`` column)
+are left out of both, and the legend says how many per configuration.
 
     jaxrl plot runs/ppo-a runs/ppo-b --out plots/
 """
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxrl.runs import INDEX_COLUMNS, RunDir, atomic_write, final_scores, iqm_ci
+from jaxrl.runs import INDEX_COLUMNS, RunDir, atomic_write, final_scores, format_value, iqm_ci
 from jaxrl.stats import aggregate, bootstrap_ci
 
 
@@ -44,12 +45,49 @@ def _labels(run: RunDir, columns: dict[str, np.ndarray], several: bool) -> dict[
     out = {}
     for c in np.unique(config):
         first = int(np.argmax(config == c))
-        parts = [f"{n}={np.asarray(columns[n])[first]:g}" for n in grid if n in columns]
+        parts = [
+            f"{n}={format_value(_item(np.asarray(columns[n])[first]))}"
+            for n in grid
+            if n in columns
+        ]
         name = " ".join(parts)
         if several or not name:
             name = f"{run.path.name} {name}".strip()
         out[int(c)] = name
     return out
+
+
+def _item(x):
+    return x.item() if isinstance(x, np.generic) else x
+
+
+def check_column(columns: dict[str, np.ndarray], name: str, flag: str, source: str) -> None:
+    """``ValueError`` with a did-you-mean when the table has no column ``name``."""
+    if name in columns:
+        return
+    import difflib
+
+    near = difflib.get_close_matches(name, list(columns), n=1)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    raise ValueError(
+        f"{flag} {name!r}: {source} has no such column{hint}; columns: {', '.join(columns)}"
+    )
+
+
+def without_diverged(columns: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], dict]:
+    """The rows of runs that never diverged, and ``{config: number of diverged seeds}``."""
+    if "diverged" not in columns:
+        return columns, {}
+    config, seed = np.asarray(columns["config"]), np.asarray(columns["seed"])
+    flag = np.asarray(columns["diverged"]).astype(bool)
+    run = config.astype(np.int64) * (int(seed.max()) + 1) + seed
+    bad = np.unique(run[flag])
+    keep = ~np.isin(run, bad)
+    counts = {}
+    for r in bad:
+        c = int(config[np.argmax(run == r)])
+        counts[c] = counts.get(c, 0) + 1
+    return {k: np.asarray(v)[keep] for k, v in columns.items()}, counts
 
 
 def curves(columns: dict[str, np.ndarray], metric: str, x: str) -> dict[int, tuple]:
@@ -61,12 +99,16 @@ def curves(columns: dict[str, np.ndarray], metric: str, x: str) -> dict[int, tup
     out = {}
     for c in np.unique(config):
         rows = config == c
-        seeds, updates = np.unique(seed[rows]), np.unique(update[rows])
-        order = np.lexsort((update[rows], seed[rows]))
-        shape = (seeds.size, updates.size)
-        y = np.asarray(columns[metric], np.float64)[rows][order].reshape(shape)
-        xs = np.asarray(columns[x], np.float64)[rows][order].reshape(shape)
-        out[int(c)] = (xs.mean(0), y)
+        seeds, s_idx = np.unique(seed[rows], return_inverse=True)
+        updates, u_idx = np.unique(update[rows], return_inverse=True)
+        # (NaN where a seed has not reached an update yet: a running run)
+        y = np.full((seeds.size, updates.size), np.nan)
+        xs = np.full((seeds.size, updates.size), np.nan)
+        y[s_idx, u_idx] = np.asarray(columns[metric], np.float64)[rows]
+        xs[s_idx, u_idx] = np.asarray(columns[x], np.float64)[rows]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            out[int(c)] = (np.nanmean(xs, 0), y)
     return out
 
 
@@ -110,12 +152,23 @@ def plot_runs(
         raise ValueError("plot needs at least one run directory")
     several = len(runs) > 1
     out = Path(out_dir) if out_dir is not None else (Path("plots") if several else runs[0].plots)
-    tables = [(run, run.read_metrics()) for run in runs]
+    tables, total_diverged = [], 0
+    for run in runs:
+        columns = run.read_metrics()
+        check_column(columns, metric, "--metric", str(run.path))
+        check_column(columns, x, "--x", str(run.path))
+        labels = _labels(run, columns, several)
+        columns, diverged = without_diverged(columns)
+        for c, k in diverged.items():
+            labels[c] = f"{labels[c]}, {k} diverged excluded"
+        tables.append((run, columns, labels))
+        total_diverged += sum(diverged.values())
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     bars = []  # (label, scores [S])
-    for run, columns in tables:
-        labels = _labels(run, columns, several)
+    for _, columns, labels in tables:
+        if not len(columns["config"]):
+            continue
         configs, scores = final_scores(columns, metric, fraction)
         bars += [(labels[int(c)], scores[i]) for i, c in enumerate(configs)]
         for c, (xs, y) in curves(columns, metric, x).items():
@@ -130,7 +183,8 @@ def plot_runs(
                 ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
     ax.set_xlabel(x)
     ax.set_ylabel(metric)
-    ax.set_title(f"{metric}: mean over seeds, 95% bootstrap band")
+    note = f" ({total_diverged} diverged runs left out)" if total_diverged else ""
+    ax.set_title(f"{metric}: mean over seeds, 95% bootstrap band{note}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     paths = [_save(fig, out / "learning_curves.png")]

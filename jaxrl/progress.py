@@ -32,7 +32,7 @@ class Progress:
     """Updates done over all chunks, env steps over all runs, steps/s, ETA, mean return.
 
     Args:
-      num_updates: updates per run.
+      num_updates: updates per run of each chunk ``[num_chunks]`` (an int: the same for all).
       runs_per_chunk: real (unpadded) runs in each chunk.
       stream: where to draw (default ``sys.stderr``).
       bar: tqdm bar (default: when ``stream`` is a terminal) or plain log lines.
@@ -40,16 +40,19 @@ class Progress:
 
     def __init__(
         self,
-        num_updates: int,
+        num_updates: int | Sequence[int],
         runs_per_chunk: Sequence[int],
         stream: TextIO | None = None,
         bar: bool | None = None,
         log_every_s: float = 10.0,
     ):
-        self.num_updates = num_updates
         self.runs_per_chunk = list(runs_per_chunk)
+        if isinstance(num_updates, int):
+            num_updates = [num_updates] * len(self.runs_per_chunk)
+        self.updates_per_chunk = list(num_updates)
+        self._offsets = np.concatenate([[0], np.cumsum(self.updates_per_chunk)]).astype(int)
         self.stream = stream or sys.stderr
-        self.total = num_updates * len(self.runs_per_chunk)
+        self.total = int(self._offsets[-1])
         self.chunk = 0
         self.done = 0  # updates over all chunks (per run)
         self.env_steps = 0.0  # over all runs
@@ -71,11 +74,11 @@ class Progress:
         with self._lock:
             self.chunk = chunk
             self._base_steps = self.env_steps
-            self._set(chunk * self.num_updates + updates_done, self.env_steps + env_steps)
+            self._set(int(self._offsets[chunk]) + updates_done, self.env_steps + env_steps)
 
     def finish_chunk(self) -> None:
         with self._lock:
-            self._set((self.chunk + 1) * self.num_updates, self.env_steps)
+            self._set(int(self._offsets[self.chunk + 1]), self.env_steps)
 
     def __call__(self, updates_done: Any, env_steps: Any, episode_return: Any) -> None:
         """Called from the program (arrays) or the host (numbers)."""
@@ -85,7 +88,7 @@ class Progress:
     def report(self, updates_done: int, mean_env_steps: float, episode_return: float) -> None:
         """``updates_done`` in the current chunk; ``mean_env_steps`` per run of the chunk."""
         with self._lock:
-            done = self.chunk * self.num_updates + updates_done
+            done = int(self._offsets[self.chunk]) + updates_done
             if done < self.done:  # a late callback from an earlier point: ignore
                 return
             if self._t0 is None:
@@ -135,6 +138,44 @@ class Progress:
             self._bar.close()
 
 
+class CompileTicker:
+    """``with CompileTicker(stream, "compiling"):`` prints ``compiling... 12s`` on ``stream``
+    every ``every_s`` seconds (in place on a terminal) until the block ends, then the total."""
+
+    def __init__(self, stream: TextIO | None = None, label: str = "compiling",
+                 every_s: float = 5.0, enabled: bool = True):  # fmt: skip
+        self.stream = stream or sys.stderr
+        self.label, self.every_s, self.enabled = label, every_s, enabled
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._tty = self.stream.isatty()
+        self.seconds = 0.0
+
+    def _tick(self, t0: float) -> None:
+        interval = 1.0 if self._tty else self.every_s
+        while not self._stop.wait(interval):
+            text = f"[jaxrl] {self.label}... {time.perf_counter() - t0:.0f}s"
+            print(f"\r{text}" if self._tty else text, end="" if self._tty else "\n",
+                  file=self.stream, flush=True)  # fmt: skip
+
+    def __enter__(self) -> CompileTicker:
+        self._t0 = time.perf_counter()
+        if self.enabled:
+            print(f"[jaxrl] {self.label}...", file=self.stream, flush=True)
+            self._thread = threading.Thread(target=self._tick, args=(self._t0,), daemon=True)
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.seconds = time.perf_counter() - self._t0
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
+            end = "\n" if self._tty else ""
+            print(f"{end}[jaxrl] {self.label}: done in {self.seconds:.1f}s", file=self.stream,
+                  flush=True)  # fmt: skip
+
+
 class TensorBoardLogger:
     """Per-configuration means of every metric, written with tensorboardX.
 
@@ -172,4 +213,4 @@ class TensorBoardLogger:
         self.writer.close()
 
 
-__all__ = ["Progress", "TensorBoardLogger"]
+__all__ = ["CompileTicker", "Progress", "TensorBoardLogger"]

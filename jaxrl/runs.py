@@ -1,20 +1,11 @@
-"""Run directories: the resolved spec, the environment, tidy metrics and a summary, on disk.
+"""Run records on disk: atomic writes, the run spec (``config.yaml``), the tidy CSV, the
+environment; :class:`RunDir` (``jaxrl.run_dir``) and the summary functions
+(``jaxrl.summary``) are re-exported here.
 
-Layout of a run directory::
-
-    config.yaml        RunSpec: algorithm, env, grid, seeds, segmenting, every config field
-                       (re-runnable: ``jaxrl train --config RUN_DIR/config.yaml``)
-    environment.json   package versions, devices, git commit, command line
-    checkpoints/       orbax checkpoints of the chunk in progress (jaxrl.checkpoint)
-    chunks/            chunk_0000.npz: metrics of each finished chunk ([runs, updates])
-    final/             chunk_0000/: final carry of each finished chunk (orbax)
-    metrics.csv        tidy table: one row per configuration x seed x update
-    metrics.npz        the same columns, for fast loading (metrics.parquet with pyarrow)
-    summary.json       final return per configuration (mean, 95% CI, IQM), timings, steps/s
-    plots/             learning curves and aggregate bars (jaxrl.plotting)
-
-Every file is written atomically (:func:`atomic_open`): a temporary file in the same folder,
-flushed and fsynced, then ``os.replace``\\ d over the target, so a crash leaves the old file.
+Every file but ``metrics.csv`` is written atomically (:func:`atomic_open`): a temporary file in
+the same folder, flushed and fsynced, then ``os.replace``\\ d over the target, so a crash
+leaves the old file; files get the mode the umask gives (``0o666 & ~umask``).
+``metrics.csv`` is appended while the run goes (:class:`MetricsLog`).
 """
 
 from __future__ import annotations
@@ -24,7 +15,6 @@ import dataclasses
 import datetime
 import hashlib
 import io
-import itertools
 import json
 import os
 import platform
@@ -40,7 +30,20 @@ from typing import Any
 import numpy as np
 import yaml
 
-from jaxrl.stats import aggregate
+from jaxrl.run_dir import RunDir
+from jaxrl.summary import (
+    INDEX_COLUMNS,
+    concat_columns,
+    count_diverged,
+    cumulative_diverged,
+    final_scores,
+    format_summary,
+    format_value,
+    iqm_ci,
+    sort_rows,
+    summarize,
+    tidy_metrics,
+)
 
 # -- atomic writes -----------------------------------------------------------------------
 
@@ -54,6 +57,17 @@ def _fsync_dir(path: Path) -> None:
             os.close(fd)
 
 
+def current_umask() -> int:
+    """The process's umask (read from /proc where possible: setting it is not thread-safe)."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike, mode: str = "w") -> Iterator[Any]:
     """Open a temporary file next to ``path``; on success fsync it and ``os.replace`` it over
@@ -64,6 +78,7 @@ def atomic_open(path: str | os.PathLike, mode: str = "w") -> Iterator[Any]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~current_umask())  # mkstemp makes 0600; give the usual mode
         with os.fdopen(fd, mode, **({"encoding": "utf-8"} if mode == "w" else {})) as f:
             yield f
             f.flush()
@@ -135,6 +150,8 @@ class RunSpec:
     segment_updates: int | None = None  # updates per jitted call (None: automatic)
     fused: bool = False  # one call per chunk, no checkpoints
     chunk_size: int | None = None  # runs per chunk (None: as many as fit)
+    eval_every: int = 0  # greedy-policy evaluation every N updates (0: none)
+    eval_episodes: int = 0  # episodes per evaluation
     config: dict[str, Any] = dataclasses.field(default_factory=dict)  # every config field
 
     def to_dict(self) -> dict[str, Any]:
@@ -198,100 +215,7 @@ def load_config_file(path: str | os.PathLike) -> dict[str, Any]:
     return data
 
 
-# -- the run directory -------------------------------------------------------------------
-
-
-class RunDir:
-    """Paths and readers/writers of one run directory."""
-
-    def __init__(self, path: str | os.PathLike):
-        self.path = Path(path)
-
-    config = property(lambda self: self.path / "config.yaml")
-    environment = property(lambda self: self.path / "environment.json")
-    checkpoints = property(lambda self: self.path / "checkpoints")
-    chunks = property(lambda self: self.path / "chunks")
-    final = property(lambda self: self.path / "final")
-    metrics_csv = property(lambda self: self.path / "metrics.csv")
-    metrics_npz = property(lambda self: self.path / "metrics.npz")
-    summary = property(lambda self: self.path / "summary.json")
-    plots = property(lambda self: self.path / "plots")
-    tensorboard = property(lambda self: self.path / "tensorboard")
-
-    def chunk_file(self, chunk: int) -> Path:
-        return self.chunks / f"chunk_{chunk:04d}.npz"
-
-    def final_dir(self, chunk: int) -> Path:
-        return self.final / f"chunk_{chunk:04d}"
-
-    def finished_chunks(self) -> dict[int, Path]:
-        if not self.chunks.is_dir():
-            return {}
-        return {int(p.stem.split("_")[1]): p for p in sorted(self.chunks.glob("chunk_*.npz"))}
-
-    def read_spec(self) -> dict[str, Any]:
-        if not self.config.is_file():
-            raise ValueError(f"{self.path} is not a jaxrl run directory (no config.yaml)")
-        return load_config_file(self.config)
-
-    def write_spec(self, spec: RunSpec) -> None:
-        atomic_write(self.config, spec.to_yaml())
-
-    def write_metrics(self, columns: Mapping[str, np.ndarray], parquet: bool = True) -> None:
-        save_npz(self.metrics_npz, columns)
-        atomic_write(self.metrics_csv, to_csv(columns))
-        if parquet:
-            try:
-                import pyarrow as pa
-                import pyarrow.parquet as pq
-            except ImportError:
-                return
-            buf = io.BytesIO()
-            pq.write_table(pa.table({k: np.asarray(v) for k, v in columns.items()}), buf)
-            atomic_write(self.path / "metrics.parquet", buf.getvalue())
-
-    def read_metrics(self) -> dict[str, np.ndarray]:
-        if self.metrics_npz.is_file():
-            return load_npz(self.metrics_npz)
-        if self.metrics_csv.is_file():
-            return read_csv(self.metrics_csv)
-        raise ValueError(f"{self.path} has no metrics yet (metrics.csv)")
-
-
-# -- tidy metrics ------------------------------------------------------------------------
-
-INDEX_COLUMNS = ("config", "seed", "update")
-
-
-def tidy_metrics(
-    grid: Mapping[str, tuple[float, ...]], num_seeds: int, metrics: Mapping[str, np.ndarray]
-) -> dict[str, np.ndarray]:
-    """Columns of the tidy table: one row per (configuration, seed, update).
-
-    Args:
-      grid: ``{field: values}``; configurations are its product in ``itertools.product`` order.
-      metrics: ``{name: [num_configs * num_seeds, num_updates]}`` in the sweep's flat order
-        (configuration-major, seed-minor).
-
-    Returns ``config`` (index), one column per grid field, ``seed``, ``update`` (1-based count
-    of updates done), ``env_steps``, then the other metrics (renamed ``metric_<name>`` where a
-    name clashes with an index or grid column).
-    """
-    points = list(itertools.product(*grid.values()))
-    total, num_updates = np.shape(next(iter(metrics.values())))
-    if total != len(points) * num_seeds:
-        raise ValueError(f"{total} runs, expected {len(points)} configs x {num_seeds} seeds")
-    config = np.repeat(np.arange(len(points)), num_seeds * num_updates)
-    cols: dict[str, np.ndarray] = {"config": config}
-    for j, name in enumerate(grid):
-        cols[name] = np.asarray([p[j] for p in points])[config]
-    cols["seed"] = np.tile(np.repeat(np.arange(num_seeds), num_updates), len(points))
-    cols["update"] = np.tile(np.arange(1, num_updates + 1), len(points) * num_seeds)
-    names = sorted(metrics, key=lambda k: (k != "env_steps", k))
-    for name in names:
-        col = name if name not in cols else f"metric_{name}"
-        cols[col] = np.asarray(metrics[name]).reshape(-1)
-    return cols
+# -- the tidy CSV ------------------------------------------------------------------------
 
 
 def _format_column(x: np.ndarray) -> list[str]:
@@ -300,98 +224,79 @@ def _format_column(x: np.ndarray) -> list[str]:
         return [str(v) for v in x.astype(np.int64).tolist()]
     if x.dtype == np.float32:
         return [str(v) for v in x]
-    return [repr(v) for v in x.astype(np.float64).tolist()]
+    if np.issubdtype(x.dtype, np.floating):
+        return [repr(v) for v in x.astype(np.float64).tolist()]
+    return [str(v) for v in x.tolist()]
+
+
+def csv_rows(columns: Mapping[str, np.ndarray]) -> str:
+    """The data lines of ``columns`` (no header), each ending in a newline."""
+    formatted = [_format_column(np.asarray(v)) for v in columns.values()]
+    return "".join(",".join(row) + "\n" for row in zip(*formatted, strict=True))
 
 
 def to_csv(columns: Mapping[str, np.ndarray]) -> str:
-    formatted = [_format_column(np.asarray(v)) for v in columns.values()]
-    lines = [",".join(columns)] + [",".join(row) for row in zip(*formatted, strict=True)]
-    return "\n".join(lines) + "\n"
+    return ",".join(columns) + "\n" + csv_rows(columns)
 
 
 def read_csv(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    table = np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8")
+    """Read a tidy CSV; a last line without its newline (a write in progress) is left out."""
+    text = Path(path).read_text(encoding="utf-8")
+    text = text[: text.rfind("\n") + 1]
+    lines = text.splitlines()
+    if not lines:
+        return {}
+    names = lines[0].split(",")
+    if len(lines) == 1:
+        return {name: np.zeros(0) for name in names}
+    table = np.genfromtxt(io.StringIO(text), delimiter=",", names=True, dtype=None,
+                          encoding="utf-8")  # fmt: skip
     return {name: np.atleast_1d(table[name]) for name in table.dtype.names}
 
 
-# -- summary -----------------------------------------------------------------------------
+class MetricsLog:
+    """``metrics.csv`` written while the run goes: each block of rows is appended and fsynced,
+    and :meth:`append` returns the committed size, which the caller records (checkpoint
+    meta); :meth:`truncate` cuts the file back to such a size on resume, so the file is always
+    a prefix of the finished run's (readers skip an incomplete last line)."""
 
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
 
-def iqm_ci(x: np.ndarray, num_resamples: int = 2000, seed: int = 0) -> tuple[float, float]:
-    """95% percentile-bootstrap interval of the interquartile mean of ``x`` ``[seeds]``."""
-    from jaxrl.stats import iqm
+    def size(self) -> int:
+        return self.path.stat().st_size if self.path.exists() else 0
 
-    x = np.asarray(x, np.float64)
-    x = x[~np.isnan(x)]
-    if x.size == 0:
-        return float("nan"), float("nan")
-    idx = np.random.default_rng(seed).integers(0, x.size, size=(num_resamples, x.size))
-    lo, hi = np.percentile(iqm(x[idx], axis=1), [2.5, 97.5])
-    return float(lo), float(hi)
+    def truncate(self, nbytes: int) -> None:
+        if self.size() > nbytes:
+            with open(self.path, "r+b") as f:
+                f.truncate(nbytes)
+                f.flush()
+                os.fsync(f.fileno())
 
+    def header(self) -> list[str] | None:
+        if self.size() == 0:
+            return None
+        with open(self.path, encoding="utf-8") as f:
+            line = f.readline()
+        return line.rstrip("\n").split(",") if line.endswith("\n") else None
 
-def final_scores(
-    columns: Mapping[str, np.ndarray], metric: str = "episode_return", fraction: float = 0.1
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per (config, seed): the NaN-ignoring mean of ``metric`` over the last ``fraction`` of
-    updates. Returns ``(config_ids [C], scores [C, S])``."""
-    config, seed, update = (np.asarray(columns[k]) for k in INDEX_COLUMNS)
-    value = np.asarray(columns[metric], np.float64)
-    total = int(update.max())
-    last = update > total - max(1, round(total * fraction))
-    configs, seeds = np.unique(config), np.unique(seed)
-    scores = np.full((configs.size, seeds.size), np.nan)
-    for i, c in enumerate(configs):
-        for j, s in enumerate(seeds):
-            v = value[(config == c) & (seed == s) & last]
-            if np.any(~np.isnan(v)):
-                scores[i, j] = np.nanmean(v)
-    return configs, scores
-
-
-def summarize(
-    columns: Mapping[str, np.ndarray],
-    grid_names: tuple[str, ...],
-    metric: str = "episode_return",
-    fraction: float = 0.1,
-) -> list[dict[str, Any]]:
-    """Final ``metric`` per configuration: mean, stderr, 95% bootstrap CI, IQM with its CI."""
-    if metric not in columns:
-        return []
-    configs, scores = final_scores(columns, metric, fraction)
-    agg = aggregate(scores, axis=1)
-    config = np.asarray(columns["config"])
-    rows = []
-    for i, c in enumerate(configs):
-        first = int(np.argmax(config == c))
-        lo, hi = iqm_ci(scores[i])
-        rows.append(
-            {
-                "config": int(c),
-                **{name: plain(np.asarray(columns[name])[first]) for name in grid_names},
-                "num_seeds": int(agg.count[i]),
-                "mean": float(agg.mean[i]),
-                "stderr": float(agg.stderr[i]),
-                "ci_low": float(agg.ci_low[i]),
-                "ci_high": float(agg.ci_high[i]),
-                "iqm": float(agg.iqm[i]),
-                "iqm_ci_low": lo,
-                "iqm_ci_high": hi,
-            }
-        )
-    return rows
-
-
-def format_summary(rows: list[dict[str, Any]], grid_names: tuple[str, ...], metric: str) -> str:
-    """A Markdown table of :func:`summarize` rows."""
-    head = ["config", *grid_names, "seeds", f"final {metric} mean [95% CI]", "IQM [95% CI]"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in rows:
-        cells = [str(r["config"]), *(f"{r[n]:g}" for n in grid_names), str(r["num_seeds"])]
-        cells.append(f"{r['mean']:.4g} [{r['ci_low']:.4g}, {r['ci_high']:.4g}]")
-        cells.append(f"{r['iqm']:.4g} [{r['iqm_ci_low']:.4g}, {r['iqm_ci_high']:.4g}]")
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    def append(self, columns: Mapping[str, np.ndarray]) -> int:
+        """Append the rows of ``columns`` (the header first when the file is empty); returns
+        the file's size once they are on disk."""
+        header = self.header()
+        if header is None:
+            self.truncate(0)
+            text = to_csv(columns)
+        elif header != list(columns):
+            raise ValueError(f"{self.path} has columns {header}, the new rows {list(columns)}")
+        else:
+            text = csv_rows(columns)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path, "ab") as f:
+            f.write(text.encode("utf-8"))
+            f.flush()
+            os.fsync(f.fileno())
+        return self.size()
 
 
 # -- the environment ---------------------------------------------------------------------
@@ -450,20 +355,29 @@ def environment_info() -> dict[str, Any]:
 
 
 __all__ = [
+    "INDEX_COLUMNS",
+    "MetricsLog",
     "RunDir",
     "RunSpec",
     "atomic_open",
     "atomic_write",
+    "concat_columns",
+    "count_diverged",
+    "csv_rows",
+    "cumulative_diverged",
+    "current_umask",
     "diff_specs",
     "environment_info",
     "final_scores",
     "format_summary",
+    "format_value",
     "iqm_ci",
     "load_config_file",
     "load_npz",
     "plain",
     "read_csv",
     "save_npz",
+    "sort_rows",
     "summarize",
     "tidy_metrics",
     "to_csv",

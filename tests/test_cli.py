@@ -23,7 +23,7 @@ import yaml
 
 from jaxrl.cli import main
 from jaxrl.config import check_positive_int, check_range
-from jaxrl.runs import RunDir
+from jaxrl.runs import RunDir, sort_rows
 from jaxrl.training import Trainer
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -71,7 +71,8 @@ def run_cli(*args, expect: int = 0) -> None:
 
 
 def metrics(run_dir) -> dict[str, np.ndarray]:
-    return RunDir(run_dir).read_metrics()
+    """The run's table sorted by (config, seed, update): rows are written chunk by chunk."""
+    return sort_rows(RunDir(run_dir).read_metrics())
 
 
 def final_leaves(run_dir, chunk: int = 0) -> list[np.ndarray]:
@@ -168,8 +169,10 @@ def test_run_directory_contents(sweep_run):
     # The CSV holds the same values as the npz.
     from jaxrl.runs import read_csv
 
-    csv = read_csv(rd.metrics_csv)
-    np.testing.assert_array_equal(csv["episode_return"].astype(np.float32), m["episode_return"])
+    raw, csv = rd.read_metrics(), read_csv(rd.metrics_csv)
+    assert list(csv) == list(raw)
+    np.testing.assert_array_equal(csv["episode_return"].astype(np.float32), raw["episode_return"])
+    np.testing.assert_array_equal(csv["update"], raw["update"])
     summary = yaml.safe_load(rd.summary.read_text())
     assert [c["rate"] for c in summary["configs"]] == pytest.approx([0.1, 0.9])
     last = m["update"] == 12  # the last 10% of 12 updates, rounded
@@ -247,14 +250,20 @@ def test_mismatched_and_damaged_checkpoints(sweep_run, tmp_path, capsys):
     capsys.readouterr()
     assert main(["train", "--resume", str(d), "--no-progress"]) == 2
     assert "different run configuration" in capsys.readouterr().err
-    # A damaged checkpoint names its folder and the way out.
+    # A damaged latest checkpoint: a warning naming it, then the previous one is used, and
+    # the run ends as the uninterrupted one does.
     shutil.rmtree(d / "checkpoints")
     shutil.copytree(saved, d / "checkpoints")
     latest = max((d / "checkpoints").glob("[0-9]*"), key=lambda p: int(p.name))
     (latest / "carry" / "manifest.ocdbt").write_bytes(b"garbage")
-    assert main(["train", "--resume", str(d), "--no-progress"]) == 2
+    assert main(["train", "--resume", str(d), "--no-progress"]) == 0
     err = capsys.readouterr().err
-    assert "damaged or unreadable" in err and "Traceback" not in err
+    assert f"{latest} is damaged or unreadable" in err and "Falling back to checkpoint" in err
+    assert "Traceback" not in err
+    assert list((d / "checkpoints").glob(f"damaged-{latest.name}-*"))  # set aside, not deleted
+    run_cli("--segment-updates", 3, "--run-dir", tmp_path / "ref")
+    assert_same_run(d, tmp_path / "ref")
+    assert (d / "metrics.csv").read_bytes() == (tmp_path / "ref" / "metrics.csv").read_bytes()
 
 
 # -- subprocesses ---------------------------------------------------------------------------
@@ -291,7 +300,7 @@ def test_end_to_end_tabular_train_stop_resume_plot(tmp_path):
     assert not rd.metrics_npz.exists() and any((tmp_path / "cache").iterdir())
     out = _jaxrl("train", "--resume", a, env=env)
     assert "| config | seeds |" in out.stdout
-    m = rd.read_metrics()
+    m = metrics(a)
     np.testing.assert_array_equal(m["update"], np.tile(np.arange(1, 7), 2))
     assert np.all(np.diff(m["env_steps"].reshape(2, 6), axis=1) > 0)  # episodes took steps
     assert (a / "plots" / "learning_curves.png").is_file() and (

@@ -1,13 +1,15 @@
-"""The ``jaxrl`` command (also ``python -m jaxrl``): train, sweep, bench, plot, list.
+"""The ``jaxrl`` command (also ``python -m jaxrl``): train, sweep, eval, bench, plot, list.
 
     jaxrl train --algo ppo --env CartPole-v1 --num-seeds 8 --grid learning_rate=1e-3,3e-4
     jaxrl train --resume runs/ppo-CartPole-v1-20250101-120000
     jaxrl plot runs/ppo-CartPole-v1-20250101-120000
+    jaxrl eval runs/ppo-CartPole-v1-20250101-120000 --episodes 100
     jaxrl train --config runs/ppo-CartPole-v1-20250101-120000/config.yaml  # the same run again
 
-Bad input (unknown fields, wrong types, invalid values, damaged or mismatched checkpoints)
-ends with a one-line message naming the problem and exit status 2; ``JAXRL_DEBUG=1`` shows
-the traceback instead.
+Exit status: 0 done; 2 bad input (unknown fields, wrong types, invalid values, a locked, foreign
+or unwritable run directory, mismatched checkpoints, not enough disk), with a one-line message
+naming the problem (``JAXRL_DEBUG=1`` shows the traceback instead); 3 some runs diverged
+(``--allow-divergence``: 0); 4 a process of a multi-host run lost its peers; 130 interrupted.
 """
 
 from __future__ import annotations
@@ -21,12 +23,14 @@ from typing import Annotated
 
 import tyro
 
-USAGE = """usage: jaxrl {train,sweep,bench,plot,list} [OPTIONS]
+USAGE = """usage: jaxrl {train,sweep,eval,bench,plot,list} [OPTIONS]
 
 commands:
   train   train an algorithm on an environment: seeds x a grid of hyperparameters, in
           segments with checkpoints (--resume RUN_DIR continues), into a run directory
   sweep   the same as train (give the grid with --grid FIELD=V1,V2,...)
+  eval    evaluate the greedy policy of every run of a run directory (final or checkpointed
+          parameters); writes RUN_DIR/eval.json
   bench   time the train workflow (segments, progress, checkpoints) against the fully
           fused jit(vmap(trainer)) program
   plot    learning curves (95% bootstrap bands) and aggregate bars of run directories
@@ -72,6 +76,18 @@ def _list() -> int:
     return 0
 
 
+@dataclasses.dataclass(frozen=True)
+class EvalArgs:
+    """Evaluate the greedy policy of every run of a run directory; writes RUN_DIR/eval.json."""
+
+    run_dir: Annotated[Path, tyro.conf.Positional]  # a run directory of `jaxrl train`
+    episodes: int = 100  # episodes per run
+    checkpoint: int | None = None  # a checkpoint step instead of the final parameters
+    seed: int = 0  # evaluation seed (run k uses fold_in(key(seed), k))
+    max_steps: int = 1000  # step limit per episode
+    out: Path | None = None  # where to write the JSON (None: RUN_DIR/eval.json)
+
+
 def _plot(argv: Sequence[str]) -> int:
     args = tyro.cli(PlotArgs, args=list(argv), prog="jaxrl plot")
     from jaxrl.plotting import plot_runs
@@ -85,10 +101,32 @@ def _train(argv: Sequence[str], command: str) -> int:
     from jaxrl.cli.args import parse_train
 
     req = parse_train(argv, command)
+    from jaxrl.cli.outputs import divergence_warning
     from jaxrl.cli.train import setup_jax, train
 
     setup_jax(req.options)
-    train(req)
+    summary = train(req)
+    warning = divergence_warning(summary)
+    if warning is None:
+        return 0
+    if req.options.allow_divergence:
+        print(f"jaxrl {command}: warning: {warning}", file=sys.stderr)
+        return 0
+    print(
+        f"jaxrl {command}: warning: {warning}. Exit status 3 (--allow-divergence: 0)",
+        file=sys.stderr,
+    )
+    return 3
+
+
+def _eval(argv: Sequence[str]) -> int:
+    args = tyro.cli(EvalArgs, args=list(argv), prog="jaxrl eval")
+    from jaxrl.cli.eval import evaluate_run, format_eval
+
+    result = evaluate_run(
+        args.run_dir, args.episodes, args.checkpoint, args.seed, args.max_steps, args.out
+    )
+    print(format_eval(result))
     return 0
 
 
@@ -113,6 +151,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     commands = {
         "train": lambda: _train(rest, "train"),
         "sweep": lambda: _train(rest, "sweep"),
+        "eval": lambda: _eval(rest),
         "bench": lambda: _bench(rest),
         "plot": lambda: _plot(rest),
         "list": _list,
@@ -124,7 +163,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return commands[command]()
     except SystemExit as exc:  # tyro's --help and parse errors
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, OSError) as exc:
         if os.environ.get("JAXRL_DEBUG"):
             raise
         print(f"jaxrl {command}: error: {exc}", file=sys.stderr)
@@ -134,4 +173,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
-__all__ = ["main"]
+__all__ = ["EvalArgs", "PlotArgs", "main"]

@@ -44,10 +44,10 @@ class RunOptions:
     config: Path | None = None  # YAML/TOML run file, e.g. RUN_DIR/config.yaml; flags override it
     num_seeds: int = 1  # seeds per configuration
     seed: int = 0  # base seed: run k uses fold_in(key(seed), k) at every grid point
-    grid: Annotated[tuple[str, ...], Append] = ()  # FIELD=V1,V2,... over a numeric field
+    grid: Annotated[tuple[str, ...], Append] = ()  # FIELD=V1,V2,... (tuples: 64x64,32x32)
     run_dir: Path | None = None  # output directory (None: runs/ALGO-ENV-TIME)
     resume: Path | None = None  # continue the run in this directory from its last checkpoint
-    overwrite: bool = False  # replace an existing run directory
+    overwrite: bool = False  # replace an existing run directory (only files jaxrl wrote)
     segment_updates: int | None = None  # updates per jitted call (None: about 1/20 of the run)
     fused: bool = False  # one call per chunk: fastest, no checkpoints inside a chunk
     chunk_size: int | None = None  # runs per call (None: as many as fit the device memory)
@@ -60,13 +60,21 @@ class RunOptions:
     save_final: bool = True  # save each chunk's final carry (trained parameters) in RUN_DIR/final
     plots: bool = True  # draw learning curves and aggregate bars at the end
     stop_after: int | None = None  # stop after N segments (fused: chunks), checkpointed
+    eval_every: int = 0  # evaluate the greedy policy every N updates, in the program (0: off)
+    eval_episodes: int = 10  # episodes per evaluation (with --eval-every)
+    allow_divergence: bool = False  # exit 0 even when runs diverged (they stay excluded)
+    force: bool = False  # start even when the disk estimate exceeds the free space
     coordinator_address: str | None = None  # multi-host: HOST:PORT of process 0
     num_processes: int | None = None  # multi-host: number of processes
     process_id: int | None = None  # multi-host: this process's index
+    multihost_timeout: int = 300  # multi-host: seconds without progress before giving up
 
 
 # RunOptions fields that are part of the RunSpec (config.yaml) rather than runtime choices.
-SPEC_OPTIONS = ("algo", "env", "num_seeds", "seed", "segment_updates", "fused", "chunk_size")
+SPEC_OPTIONS = (
+    "algo", "env", "num_seeds", "seed", "segment_updates", "fused", "chunk_size", "eval_every",
+    "eval_episodes",
+)  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,6 +88,44 @@ class TrainRequest:
 
 
 # -- values from files and flags ---------------------------------------------------------
+
+
+def _integral(token: str, default: Any) -> Any:
+    """``token`` as an int when it is an integral number such as ``1e6``, else ``default``."""
+    try:
+        value = float(token)
+    except ValueError:
+        return default
+    return int(value) if value.is_integer() and abs(value) < 2**63 else default
+
+
+def _is_int_hint(hint: Any) -> bool:
+    if typing.get_origin(hint) is Annotated:
+        return _is_int_hint(typing.get_args(hint)[0])
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        return len(args) == 1 and _is_int_hint(args[0])
+    return hint is int
+
+
+def integral_flags(argv: Sequence[str], int_fields: set[str]) -> list[str]:
+    """Rewrite ``--FIELD 1e6`` / ``--FIELD=1e6`` of int fields to ``1000000`` (tyro takes
+    ints in Python's syntax only)."""
+    out, argv = [], list(argv)
+    for i, arg in enumerate(argv):
+        prev = argv[i - 1] if i else ""
+        if arg.startswith("--") and "=" in arg:
+            flag, _, value = arg.partition("=")
+            if _flag_field(flag) in int_fields:
+                arg = f"{flag}={_integral(value, value)}"
+        elif prev.startswith("--") and "=" not in prev and _flag_field(prev) in int_fields:
+            arg = str(_integral(arg, arg))
+        out.append(arg)
+    return out
+
+
+def _flag_field(flag: str) -> str:
+    return flag[2:].rsplit(".", 1)[-1].replace("-", "_")
 
 
 def _type_name(hint: Any) -> str:
@@ -113,6 +159,10 @@ def coerce(name: str, value: Any, hint: Any) -> Any:
             raise ValueError(f"{name} must be true or false, got {value!r}")
         return value
     if hint is int:
+        if isinstance(value, str):  # PyYAML reads 1e6 (no dot) as a string
+            value = _integral(value, value)
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
         if isinstance(value, bool) or not isinstance(value, int):
             raise ValueError(f"{name} must be an int, got {value!r}")
         return value
@@ -196,22 +246,47 @@ def _number(field: str, token: str, integer: bool) -> float | int:
     return value
 
 
+def _grid_value(field: str, token: Any, default: Any) -> Any:
+    """One grid value: a number, or for a tuple field ``64x64`` (``x`` between entries;
+    ``()`` or an empty token for the empty tuple)."""
+    if isinstance(default, tuple):
+        if isinstance(token, (list, tuple)):  # from a YAML file
+            items = list(token)
+        else:
+            text = str(token).strip()
+            items = [] if text in ("", "()") else text.split("x")
+        integer = all(isinstance(v, int) and not isinstance(v, bool) for v in default)
+        return tuple(_number(field, str(v).strip(), integer) for v in items)
+    integer = isinstance(default, int) and not isinstance(default, bool)
+    return _number(field, str(token), integer)
+
+
 def parse_grid(
     entries: Sequence[str], base: Mapping[str, Any], config: Any
-) -> dict[str, tuple[float, ...]]:
-    """``FIELD=V1,V2,...`` entries (merged over ``base``) as ``{field: values}``, validated."""
-    grid = {}
-    raw = {k: [str(v) for v in (vs if isinstance(vs, (list, tuple)) else [vs])]
-           for k, vs in base.items()}  # fmt: skip
+) -> dict[str, tuple[Any, ...]]:
+    """``FIELD=V1,V2,...`` entries (replacing ``base``'s values of that field) as
+    ``{field: values}``, validated. A field given twice on the command line is an error."""
+    raw: dict[str, list[Any]] = {
+        k: list(vs) if isinstance(vs, (list, tuple)) else [vs] for k, vs in base.items()
+    }
+    seen: set[str] = set()
     for entry in entries:
         name, sep, values = entry.partition("=")
-        if not sep or not values.strip():
+        name = name.strip().replace("-", "_")
+        if not sep or not values.strip() or not name:
             raise ValueError(f"--grid expects FIELD=V1,V2,..., got {entry!r}")
-        raw[name.strip().replace("-", "_")] = [v.strip() for v in values.split(",") if v.strip()]
+        if name in seen:
+            raise ValueError(
+                f"--grid {name} is given twice; list all its values once: --grid {name}=V1,V2,..."
+            )
+        seen.add(name)
+        raw[name] = [v.strip() for v in values.split(",") if v.strip()]
+    grid = {}
     for name, tokens in raw.items():
         default = getattr(config, name, None)
-        integer = isinstance(default, int) and not isinstance(default, bool)
-        grid[name] = tuple(_number(name, t, integer) for t in tokens)
+        grid[name] = tuple(_grid_value(name, t, default) for t in tokens)
+        if len(set(grid[name])) != len(grid[name]):
+            raise ValueError(f"--grid {name}: repeated value in {list(grid[name])}")
     validate_grid(config, grid)
     return grid
 
@@ -268,6 +343,7 @@ def _pre_parse(argv: Sequence[str]) -> argparse.Namespace:
     pre.add_argument("--algo")
     pre.add_argument("--config", type=Path)
     pre.add_argument("--resume", type=Path)
+    pre.add_argument("--run-dir", "--run_dir", type=Path)
     pre.add_argument("-h", "--help", action="store_true")
     return pre.parse_known_args(list(argv))[0]
 
@@ -295,6 +371,11 @@ def parse_train(
     pre = _pre_parse(argv)
     if pre.config is not None and pre.resume is not None:
         raise ValueError("Give either --config FILE or --resume RUN_DIR, not both")
+    if pre.resume is not None and pre.run_dir is not None:
+        raise ValueError(
+            "--resume RUN_DIR continues the run in RUN_DIR; drop --run-dir (or copy the run "
+            "directory and resume the copy)"
+        )
     file: dict[str, Any] = {}
     source = "command line"
     if pre.resume is not None:
@@ -319,14 +400,16 @@ def parse_train(
         **{k: file[k] for k in SPEC_OPTIONS if file.get(k) is not None},
         **({"resume": pre.resume} if pre.resume is not None else {}),
     )
-    for key in ("num_seeds", "seed", "segment_updates", "chunk_size", "fused", "env", "algo"):
+    for key in SPEC_OPTIONS:
         hint = typing.get_type_hints(RunOptions)[key]
-        coerce(f"{source}: {key}", getattr(run_default, key), hint)
+        value = coerce(f"{source}: {key}", getattr(run_default, key), hint)
+        run_default = dataclasses.replace(run_default, **{key: value})
     Args = _tyro_parser(algo.config_cls, algo_name, extra)
     defaults = (run_default, extra()) if extra is not None else (run_default,)
+    hints = {**config_fields(algo.config_cls), **typing.get_type_hints(RunOptions)}
     args = tyro.cli(
         Args,
-        args=list(argv),
+        args=integral_flags(argv, {k for k, h in hints.items() if _is_int_hint(h)}),
         prog=prog,
         default=Args(*defaults, cfg_default),
         description=f"Train {algo_name} ({algo.config_cls.__name__}); run options, then the "
@@ -350,6 +433,8 @@ def parse_train(
         segment_updates=None if opts.fused else opts.segment_updates,
         fused=opts.fused,
         chunk_size=opts.chunk_size,
+        eval_every=opts.eval_every,
+        eval_episodes=opts.eval_episodes if opts.eval_every else 0,
         config=config_to_dict(config),
     )
     if pre.resume is not None:
@@ -381,6 +466,9 @@ def _check_options(opts: RunOptions) -> None:
         check_positive_int("--stop-after", opts.stop_after)
     if opts.progress_interval is not None:
         check_positive_int("--progress-interval", opts.progress_interval, allow_zero=True)
+    check_positive_int("--eval-every", opts.eval_every, allow_zero=True)
+    if opts.eval_every:
+        check_positive_int("--eval-episodes", opts.eval_episodes)
     if opts.fused and opts.segment_updates is not None:
         raise ValueError("--fused runs each chunk in one call; drop --segment-updates")
 

@@ -1,0 +1,98 @@
+"""Several processes (hosts) training one sweep: ``jax.distributed`` set-up and a watchdog.
+
+With ``--coordinator-address HOST:PORT --num-processes N --process-id I`` every process runs
+the same command; the batch of each chunk is sharded over the devices of all processes and
+every process sees every metric (all-gathered), so process 0 writes all the outputs (the run
+directory must be on a file system that process 0 can write; the others only read it).
+
+On CPU the cross-process collectives use gloo. A process that dies is reported by the others:
+:class:`Watchdog` ends a process (exit status 4, with a message naming the step it was
+waiting at) when no step of the run completes within ``--multihost-timeout`` seconds, and
+JAX's own coordination service, with the same heartbeat timeout, ends processes whose peer
+stopped answering.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from typing import Any
+
+EXIT_PEER_LOST = 4
+
+
+def wanted(opts: Any) -> bool:
+    return bool(
+        opts.coordinator_address or opts.num_processes or os.environ.get("JAX_COORDINATOR_ADDRESS")
+    )
+
+
+def initialize(opts: Any) -> None:
+    """``jax.distributed.initialize`` from the run options (nothing for one process)."""
+    import jax
+
+    if not wanted(opts):
+        return
+    timeout = int(opts.multihost_timeout)
+    platforms = os.environ.get("JAX_PLATFORMS", "") or str(jax.config.jax_platforms or "")
+    if platforms.startswith("cpu") or not platforms:
+        # CPU devices need a cross-process collectives backend (harmless for GPU runs).
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(
+        coordinator_address=opts.coordinator_address,
+        num_processes=opts.num_processes,
+        process_id=opts.process_id,
+        initialization_timeout=timeout,
+        heartbeat_timeout_seconds=timeout,
+    )
+
+
+class Watchdog:
+    """Ends the process when :meth:`pet` is not called for ``timeout_s`` seconds (a peer
+    died, so a collective will never return): a one-line message, exit status 4."""
+
+    def __init__(self, timeout_s: float, stream=None):
+        self.timeout_s = timeout_s
+        self.stream = stream or sys.stderr
+        self.what = "start-up"
+        self._last = time.monotonic()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, daemon=True)
+
+    def start(self) -> Watchdog:
+        self._thread.start()
+        return self
+
+    def pet(self, what: str) -> None:
+        """Progress was made; the next wait is for ``what``."""
+        self._last, self.what = time.monotonic(), what
+
+    def _watch(self) -> None:
+        while not self._stop.wait(min(1.0, self.timeout_s / 4)):
+            if time.monotonic() - self._last > self.timeout_s:
+                import jax
+
+                print(
+                    f"jaxrl: error: process {jax.process_index()} of {jax.process_count()} made "
+                    f"no progress for {self.timeout_s:.0f}s (waiting at: {self.what}); another "
+                    "process has probably died. Exiting; resume with --resume once all "
+                    "processes can run again",
+                    file=self.stream,
+                    flush=True,
+                )
+                os._exit(EXIT_PEER_LOST)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+
+def barrier(name: str) -> None:
+    """Wait until every process reaches ``name``."""
+    from jax.experimental import multihost_utils
+
+    multihost_utils.sync_global_devices(name)
+
+
+__all__ = ["EXIT_PEER_LOST", "Watchdog", "barrier", "initialize", "wanted"]
