@@ -181,7 +181,9 @@ class SweepPlan:
     @functools.cached_property
     def point_group(self) -> np.ndarray:
         """Group index of every grid point ``[num_points]``."""
-        index = np.indices(self.shape[:-1]).reshape(len(self.grid), -1)  # [fields, points]
+        index = np.indices(self.shape[:-1]).reshape(
+            len(self.grid), self.num_points
+        )  # [fields, points]
         rows = [list(self.grid).index(n) for n in self.structural]
         sizes = [len(self.grid[n]) for n in self.structural]
         if not rows:

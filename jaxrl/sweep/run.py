@@ -30,19 +30,26 @@ _NO_MEMORY_ANALYSIS = (NotImplementedError, AttributeError, TypeError, jax.error
 
 
 def nonfinite(trainer: Any, carry: Any, metrics: Any) -> jax.Array:
-    """``[]`` bool: any non-finite value among the metrics named ``*loss*`` and the trained
-    parameters (``trainer.params(carry)`` when the Trainer has it, else every floating-point
-    leaf of ``carry``)."""
+    """``[]`` bool: a trained parameter is non-finite (``trainer.params(carry)`` when the
+    Trainer has it, else every floating-point leaf of ``carry``), or a metric named ``*loss*``
+    is infinite.
+
+    A NaN loss metric alone does not count: learners report NaN for "no gradient step in this
+    update" (off-policy learners before ``learning_starts``), and a NaN from a real gradient
+    step reaches the parameters in that same update."""
     get = getattr(trainer, "params", None)
     tree = get(carry) if callable(get) else carry
-    leaves = list(jax.tree.leaves(tree))
-    if isinstance(metrics, Mapping):
-        leaves += [v for k, v in metrics.items() if "loss" in k]
+    losses = [v for k, v in metrics.items() if "loss" in k] if isinstance(metrics, Mapping) else []
     bad = jnp.zeros((), bool)
-    for x in leaves:
-        if hasattr(x, "dtype") and jnp.issubdtype(x.dtype, jnp.inexact):
-            bad = bad | ~jnp.all(jnp.isfinite(x))
+    for x in filter(_is_float, jax.tree.leaves(tree)):
+        bad = bad | ~jnp.all(jnp.isfinite(x))
+    for x in filter(_is_float, losses):
+        bad = bad | jnp.any(jnp.isinf(x))
     return bad
+
+
+def _is_float(x: Any) -> bool:
+    return hasattr(x, "dtype") and jnp.issubdtype(x.dtype, jnp.inexact)
 
 
 def _is_trainer(t: Any) -> bool:
