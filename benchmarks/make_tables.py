@@ -1,0 +1,468 @@
+"""Regenerate the benchmark tables in ``docs/*.md`` from the committed JSON.
+
+    python benchmarks/make_tables.py [--bench-dir benchmarks] [--docs docs] [--check]
+
+A table lives between two markers in a Markdown file::
+
+    <!-- table:NAME -->            every device that has NAME's JSON, GPUs first
+    <!-- table:NAME@SLUG -->       one device folder only
+    ...generated text, replaced on every run...
+    <!-- /table -->
+
+The JSON is ``benchmarks/<device-slug>/<section>.json`` as written by
+``python -m experiments.bench.gpu_report`` (older single-script outputs such as
+``bench_rejax.json`` and ``bench_tabular.json`` are read too). Every table names its device,
+JAX version, date, command and JSON file; a section without JSON renders as *pending*.
+``NAME`` picks a renderer from :data:`RENDERERS`; an unknown NAME that matches a section gets
+the generic renderer (its ``rows`` as a table). ``--check`` exits 1 if a file would change.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MARKER = re.compile(
+    r"(?P<open><!-- table:(?P<name>[\w\-]+)(?:@(?P<device>[\w\-]+))? -->)(?P<body>.*?)"
+    r"(?P<close><!-- /table -->)",
+    re.S,
+)
+LEGACY = {"rejax_ppo": "bench_rejax.json", "rejax_dqn": "bench_rejax.json",
+          "tabular": "bench_tabular.json"}  # fmt: skip
+NOT_SECTIONS = {"report"}
+
+# Every target of issue 12 (and the DP / tabular ones it reruns), by section: shown as
+# pending until a device's JSON has it.
+EXPECTED_TARGETS: dict[str, list[tuple[str, str, str]]] = {
+    "rejax_ppo": [
+        ("ppo_speed_256", "PPO throughput vs rejax, 256 seeds", ">= 1.5x"),
+        ("ppo_never_slower", "PPO never slower than rejax (1-1,024 seeds)", ">= 1.0x"),
+        ("ppo_return_256", "PPO final greedy return at rejax's settings, 256 seeds", ">= rejax"),
+        ("ppo_return_256_best", "PPO final greedy return, best gradient-clip scheme", ">= rejax"),
+    ],
+    "rejax_dqn": [
+        ("dqn_speed_256", "DQN throughput vs rejax, 256 seeds", ">= 2x"),
+        ("dqn_never_slower", "DQN never slower than rejax (1-1,024 seeds)", ">= 1.0x"),
+        ("dqn_return_256", "DQN final greedy return at rejax's settings, 256 seeds", ">= rejax"),
+    ],
+    "mjx_ppo": [
+        (f"ppo_{env}_{k}", f"PPO {env}: {label}", goal)
+        for env in ("ant", "humanoid")
+        for k, label, goal in (
+            ("speed", "steady-state env steps/s vs brax", ">= 1.2x"),
+            ("return", "greedy eval return vs brax, same budget", ">= brax"),
+            ("first_epoch", "time to the first epoch vs brax", "<= 0.5x"),
+            ("first_epoch_cached", "time to the first epoch, warm cache, vs brax", "<= 0.5x"),
+        )
+    ],
+    "mjx_sac": [
+        ("sac_hopper_return", "SAC hopper: greedy eval return vs brax", ">= brax"),
+        ("sac_hopper_first_epoch", "SAC hopper: time to the first epoch vs brax", "<= 0.5x"),
+    ],
+    "mjx_seeds": [("ppo_ant_8_seeds", "8 seeds of Ant PPO in one program vs 1 seed", "<= 3x")],
+    "pqn": [("pqn_time_to_475", "PQN wall-clock to a greedy 475 (16 seeds)", "< DQN, < PPO")],
+    "suite": [("suite_targets", "classic-control suite pairs reaching their targets", "all")],
+    "tabular": [
+        ("tabular_steps_per_s", "tabular Q-learning env steps/s at 2^17 seeds", ">= 2e9"),
+        ("tabular_vs_numpy", "tabular Q-learning vs the NumPy loop", ">= 10,000x"),
+    ],
+    "workflow": [
+        ("workflow_overhead", "workflow vs the fused program, steady state", "<= 3%"),
+        ("workflow_relaunch", "relaunch with the compilation cache", ">= 5x"),
+    ],
+    "vi_unroll": [
+        ("dp_sparse_4096", "single sparse S=4096 VI sweep vs dense", ">= 10x"),
+        ("dp_large_dense_numpy", "single large dense MDP vs NumPy", ">= 50x"),
+    ],
+}
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def load(bench_dir: Path) -> dict[str, dict[str, dict]]:
+    """``{device_slug: {section: json}}`` of every device folder under ``bench_dir``."""
+    out: dict[str, dict[str, dict]] = {}
+    for folder in sorted(p for p in Path(bench_dir).iterdir() if p.is_dir()):
+        sections = {}
+        for path in sorted(folder.glob("*.json")):
+            name = path.stem
+            if "." in name or name in NOT_SECTIONS:  # x.error.json, x.skipped.json
+                continue
+            try:
+                data = json.loads(path.read_text())
+            except json.JSONDecodeError:
+                continue
+            data.setdefault("_path", str(path.relative_to(Path(bench_dir).parent)))
+            sections[name] = data
+        for section, legacy in LEGACY.items():
+            old = sections.get(legacy[:-5])
+            if section not in sections and old is not None:
+                algo = section.removeprefix("rejax_")
+                if section == "tabular" or any(r.get("algo") == algo for r in old["rows"]):
+                    sections[section] = {**old, "targets": legacy_targets(section, old)}
+        if sections:
+            out[folder.name] = sections
+    return out
+
+
+def legacy_targets(section: str, js: dict) -> dict:
+    """The targets of an older script's JSON, by the rules the sections apply."""
+    from experiments.bench.common import target
+
+    if section == "tabular":
+        best = max(js["jax"]["steps"], key=lambda r: r["num_seeds"])
+        return {
+            "tabular_steps_per_s": target("", ">= 2e9", best["steps_per_s"],
+                                          best["steps_per_s"] >= 2e9),
+            "tabular_vs_numpy": target("", ">= 10,000x", best["speedup_vs_numpy"],
+                                       best["speedup_vs_numpy"] >= 1e4),
+        }  # fmt: skip
+    algo = section.removeprefix("rejax_")
+    rows = {(r["lib"], r["seeds"]): r for r in js["rows"] if r["algo"] == algo}
+    ratios = {n: rows[("rejax", n)]["run_s"] / rows[("jaxrl", n)]["run_s"]
+              for lib, n in rows if lib == "rejax" and ("jaxrl", n) in rows}  # fmt: skip
+    out = {}
+    if 256 in ratios:
+        goal = 1.5 if algo == "ppo" else 2.0
+        mine, peer = (
+            rows[("jaxrl", 256)]["final_return_mean"],
+            rows[("rejax", 256)]["final_return_mean"],
+        )
+        out[f"{algo}_speed_256"] = target("", f">= {goal}x", ratios[256], ratios[256] >= goal)
+        out[f"{algo}_return_256"] = target("", ">= rejax", mine, mine >= peer, peer=peer)
+    return out
+
+
+def _devices(data: dict, section: str, device: str | None) -> list[str]:
+    if device is not None:
+        return [device] if section in data.get(device, {}) else []
+    found = [d for d in data if section in data[d]]
+    return sorted(found, key=lambda d: (d == "cpu", d))
+
+
+# ----------------------------------------------------------------------------- formatting
+
+
+def fmt(x, digits: int = 3) -> str:
+    """Numbers for tables: 3 significant digits, thousands separators, '-' for missing."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, int):
+        return f"{x:,}"
+    if isinstance(x, float):
+        if x != 0 and (abs(x) >= 1e6 or abs(x) < 1e-3):
+            return f"{x:.{digits - 1}e}"
+        if abs(x) >= 100:
+            return f"{x:,.0f}"
+        return f"{x:.{max(0, digits - 1 - int(math.floor(math.log10(abs(x)))) if x else 1)}f}"
+    return str(x)
+
+
+def table(header: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(fmt(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def caption(js: dict, section: str) -> str:
+    device = js.get("device", "unknown device")
+    bits = [f"**{device}**"]
+    if js.get("jax"):
+        bits.append(f"jax {js['jax']}" if isinstance(js["jax"], str) else "")
+    if js.get("date"):
+        bits.append(js["date"][:10])
+    cmd = js.get("command") or js.get("command_detail") or f"(older script: {js.get('_path')})"
+    text = ", ".join(b for b in bits if b) + f". Command: `{cmd}`; JSON: `{js.get('_path')}`."
+    if js.get("quick"):
+        text += " *Quick (smoke-test) sizes: not a measurement.*"
+    if js.get("note"):
+        text += f" Note: {js['note']}."
+    return text
+
+
+def pending(section: str) -> str:
+    return (f"*Pending: not measured yet. Run `python -m experiments.bench.gpu_report --only "
+            f"{section}` on a GPU (docs/benchmarks.md, \"Running the GPU report\").*")  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- renderers
+
+
+def render_rows(js: dict) -> str:
+    """Generic: the JSON's ``rows`` (list of flat dicts) as a table of their scalar fields."""
+    rows = js.get("rows") or []
+    if not rows:
+        return "*(no rows)*"
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k, v in r.items() if k not in keys and not isinstance(v, (list, dict))]
+    keys = [k for k in keys if k not in ("device", "args")][:10]
+    return table(keys, [[r.get(k) for k in keys] for r in rows])
+
+
+def render_rejax(js: dict, algo: str) -> str:
+    rows = [r for r in js.get("rows", []) if r.get("algo", algo) == algo]
+    if not rows:
+        return "*(no rows for this algorithm)*"
+    ret = "greedy_return_mean" if "greedy_return_mean" in rows[0] else "final_return_mean"
+    out = []
+    for n in sorted({r["seeds"] for r in rows}):
+        mine = [r for r in rows if r["seeds"] == n and r["lib"] == "jaxrl"
+                and r.get("variant", "default") == "default"]  # fmt: skip
+        peer = [r for r in rows if r["seeds"] == n and r["lib"] == "rejax"]
+        if not mine:
+            continue
+        o, q = mine[0], (peer[0] if peer else {})
+        speed = q["run_s"] / o["run_s"] if q else None
+        out.append([n, o["run_s"], q.get("run_s"), None if speed is None else f"{speed:.2f}x",
+                    o.get(ret), q.get(ret), q.get("own_eval_return_mean"),
+                    f"{fmt(o['compile_s'])} / {fmt(q.get('compile_s'))}"])  # fmt: skip
+    head = ["seeds", "jaxrl run s", "rejax run s", "jaxrl / rejax throughput",
+            "jaxrl return", "rejax return", "rejax own eval", "compile s (jaxrl / rejax)"]  # fmt: skip
+    text = table(head, out)
+    if ret == "final_return_mean":
+        text += "\n\nReturns: each library's final evaluation (older script)."
+    else:
+        text += ("\n\nReturns: mean greedy return of the final policies, both evaluated by "
+                 "`jaxrl.evaluate` on 128 episodes; *rejax own eval*: rejax's own evaluator.")  # fmt: skip
+    variants = [r for r in rows if r.get("variant", "default") != "default"]
+    if variants:
+        text += "\n\n" + table(
+            ["jaxrl variant", "seeds", "greedy return", "sampled return", "run s"],
+            [[r["variant"], r["seeds"], r.get("greedy_return_mean"),
+              r.get("sampled_return_mean"), r["run_s"]] for r in variants],
+        )  # fmt: skip
+    kernels = js.get("kernels") or {}
+    if kernels:
+        keys = [k for k in ("per_env_step", "per_sgd_step", "per_train_iteration", "entry_kernels")
+                if any(k in v for v in kernels.values())]  # fmt: skip
+        text += "\n\nKernels launched (compiled one-seed program, this device):\n\n" + table(
+            ["library", *[k.replace("_", " ") for k in keys]],
+            [[lib, *[v.get(k) for k in keys]] for lib, v in kernels.items()],
+        )
+    return text
+
+
+def render_tabular(js: dict) -> str:
+    rows = js.get("jax", {}).get("steps", [])
+    text = table(["seeds", "compile s", "run s", "env steps/s", "x NumPy loop"],
+                 [[r["num_seeds"], r["compile_s"], r["run_s"], r["steps_per_s"],
+                   r["speedup_vs_numpy"]] for r in rows])  # fmt: skip
+    return text + f"\n\nNumPy loop on the same host: {fmt(js.get('numpy_steps_per_s'))} steps/s."
+
+
+def render_workflow(js: dict) -> str:
+    text = table(["mode", "compile s", "run s", "env steps/s", "overhead"],
+                 [[r["mode"], r["compile_s"], r["run_s"], r["env_steps_per_s"],
+                   f"{r['overhead_pct']:+.1f}%"] for r in js.get("steady_state", [])])  # fmt: skip
+    la = js.get("launches")
+    if la:
+        text += "\n\n" + table(
+            ["launch", "to training start s", "trace+lower s", "compile s", "wall s"],
+            [[n, la[n]["process_start_to_train_start_s"], la[n]["lower_s"], la[n]["compile_s"],
+              la[n]["wall_s"]] for n in ("first", "second")],
+        ) + f"\n\nSecond launch reaches training {fmt(la['speedup'])}x sooner."  # fmt: skip
+    return text
+
+
+def render_mjx_env(js: dict) -> str:
+    return table(["env", "impl", "variant", "env steps/s", "vs brax", "compile reset / step s"],
+                 [[r["env"], r["impl"], "wrapped" if r["wrapped"] else "raw",
+                   r["env_steps_per_s"],
+                   f"{r['speed_vs_brax']:.2f}x" if r.get("speed_vs_brax") else None,
+                   f"{fmt(r['reset_compile_s'])} / {fmt(r['step_compile_s'])}"]
+                  for r in js.get("rows", [])])  # fmt: skip
+
+
+def render_mjx_trainers(js: dict) -> str:
+    summary = js.get("summary", {})
+    return table(
+        ["algo / env / impl", "seeds", "steady env steps/s", "compile s (cold)",
+         "first epoch s (cold / warm cache)", "wall s (cold)", "env steps", "eval return"],
+        [[k, s["seeds"], s["steady_env_steps_per_s"], s["compile_s_cold"],
+          f"{fmt(s['time_to_first_epoch_s_cold'])} / {fmt(s['time_to_first_epoch_s_warm'])}",
+          s["train_wall_s_cold"], s["env_steps"], s["eval_return_mean"]]
+         for k, s in summary.items()],
+    )  # fmt: skip
+
+
+def render_pqn(js: dict) -> str:
+    return table(["learner", "time to 475 s", "env steps to 475 (per seed)", "final greedy",
+                  "compile s", "config"],
+                 [[r["agent"], r["time_to_475_s"], r["env_steps_to_475"],
+                   r["final_greedy_mean"], r["compile_s"], r["config_source"]]
+                  for r in js.get("rows", [])])  # fmt: skip
+
+
+def render_suite(js: dict) -> str:
+    return table(["agent", "env", "seeds", "greedy eval mean", "95% CI", "IQM", "target",
+                  "reached", "run s", "compile s"],
+                 [[p["agent"], p["env"], p["num_seeds"], p["eval"]["mean"],
+                   f"{fmt(p['eval']['ci95'][0])} - {fmt(p['eval']['ci95'][1])}",
+                   p["eval"]["iqm"], p.get("target"), p.get("reached_target"),
+                   p.get("run_seconds"), p.get("compile_seconds")]
+                  for p in js.get("pairs", [])])  # fmt: skip
+
+
+def render_vi_unroll(js: dict) -> str:
+    text = table(["S", "unroll", "dense ms/sweep", "sparse ms/sweep", "dense / sparse"],
+                 [[r["S"], r["unroll"], r["dense_ms"], r["sparse_ms"],
+                   f"{r['dense_over_sparse']:.1f}x"] for r in js.get("sparse_vs_dense", [])])  # fmt: skip
+    la = js.get("large_dense")
+    if la:
+        text += "\n\n" + table(
+            ["S x A", "P bytes", "jaxrl ms/sweep", "NumPy ms/sweep", "x NumPy", "device GB/s",
+             "host GB/s"],
+            [[f"{la['S']} x {la['A']}", la["P_bytes"], la["jaxrl_ms"], la["numpy_ms"],
+              f"{la['speedup_vs_numpy']:.1f}x", la["device_GBps"], la["host_GBps"]]],
+        )  # fmt: skip
+    return text
+
+
+def render_dp_solvers(js: dict) -> str:
+    """The DP engineer's renderer when ``experiments.bench.dp_solvers`` provides one."""
+    try:
+        mod = importlib.import_module("experiments.bench.dp_solvers")
+    except Exception:
+        mod = None
+    fn = getattr(mod, "render_dp_solvers", None)
+    return fn(js) if callable(fn) else render_rows(js)
+
+
+RENDERERS: dict[str, Callable[[dict], str]] = {
+    "rejax_ppo": lambda js: render_rejax(js, "ppo"),
+    "rejax_dqn": lambda js: render_rejax(js, "dqn"),
+    "tabular": render_tabular,
+    "workflow": render_workflow,
+    "mjx_env": render_mjx_env,
+    "mjx_ppo": render_mjx_trainers,
+    "mjx_sac": render_mjx_trainers,
+    "mjx_seeds": render_rows,
+    "pqn": render_pqn,
+    "suite": render_suite,
+    "vi_unroll": render_vi_unroll,
+    "dp_solvers": render_dp_solvers,
+}
+
+
+def render_section(name: str, data: dict, device: str | None) -> str:
+    renderer = RENDERERS.get(name, render_rows)
+    parts = []
+    for d in _devices(data, name, device):
+        js = data[d][name]
+        try:
+            body = renderer(js)
+        except (KeyError, TypeError, ValueError, ZeroDivisionError) as e:
+            body = f"*(cannot render {js.get('_path')}: {type(e).__name__}: {e})*"
+        parts.append(caption(js, name) + "\n\n" + body)
+    return "\n\n".join(parts) if parts else pending(name)
+
+
+def render_targets(data: dict, device: str | None = None) -> str:
+    """Every target of :data:`EXPECTED_TARGETS` (plus any other a JSON reports), per device:
+    value and met / missed / pending."""
+    devices = [device] if device else sorted(data, key=lambda d: (d == "cpu", d))
+    devices = [d for d in devices if any("targets" in js and not js.get("quick")
+                                         for js in data.get(d, {}).values())]  # fmt: skip
+    rows = []
+    sections = list(EXPECTED_TARGETS) + sorted(
+        {s for d in devices for s in data[d] if s not in EXPECTED_TARGETS}
+    )
+    for section in sections:
+        keys = [(k, label, goal) for k, label, goal in EXPECTED_TARGETS.get(section, [])]
+        for d in devices:
+            for k, t in (data[d].get(section, {}).get("targets") or {}).items():
+                if k not in [x[0] for x in keys]:
+                    keys.append((k, t.get("label", k), t.get("goal", "")))
+        for key, label, goal in keys:
+            cells = []
+            for d in devices:
+                js = data[d].get(section, {})
+                t = None if js.get("quick") else (js.get("targets") or {}).get(key)
+                cells.append(f"{t['status']} ({fmt(t['value'])})" if t and t["value"] is not None
+                             else (t["status"] if t else "pending"))  # fmt: skip
+            rows.append([section, label, goal, *cells] if devices else [section, label, goal,
+                                                                          "pending"])  # fmt: skip
+    head = ["section", "target", "goal", *(devices or ["(no device measured yet)"])]
+    return table(head, rows)
+
+
+def render_status(data: dict, bench_dir: Path) -> str:
+    """Per section and device folder: measured (with its elapsed time) / error / skipped."""
+    from experiments.bench.gpu_report import SECTIONS
+
+    devices = sorted(data, key=lambda d: (d == "cpu", d))
+    rows = []
+    for s in SECTIONS:
+        cells = []
+        for d in devices:
+            folder = Path(bench_dir) / d
+            js = data[d].get(s.name)
+            if js is not None:
+                cells.append(f"measured in {fmt(js.get('elapsed_s'))} s" if js.get("elapsed_s")
+                             else "measured")  # fmt: skip
+            elif (folder / f"{s.name}.error.json").exists():
+                cells.append("error")
+            elif (folder / f"{s.name}.skipped.json").exists():
+                cells.append("skipped")
+            else:
+                cells.append("pending")
+        rows.append([s.name, s.call, s.cap_s, *cells])
+    return table(["section", "GPU call", "cap s", *devices], rows)
+
+
+def render(name: str, device: str | None, data: dict, bench_dir: Path) -> str:
+    if name == "targets":
+        return render_targets(data, device)
+    if name == "status":
+        return render_status(data, bench_dir)
+    return render_section(name, data, device)
+
+
+def regenerate(bench_dir: Path = ROOT / "benchmarks", docs: Path = ROOT / "docs",
+               check: bool = False) -> list[Path]:  # fmt: skip
+    """Rewrite every marked table in ``docs/*.md``; returns the files that changed."""
+    bench_dir, docs = Path(bench_dir), Path(docs)
+    data = load(bench_dir) if bench_dir.exists() else {}
+    changed = []
+    for path in sorted(docs.glob("*.md")):
+        text = path.read_text()
+
+        def sub(m: re.Match) -> str:
+            body = render(m["name"], m["device"], data, bench_dir)
+            return f"{m['open']}\n{body}\n{m['close']}"
+
+        new = MARKER.sub(sub, text)
+        if new != text:
+            changed.append(path)
+            if not check:
+                path.write_text(new)
+    return changed
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--bench-dir", type=Path, default=ROOT / "benchmarks")
+    p.add_argument("--docs", type=Path, default=ROOT / "docs")
+    p.add_argument("--check", action="store_true", help="exit 1 if a table is out of date")
+    args = p.parse_args(argv)
+    changed = regenerate(args.bench_dir, args.docs, args.check)
+    for path in changed:
+        print(("out of date: " if args.check else "updated: ") + str(path))
+    return 1 if args.check and changed else 0
+
+
+if __name__ == "__main__":
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    sys.exit(main())

@@ -1,0 +1,223 @@
+"""Shared pieces of the benchmark sections: device slug, timing, targets, section command line.
+
+A *section* is a module ``experiments.bench.<module>`` with a ``run(args) -> dict`` function
+(``args``: :class:`SectionArgs`) and ``if __name__ == "__main__": section_main(NAME, run)``.
+:func:`section_main` gives it the command line ``--out DIR [--quick]`` and writes
+``DIR/<NAME>.json``: the dict ``run`` returned plus the device, the JAX version, the command
+and the elapsed time. ``run`` may raise :class:`Skip` (a peer library or a learner is missing):
+``DIR/<NAME>.skipped.json`` records why and no ``<NAME>.json`` is written, so a later call runs
+the section again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import importlib.util
+import json
+import os
+import re
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+# Compile fast on CPU for quick (smoke) runs: the numbers then mean nothing anyway.
+QUICK_XLA_FLAGS = (
+    "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true "
+    "--xla_cpu_use_fusion_emitters=false"
+)
+
+
+class Skip(Exception):
+    """Raised by a section that cannot run here (missing peer library or learner)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SectionArgs:
+    out: Path  # folder of this device's JSON (benchmarks/<device-slug>)
+    quick: bool  # tiny sizes (CPU smoke run)
+
+
+def slugify(text: str) -> str:
+    """``"NVIDIA H100 80GB HBM3"`` -> ``"nvidia-h100-80gb-hbm3"``."""
+    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-") or "unknown"
+
+
+def device_kind() -> str:
+    import jax
+
+    return jax.devices()[0].device_kind
+
+
+def device_slug() -> str:
+    return slugify(device_kind())
+
+
+def have(module: str) -> bool:
+    """Whether ``module`` can be imported (without importing it)."""
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def require(module: str, what: str | None = None) -> None:
+    """Raise :class:`Skip` ("no <module>") unless ``module`` is importable."""
+    if not have(module):
+        raise Skip(f"no {what or module}")
+
+
+def import_rejax():
+    """Import rejax (a peer). gymnax 0.0.9 imports seaborn only to colour Pong frames: a
+    placeholder module stands in when seaborn is absent (no plotting is done here)."""
+    require("rejax")
+    if not have("seaborn"):
+        import types
+
+        sys.modules.setdefault("seaborn", types.ModuleType("seaborn"))
+    import rejax
+
+    return rejax
+
+
+def call_main(main: Callable[..., Any], prog: str, argv: list[str]) -> Any:
+    """Call a script's ``main()`` that reads ``sys.argv`` (``argparse`` without ``argv``)."""
+    saved = sys.argv
+    sys.argv = [prog, *argv]
+    try:
+        return main()
+    finally:
+        sys.argv = saved
+
+
+def enable_compile_cache(path: str | Path) -> None:
+    """JAX's persistent compilation cache in ``path``, for every program (no size floor)."""
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", str(path))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def read_json(path: str | Path) -> Any:
+    return json.loads(Path(path).read_text())
+
+
+def median_time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
+    """Median wall seconds of ``jax.block_until_ready(fn())`` over ``repeats`` calls."""
+    import jax
+
+    times, out = [], None
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(fn())
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def compile_timed(fn: Callable, *args: Any) -> tuple[Any, float]:
+    """``(jax.jit(fn).lower(*args).compile(), seconds)``."""
+    import jax
+
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    return compiled, time.perf_counter() - t0
+
+
+def target(label: str, goal: str, value: float | None, met: bool | None, **extra: Any) -> dict:
+    """One target of issue 12: ``status`` is met / missed / pending (no value)."""
+    status = "pending" if value is None or met is None else ("met" if met else "missed")
+    return {"label": label, "goal": goal, "value": value, "status": status, **extra}
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write ``obj`` as JSON atomically (a partial file is never left behind)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1, default=_json_default, allow_nan=True))
+    os.replace(tmp, path)
+
+
+def _json_default(x: Any) -> Any:
+    try:
+        import numpy as np
+
+        if isinstance(x, np.generic):
+            return x.item()
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    if isinstance(x, Path):
+        return str(x)
+    if dataclasses.is_dataclass(x):
+        return dataclasses.asdict(x)
+    return str(x)
+
+
+def meta(name: str, quick: bool, elapsed_s: float) -> dict[str, Any]:
+    import jax
+
+    return {
+        "section": name,
+        "device": device_kind(),
+        "device_slug": device_slug(),
+        "backend": jax.default_backend(),
+        "device_count": jax.device_count(),
+        "jax": jax.__version__,
+        "python": sys.version.split()[0],
+        "quick": quick,
+        "command": f"python -m experiments.bench.gpu_report --only {name}"
+        + (" --quick" if quick else ""),
+        "elapsed_s": elapsed_s,
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    }
+
+
+def section_main(name: str, run: Callable[[SectionArgs], dict], argv: list[str] | None = None):
+    """Command line of a section: ``--out DIR [--quick]``; writes ``DIR/<name>.json``."""
+    p = argparse.ArgumentParser(description=f"benchmark section {name}")
+    p.add_argument("--out", type=Path, required=True, help="folder of this device's JSON")
+    p.add_argument("--quick", action="store_true", help="tiny sizes (CPU smoke run)")
+    a = p.parse_args(argv)
+    import jax
+
+    jax.config.update("jax_default_matmul_precision", "highest")
+    args = SectionArgs(out=a.out, quick=a.quick)
+    t0 = time.perf_counter()
+    try:
+        result = run(args)
+    except Skip as e:
+        write_json(a.out / f"{name}.skipped.json", {**meta(name, a.quick, 0.0), "skipped": str(e)})
+        print(f"[{name}] skipped: {e}", flush=True)
+        return None
+    result = {**meta(name, a.quick, time.perf_counter() - t0), **result}
+    write_json(a.out / f"{name}.json", result)
+    print(f"[{name}] wrote {a.out / f'{name}.json'}", flush=True)
+    return result
+
+
+__all__ = [
+    "QUICK_XLA_FLAGS",
+    "SectionArgs",
+    "Skip",
+    "call_main",
+    "compile_timed",
+    "enable_compile_cache",
+    "device_kind",
+    "device_slug",
+    "have",
+    "import_rejax",
+    "median_time",
+    "meta",
+    "read_json",
+    "require",
+    "section_main",
+    "slugify",
+    "target",
+    "write_json",
+]

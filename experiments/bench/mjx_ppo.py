@@ -1,0 +1,213 @@
+"""Sections ``mjx_ppo``, ``mjx_sac`` and ``mjx_seeds``: jaxrl's PPO/SAC vs brax's trainers
+on MJX with brax's published settings (:mod:`experiments.mjx_configs`), same device.
+
+* ``mjx_ppo``: PPO on Ant (4M env steps) and Humanoid (2M), 3 seeds per library, through
+  :func:`experiments.bench_mjx_ppo.bench_ppo` (3 equal epochs; steady state = last epoch).
+* ``mjx_sac``: SAC on Hopper (65,536 env steps after the 8,192-step prefill), 3 seeds.
+* ``mjx_seeds``: 8 seeds of Ant PPO as one ``jit(vmap(train))`` program vs 1 seed
+  (4 updates = 1.3M env steps per seed), wall-clock of the compiled program.
+
+The budgets are what fits the sections' time caps on one H100 (brax's published budget is
+50M steps for Ant/Humanoid PPO): throughput, compile time and time to the first epoch do
+not depend on the budget; the evaluation returns compare the libraries at that budget only.
+Seeds after the first run with JAX's persistent compilation cache warm (a fresh folder per
+section, shared by both libraries): "cold" figures are seed 0's, "warm" ones seed 1's
+(jaxrl's own CLI keeps such a cache across launches; brax's trainer does not).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+import statistics
+import tempfile
+import types
+
+import jax
+import numpy as np
+
+import envs
+from experiments import bench_mjx_ppo as bmp
+from experiments.bench.common import (
+    SectionArgs,
+    compile_timed,
+    enable_compile_cache,
+    have,
+    median_time,
+    target,
+)
+from experiments.mjx_configs import ppo_settings, sac_settings
+from experiments.mjx_train import sized
+from jaxrl.agents import ppo
+
+PPO_STEPS = {"ant": 4_000_000, "humanoid": 2_000_000}
+SAC_STEPS = {"hopper": 8_192 + 65_536}
+SEEDS, EPOCHS, EVAL_EPISODES = 3, 3, 128
+SEEDS_SCALING = (1, 8)
+SCALING_UPDATES = 4
+_NO_SIZES = dict(num_envs=None, batch_size=None, unroll_length=None, num_minibatches=None,
+                 episode_length=None, updates_per_batch=None, hidden=None)  # fmt: skip
+QUICK_PPO = dict(num_envs=8, batch_size=8, num_minibatches=2, unroll_length=5,
+                 episode_length=20, updates_per_batch=None, hidden=[16])  # fmt: skip
+QUICK_SAC = dict(num_timesteps=512, num_envs=8, min_replay_size=64, batch_size=16,
+                 grad_updates_per_step=2, hidden_sizes=(16,), episode_length=20)  # fmt: skip
+QUICK = dict(ppo_envs={"hopper": 160}, sac_envs=("hopper",), seeds=2, eval_episodes=2)
+
+
+def _ppo_settings(name: str, steps: int, quick: bool):
+    return sized(ppo_settings(name), types.SimpleNamespace(**(QUICK_PPO if quick else _NO_SIZES)),
+                 steps)  # fmt: skip
+
+
+def _seeded(fn, seed: int, **kwargs) -> list[dict]:
+    """Call ``bench_ppo``/``bench_sac`` with ``seed`` where the installed version takes one."""
+    if "seed" in inspect.signature(fn).parameters:
+        return fn(**kwargs, seed=seed)
+    if seed:
+        return []
+    return fn(**kwargs)
+
+
+def _summary(rows: list[dict]) -> dict:
+    """Per (algo, env, impl): seed 0's (cold) and seed 1's (warm cache) timings, returns."""
+    out = {}
+    for key in sorted({(r["algo"], r["env"], r["impl"]) for r in rows}):
+        rs = [r for r in rows if (r["algo"], r["env"], r["impl"]) == key]
+        cold, warm = rs[0], rs[1] if len(rs) > 1 else None
+        out["/".join(key)] = {
+            "seeds": len(rs),
+            "steady_env_steps_per_s": statistics.median(r["steady_env_steps_per_s"] for r in rs),
+            "compile_s_cold": cold["compile_s"],
+            "time_to_first_epoch_s_cold": cold["time_to_first_epoch_s"],
+            "time_to_first_epoch_s_warm": warm["time_to_first_epoch_s"] if warm else None,
+            "train_wall_s_cold": cold["train_wall_s"],
+            "env_steps": cold["env_steps"],
+            "eval_return_mean": float(np.mean([r["eval_return"] for r in rs])),
+            "eval_return_per_seed": [r["eval_return"] for r in rs],
+        }
+    return out
+
+
+def _targets(summary: dict, algo: str, env: str) -> dict:
+    ours, theirs = summary.get(f"{algo}/{env}/jaxrl"), summary.get(f"{algo}/{env}/brax")
+    if theirs is None:
+        return {}
+    speed = ours["steady_env_steps_per_s"] / theirs["steady_env_steps_per_s"]
+    ret, peer_ret = ours["eval_return_mean"], theirs["eval_return_mean"]
+    first = ours["time_to_first_epoch_s_cold"] / theirs["time_to_first_epoch_s_cold"]
+    warm = ours["time_to_first_epoch_s_warm"]
+    first_warm = warm / theirs["time_to_first_epoch_s_cold"] if warm else None
+    name, seeds = f"{algo.upper()} {env}", ours["seeds"]
+    out = {
+        f"{algo}_{env}_return": target(
+            f"{name}: greedy eval return vs brax, {seeds} seeds, {ours['env_steps']:,} steps",
+            ">= brax", ret, ret >= peer_ret, peer=peer_ret),
+        f"{algo}_{env}_first_epoch": target(
+            f"{name}: time to the first finished epoch vs brax (both cold)", "<= 0.5x",
+            first, first <= 0.5),
+        f"{algo}_{env}_first_epoch_cached": target(
+            f"{name}: time to the first epoch, jaxrl with a warm compile cache vs brax cold",
+            "<= 0.5x", first_warm, None if first_warm is None else first_warm <= 0.5),
+    }  # fmt: skip
+    if algo == "ppo":
+        out[f"ppo_{env}_speed"] = target(
+            f"PPO {env}: steady-state env steps/s vs brax", ">= 1.2x", speed, speed >= 1.2
+        )
+    else:
+        out[f"sac_{env}_speed"] = target(
+            f"SAC {env}: steady-state env steps/s vs brax (no target set)", "report", speed, None
+        )
+    return out
+
+
+def _trainers(args: SectionArgs, algo: str) -> dict:
+    bmp.patch_jax_for_brax()
+    with_brax = have("brax")
+    seeds = QUICK["seeds"] if args.quick else SEEDS
+    episodes = QUICK["eval_episodes"] if args.quick else EVAL_EPISODES
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory() as cache:
+        enable_compile_cache(cache)
+        if algo == "ppo":
+            for name, steps in (QUICK["ppo_envs"] if args.quick else PPO_STEPS).items():
+                settings = _ppo_settings(name, steps, args.quick)
+                for seed in range(seeds):
+                    rows += _seeded(bmp.bench_ppo, seed, name=name, settings=settings,
+                                    epochs=EPOCHS, eval_episodes=episodes, brax=with_brax)  # fmt: skip
+                    print(*rows[-2:], sep="\n", flush=True)
+        else:
+            for name in QUICK["sac_envs"] if args.quick else SAC_STEPS:
+                changes = QUICK_SAC if args.quick else {"num_timesteps": SAC_STEPS[name]}
+                settings = dataclasses.replace(sac_settings(name), **changes)
+                for seed in range(seeds):
+                    rows += _seeded(bmp.bench_sac, seed, name=name, settings=settings,
+                                    epochs=EPOCHS, eval_episodes=episodes, brax=with_brax)  # fmt: skip
+                    print(*rows[-2:], sep="\n", flush=True)
+    summary = _summary(rows)
+    targets = {}
+    for env in sorted({r["env"] for r in rows}):
+        targets.update(_targets(summary, algo, env))
+    result = {"rows": rows, "summary": summary, "targets": targets, "complete": with_brax,
+              "matmul_precision": "highest"}  # fmt: skip
+    if not with_brax:
+        result["note"] = "skipped: no brax (jaxrl only)"
+    return result
+
+
+def run_ppo(args: SectionArgs) -> dict:
+    return _trainers(args, "ppo")
+
+
+def run_sac(args: SectionArgs) -> dict:
+    return _trainers(args, "sac")
+
+
+def run_seeds(args: SectionArgs) -> dict:
+    """8 seeds of Ant PPO in one program vs 1 seed: wall-clock of the compiled programs."""
+    name = "hopper" if args.quick else "ant"
+    base = _ppo_settings(name, 10**9, args.quick)
+    updates = 2 if args.quick else SCALING_UPDATES
+    settings = dataclasses.replace(base, num_timesteps=updates * base.steps_per_update)
+    config = settings.ppo_config()
+    env, params = envs.make(name, max_steps=settings.episode_length)
+    trainer = ppo.make_train(config, env, params)
+
+    def final_return(key):
+        _, metrics = trainer(key)
+        return metrics["episode_return"][-1]
+
+    rows = []
+    for n in SEEDS_SCALING:
+        keys = jax.random.split(jax.random.key(0), n)
+        compiled, compile_s = compile_timed(jax.vmap(final_return), keys)
+        run_s, _ = median_time(lambda c=compiled, k=keys: c(k), 1)
+        rows.append({"seeds": n, "compile_s": compile_s, "run_s": run_s,
+                     "env_steps_per_seed": config.num_updates * config.batch_size,
+                     "env_steps_per_s": n * config.num_updates * config.batch_size / run_s})  # fmt: skip
+        print(rows[-1], flush=True)
+    ratio = rows[1]["run_s"] / rows[0]["run_s"]
+    return {
+        "env": name,
+        "num_envs_per_seed": config.num_envs,
+        "rows": rows,
+        "targets": {
+            "ppo_ant_8_seeds": target(
+                f"8 seeds of {name} PPO in one program vs 1 seed, wall-clock",
+                "<= 3x",
+                ratio,
+                ratio <= 3.0,
+            ),
+        },  # fmt: skip
+        "note_budget": f"{updates} updates x {config.batch_size:,} steps per seed "
+        f"({math.prod((updates, config.batch_size)):,})",
+    }
+
+
+__all__ = ["run_ppo", "run_sac", "run_seeds"]
+
+
+if __name__ == "__main__":
+    from experiments.bench.common import section_main
+
+    section_main("mjx_ppo", run_ppo)
