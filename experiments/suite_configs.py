@@ -21,13 +21,14 @@ from jaxrl.agents.a2c import A2CConfig
 from jaxrl.agents.ddpg import DDPGConfig
 from jaxrl.agents.dqn import DQNConfig
 from jaxrl.agents.ppo import PPOConfig
+from jaxrl.agents.pqn import PQNConfig
 from jaxrl.agents.reinforce import ReinforceConfig
 from jaxrl.agents.sac import SACConfig
 from jaxrl.agents.td3 import TD3Config
 
 DISCRETE_ENVS = ("CartPole-v1", "Acrobot-v1", "MountainCar-v0")
 CONTINUOUS_ENVS = ("Pendulum-v1", "MountainCarContinuous-v0")
-AGENTS = ("ppo", "a2c", "reinforce", "dqn", "ddpg", "td3", "sac")
+AGENTS = ("ppo", "a2c", "reinforce", "dqn", "ddpg", "td3", "sac", "pqn")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,6 +66,10 @@ def sequential_work(config: Any) -> tuple[int, int]:
     if isinstance(config, PPOConfig):
         sgd = config.num_minibatches * config.update_epochs
         return config.num_updates * config.rollout_length, config.num_updates * sgd
+    if isinstance(config, PQNConfig):
+        return config.num_updates * config.rollout_len, config.num_updates * (
+            config.sgd_steps_per_update
+        )
     if isinstance(config, A2CConfig):
         return config.num_updates * config.rollout_length, config.num_updates
     return (
@@ -181,6 +186,30 @@ _DQN_MOUNTAINCAR = DQNConfig(
     hidden_sizes=(64, 64),
 )
 
+# PQN (Gallici et al. 2024): purejaxql's CartPole settings (32 envs x 64 steps, 4 epochs x
+# 16 minibatches, 2 x 256 LayerNorm MLP, RAdam 1e-4 annealed, rewards x 0.1, lambda 0.95),
+# final epsilon 0.05 instead of 0.2 (PQNConfig's defaults).
+_PQN_CARTPOLE = PQNConfig(total_timesteps=500_000)
+# rejax's gymnax PQN settings for Acrobot and MountainCar (16 envs x 128 steps, 5 epochs x 16
+# minibatches, 2 x 64 LayerNorm MLP, constant Adam 3e-4, lambda 0.9, epsilon over half the
+# run) with rewards x 0.1.
+_PQN_SMALL = PQNConfig(
+    num_envs=16,
+    rollout_len=128,
+    num_minibatches=16,
+    update_epochs=5,
+    total_timesteps=500_000,
+    hidden_sizes=(64, 64),
+    optimizer="adam",
+    anneal_lr=False,
+    learning_rate=3e-4,
+    q_lambda=0.9,
+    reward_scaling=0.1,
+    exploration_fraction=0.5,
+)
+_PQN_ACROBOT = _PQN_SMALL
+_PQN_MOUNTAINCAR = _PQN_SMALL
+
 # --------------------------------------------------------------------------- continuous
 
 # 16 envs x 128 steps, 8 minibatches x 10 epochs, observation normalisation; Pendulum adds
@@ -252,6 +281,12 @@ def _entries() -> tuple[SuiteEntry, ...]:
         ("MountainCar-v0", _DQN_MOUNTAINCAR, -160.0),
     ):
         e.append(SuiteEntry("dqn", env, config, _shorter(config, 30_000), target))
+    for env, config, target in (
+        ("CartPole-v1", _PQN_CARTPOLE, 475.0),
+        ("Acrobot-v1", _PQN_ACROBOT, -100.0),
+        ("MountainCar-v0", _PQN_MOUNTAINCAR, -160.0),
+    ):
+        e.append(SuiteEntry("pqn", env, config, _shorter(config, 65_536), target))
     e.append(
         SuiteEntry("ppo", "Pendulum-v1", _PPO_PENDULUM, _shorter(_PPO_PENDULUM, 100_000), -250.0)
     )

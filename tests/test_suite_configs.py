@@ -42,6 +42,7 @@ def test_suite_covers_the_issue_pairs():
     for agent in ("ppo", "a2c", "reinforce", "dqn"):
         assert {(agent, "CartPole-v1"), (agent, "Acrobot-v1")} <= pairs
     assert ("dqn", "MountainCar-v0") in pairs
+    assert {("pqn", e) for e in DISCRETE_ENVS} <= pairs
     for agent in ("ppo", "ddpg", "td3", "sac"):
         assert {(agent, "Pendulum-v1"), (agent, "MountainCarContinuous-v0")} <= pairs
     assert {a for a, _ in pairs} == set(AGENTS)
@@ -50,6 +51,8 @@ def test_suite_covers_the_issue_pairs():
     assert get_entry("dqn", "CartPole-v1").target == 450
     assert get_entry("sac", "Pendulum-v1").target == -200
     assert get_entry("td3", "Pendulum-v1").target == -200
+    pqn_targets = {e: get_entry("pqn", e).target for e in DISCRETE_ENVS}
+    assert pqn_targets == {"CartPole-v1": 475, "Acrobot-v1": -100, "MountainCar-v0": -160}
 
 
 @pytest.mark.parametrize("entry", ENTRIES, ids=IDS)
@@ -69,6 +72,7 @@ def test_configs_validate_and_budgets(entry):
     assert diff <= budget, diff
     limits = {("ppo", "CartPole-v1"): 500_000, ("dqn", "CartPole-v1"): 500_000}
     limits |= {("sac", "Pendulum-v1"): 100_000, ("td3", "Pendulum-v1"): 100_000}
+    limits |= {("pqn", e): 500_000 for e in DISCRETE_ENVS}
     if (entry.agent, entry.env) in limits:  # the issue's budgets for its targets
         assert entry.budget <= limits[(entry.agent, entry.env)]
 

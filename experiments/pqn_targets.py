@@ -1,0 +1,71 @@
+"""PQN's targets on the classic-control tasks (greedy evaluation, >= 4 seeds in one program).
+
+For each env the suite's tuned PQN config (:mod:`experiments.suite_configs`) trains
+``--seeds`` seeds as one ``jit(vmap)`` program and evaluates every seed's final greedy
+policy on ``--eval-episodes`` episodes inside it (the classic-control suite's
+:func:`~experiments.classic_control_suite.run_pair`). Prints mean and min over seeds against
+the target and writes everything to ``--out`` (JSON).
+
+    python -m experiments.pqn_targets                        # 4 seeds, all three envs
+    python -m experiments.pqn_targets --envs CartPole-v1 --seeds 16
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+
+from experiments.classic_control_suite import run_pair, summarize
+from experiments.suite_configs import select
+from jaxrl.runs import write_json
+
+ENVS = ("CartPole-v1", "Acrobot-v1", "MountainCar-v0")
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    p = argparse.ArgumentParser(prog="python -m experiments.pqn_targets", description=__doc__)
+    p.add_argument("--envs", nargs="+", default=list(ENVS))
+    p.add_argument("--seeds", type=int, default=4)
+    p.add_argument("--eval-episodes", type=int, default=32)
+    p.add_argument("--quick", action="store_true", help="the suite's small budgets")
+    p.add_argument("--out", default="benchmarks/cpu/pqn_targets.json")
+    args = p.parse_args(argv)
+    if args.seeds < 1 or args.eval_episodes < 1:
+        p.error("--seeds and --eval-episodes must be >= 1")
+    device = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
+    print(f"PQN targets: {args.seeds} seeds, on {device}", flush=True)
+    pairs = {}
+    t0 = time.perf_counter()
+    for entry in select(["pqn"], args.envs):
+        s = summarize(run_pair(entry, args.seeds, args.quick, args.eval_episodes))
+        ev = s["eval"]
+        pairs[entry.env] = s
+        print(
+            f"  {entry.env:<16} eval mean {ev['mean']:8.1f}  min {ev['min']:8.1f}  "
+            f"target {entry.target:g} {'met' if s['reached_target'] else 'MISSED'}  "
+            f"({s['env_steps']:,} steps, wall {s['wall_seconds']:.0f}s incl. compile "
+            f"{s['compile_seconds']:.0f}s)",
+            flush=True,
+        )
+    result = {
+        "command": "python -m experiments.pqn_targets " + " ".join(argv or []),
+        "num_seeds": args.seeds,
+        "budget": "quick" if args.quick else "full",
+        "device": device,
+        "total_seconds": time.perf_counter() - t0,
+        "pairs": pairs,
+    }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_json(out, result)
+    print(f"wrote {out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()

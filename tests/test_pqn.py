@@ -1,0 +1,275 @@
+"""PQN (jaxrl.agents.pqn): Q(lambda) targets against a Python loop, batch vs single seed,
+segmented vs fused, config validation, the policy, a short CartPole learning run, the CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from jaxrl.agents import pqn
+from jaxrl.agents.pqn import PQNConfig, make_policy, make_train
+from jaxrl.agents.rollout import Trajectory
+from jaxrl.algorithms import get_algorithm
+from jaxrl.evaluate import evaluate
+
+TINY = PQNConfig(
+    num_envs=4,
+    rollout_len=8,
+    num_minibatches=2,
+    update_epochs=2,
+    total_timesteps=4 * 8 * 3,
+    hidden_sizes=(16, 16),
+    learning_rate=1e-3,
+)
+
+
+@pytest.fixture(scope="module")
+def cartpole():
+    return envs.make("CartPole-v1")
+
+
+# --------------------------------------------------------------------------- targets
+
+
+def _reference_q_lambda(reward, next_q, terminated, truncated, gamma, lam):
+    """Peng's Q(lambda) per env by a Python loop over ``t`` (backwards), one env at a time:
+    ``G_t = r_t + gamma (1 - term_t) [(1 - l) max Q(s'_t) + l G_{t+1}]`` where ``l = 0`` at
+    a truncation and at the segment's end, ``l = lambda`` otherwise."""
+    T, N = reward.shape
+    out = np.zeros((T, N))
+    for n in range(N):
+        g_next = 0.0
+        for t in reversed(range(T)):
+            v = next_q[t, n].max()
+            lam_t = 0.0 if (truncated[t, n] or t == T - 1) else lam
+            cont = 0.0 if terminated[t, n] else 1.0
+            out[t, n] = reward[t, n] + gamma * cont * ((1 - lam_t) * v + lam_t * g_next)
+            g_next = out[t, n]
+    return out
+
+
+def test_q_lambda_targets_match_python_loop(cartpole):
+    env, params = cartpole
+    config = dataclasses.replace(TINY, gamma=0.9, q_lambda=0.7, reward_scaling=0.5)
+    qnet, _ = pqn._network(config, env, params)
+    T, N = 6, 3
+    k_obs, k_final, k_reward, k_net = jax.random.split(jax.random.key(3), 4)
+    obs = jax.random.normal(k_obs, (T, N, 4))
+    final_obs = jax.random.normal(k_final, (T, N, 4))
+    reward = jax.random.uniform(k_reward, (T, N), minval=-1.0, maxval=2.0)
+    terminated = np.zeros((T, N), bool)
+    truncated = np.zeros((T, N), bool)
+    terminated[2, 0] = terminated[5, 1] = True  # incl. a terminal at the segment's end
+    truncated[1, 1] = truncated[3, 2] = True
+    traj = Trajectory(
+        obs=obs,
+        action=jnp.zeros((T, N), jnp.int32),
+        log_prob=jnp.zeros((T, N)),
+        reward=reward,
+        terminated=jnp.asarray(terminated),
+        truncated=jnp.asarray(truncated),
+        final_obs=final_obs,
+        episode_return=jnp.zeros((T, N)),
+    )
+    net_params = qnet.init(k_net, obs[0, 0])
+    next_q = np.asarray(qnet.apply(net_params, final_obs), np.float64)  # [T, N, A]
+    expected = _reference_q_lambda(
+        0.5 * np.asarray(reward, np.float64), next_q, terminated, truncated, 0.9, 0.7
+    )
+    got = pqn.q_lambda_targets(qnet, net_params, traj, config)
+    np.testing.assert_allclose(np.asarray(got), expected, rtol=1e-5, atol=1e-5)
+    got_jit = jax.jit(lambda p, tr: pqn.q_lambda_targets(qnet, p, tr, config))(net_params, traj)
+    np.testing.assert_allclose(np.asarray(got_jit), expected, rtol=1e-5, atol=1e-5)
+    # lambda = 0: one-step Q-learning targets r + gamma (1 - term) max_a Q(final_obs)
+    one_step = pqn.q_lambda_targets(
+        qnet, net_params, traj, dataclasses.replace(config, q_lambda=0.0)
+    )
+    td0 = 0.5 * np.asarray(reward) + 0.9 * (1 - terminated) * next_q.max(-1)
+    np.testing.assert_allclose(np.asarray(one_step), td0, rtol=1e-5, atol=1e-5)
+
+
+def test_epsilon_greedy_extremes():
+    q = jnp.array([[0.0, 3.0, 1.0]] * 1000)
+    key = jax.random.key(0)
+    assert np.all(np.asarray(pqn.epsilon_greedy(key, q, 0.0)) == 1)
+    uniform = np.asarray(pqn.epsilon_greedy(key, q, 1.0))
+    counts = np.bincount(uniform, minlength=3)
+    assert counts.min() > 250  # ~333 each
+
+
+# --------------------------------------------------------------------------- equivalences
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(cartpole):
+    """Two seeds of TINY fused as ``jit(vmap(trainer))`` and seed 1 alone, segmented
+    (``jit(init)`` then ``jit(update)`` per update): three compilations for all tests."""
+    env, params = cartpole
+    trainer = make_train(TINY, env, params)
+    keys = jax.random.split(jax.random.key(0), 2)
+    batch_carry, batch_metrics = jax.jit(jax.vmap(trainer))(keys)
+    carry = jax.jit(trainer.init)(keys[1])
+    first = carry
+    update = jax.jit(trainer.update)
+    metrics = []
+    for _ in range(trainer.num_updates):
+        carry, m = update(carry)
+        metrics.append(m)
+    metrics = jax.tree.map(lambda *x: np.stack(x), *metrics)
+    return batch_carry, batch_metrics, first, carry, metrics
+
+
+def test_batch_fused_equals_single_seed_segmented(tiny_runs):
+    """Seed 1 of ``jit(vmap(trainer))`` matches the same key run alone, update by update,
+    within 1e-5 (vmapped, fused matmuls may reorder float sums; the env steps and the
+    epsilon-greedy actions, hence the episode returns, come out identical)."""
+    batch_carry, batch_metrics, _, carry, metrics = tiny_runs
+    for a, b in zip(
+        jax.tree.leaves(batch_carry.params), jax.tree.leaves(carry.params), strict=True
+    ):
+        np.testing.assert_allclose(np.asarray(a[1]), np.asarray(b), rtol=1e-5, atol=1e-5)
+    np.testing.assert_array_equal(batch_metrics["env_steps"][1], metrics["env_steps"])
+    np.testing.assert_array_equal(batch_metrics["epsilon"][1], metrics["epsilon"])
+    np.testing.assert_allclose(batch_metrics["loss"][1], metrics["loss"], rtol=1e-4, atol=1e-6)
+    assert metrics["env_steps"].tolist() == [32, 64, 96]
+    # the two seeds really differ
+    assert not np.allclose(batch_metrics["loss"][0], batch_metrics["loss"][1])
+
+
+# --------------------------------------------------------------------------- config
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"total_timesteps": 100, "num_envs": 4, "rollout_len": 32}, "num_envs \\* rollout_len"),
+        ({"num_minibatches": 3}, "num_minibatches"),
+        ({"learning_rate": math.nan}, "learning_rate"),
+        ({"learning_rate": math.inf}, "learning_rate"),
+        ({"max_grad_norm": math.inf}, "max_grad_norm"),
+        ({"reward_scaling": 0.0}, "reward_scaling"),
+        ({"gamma": 1.5}, "gamma"),
+        ({"q_lambda": -0.1}, "q_lambda"),
+        ({"end_e": math.nan}, "end_e"),
+        ({"exploration_fraction": 0.0}, "exploration_fraction"),
+        ({"num_envs": 0}, "num_envs"),
+        ({"hidden_sizes": [64]}, "hidden_sizes"),
+        ({"optimizer": "sgd"}, "optimizer"),
+        ({"activation": "sigmoid"}, "activation"),
+        ({"layer_norm": 1}, "layer_norm"),
+    ],
+)
+def test_config_rejects(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        PQNConfig(**kwargs)
+
+
+def test_config_budget_message_names_both_fields():
+    with pytest.raises(ValueError) as info:
+        PQNConfig(num_envs=8, rollout_len=16, total_timesteps=127)
+    assert "total_timesteps" in str(info.value) and "num_envs * rollout_len" in str(info.value)
+    config = PQNConfig(num_envs=8, rollout_len=16, num_minibatches=4, total_timesteps=128 * 3 + 5)
+    assert (config.batch_size, config.minibatch_size, config.num_updates) == (128, 32, 3)
+
+
+def test_rejects_continuous_actions():
+    env, params = envs.make("Pendulum-v1")
+    with pytest.raises(ValueError, match="discrete"):
+        make_train(TINY, env, params)
+    with pytest.raises(ValueError, match="discrete"):
+        make_policy(TINY, env, params)
+
+
+def test_registry():
+    algorithm = get_algorithm("pqn")
+    assert algorithm.config_cls is PQNConfig and algorithm.make_train is make_train
+
+
+# --------------------------------------------------------------------------- policy + learning
+
+
+def test_policy_greedy_and_epsilon(cartpole, tiny_runs):
+    env, params = cartpole
+    carry = tiny_runs[3]
+    act = make_policy(TINY, env, params)
+    obs = jax.random.normal(jax.random.key(1), (32, 4))
+    greedy = act(carry, obs)
+    np.testing.assert_array_equal(greedy, act(carry.params, obs))
+    qnet, _ = pqn._network(TINY, env, params)
+    np.testing.assert_array_equal(greedy, jnp.argmax(qnet.apply(carry.params, obs), axis=-1))
+    assert act(carry, obs[0]).shape == () and greedy.dtype == jnp.int32
+    sampled = np.asarray(act(carry, obs, jax.random.key(2)))
+    assert set(sampled.tolist()) <= {0, 1}
+    # training moved the parameters
+    before = jax.tree.leaves(tiny_runs[2].params)
+    assert any(
+        not np.allclose(a, b) for a, b in zip(before, jax.tree.leaves(carry.params), strict=True)
+    )
+
+
+@pytest.mark.slow
+def test_learns_cartpole(cartpole):
+    """60k steps (one seed, ~15 s of CPU): greedy return far above a random policy's ~22."""
+    env, params = cartpole
+    config = PQNConfig(
+        num_envs=16,
+        rollout_len=32,
+        num_minibatches=4,
+        update_epochs=2,
+        total_timesteps=60_000,
+        hidden_sizes=(64, 64),
+        learning_rate=1e-3,
+        exploration_fraction=0.2,
+    )
+    trainer = make_train(config, env, params)
+    act = make_policy(config, env, params)
+
+    def run(key):
+        carry, metrics = trainer(key)
+        result = evaluate(lambda o, k: act(carry, o), env, params, jax.random.key(1), 8, 500)
+        return metrics, result.returns
+
+    metrics, returns = jax.jit(run)(jax.random.key(0))
+    assert int(metrics["env_steps"][-1]) == config.num_updates * config.batch_size
+    assert float(jnp.mean(returns)) >= 150.0, returns
+    assert np.all(np.isfinite(np.asarray(metrics["loss"])))
+
+
+def test_cli_train(tmp_path):
+    from jaxrl.cli import main
+
+    code = main(
+        [
+            "train",
+            "--algo",
+            "pqn",
+            "--env",
+            "CartPole-v1",
+            "--run-dir",
+            str(tmp_path / "run"),
+            "--no-progress",
+            "--no-plots",
+            "--no-compile-cache",
+            "--total-timesteps",
+            "192",
+            "--num-envs",
+            "4",
+            "--rollout-len",
+            "16",
+            "--num-minibatches",
+            "2",
+            "--update-epochs",
+            "1",
+            "--hidden-sizes",
+            "8",
+            "8",
+        ]
+    )
+    assert code == 0
+    assert (tmp_path / "run").is_dir()
