@@ -59,7 +59,8 @@ def setup_jax(opts: RunOptions, stream=None) -> str | None:
         if jax.config.jax_compilation_cache_dir:  # set through JAX's own variables
             jax.config.update("jax_enable_compilation_cache", False)
         return None
-    path = jax.config.jax_compilation_cache_dir or str(compile_cache_dir())
+    path = os.environ.get("JAXRL_CACHE_DIR") or jax.config.jax_compilation_cache_dir
+    path = path or str(compile_cache_dir())
     try:
         from jaxrl.cli.preflight import check_writable
 
@@ -348,6 +349,10 @@ class Driver:
     # -- the run ---------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         t_begin = time.perf_counter()
+        if self.req.resume:  # (read only: a finished run is left exactly as it is)
+            done = self._already_complete()
+            if done is not None:
+                return done
         self._check_dir()
         self._acquire_lock()
         try:
@@ -358,10 +363,6 @@ class Driver:
     def _run_locked(self, t_begin: float) -> dict[str, Any]:
         from jaxrl.progress import Progress, TensorBoardLogger
 
-        if self.req.resume:
-            done = self._already_complete()
-            if done is not None:
-                return done
         self._print_config()
         self._preflight()
         self._build()
