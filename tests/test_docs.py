@@ -1,0 +1,203 @@
+"""The documentation is tested: every ```python block runs, every relative link resolves.
+
+* ``test_python_block[FILE-I]`` runs the ``I``-th ```python block (0-based) of ``FILE``
+  (``README.md`` and every ``docs/*.md`` present at collection time). Each block runs in
+  the pytest process, in a fresh namespace of its own (a block never sees another block's
+  names, so each one is runnable on its own as written), with a temporary directory as the
+  working directory (files a block writes go there) and the repository root on
+  ``sys.path``. A block whose first line is ``# docs: skip (reason)`` is reported as skipped
+  with that reason (for code that needs a GPU or runs for minutes).
+* ``test_links[FILE]`` checks every relative link and image of ``FILE`` (Markdown
+  ``[text](target)``, ``![alt](target)``, reference definitions ``[id]: target`` and HTML
+  ``src=``/``href=``): the target, without its ``#anchor``, must be a file or folder of the
+  repository that git does not ignore. Links inside code are not links.
+
+Select a page with ``-k``: ``pytest tests/test_docs.py -k README`` or ``-k envs.md``.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SKIP = re.compile(r"#\s*docs:\s*skip\b\s*(?:\((?P<reason>.*)\))?")
+FENCE = re.compile(r"^(?P<indent>[ \t]*)(?P<fence>`{3,}|~{3,})[ \t]*(?P<info>[^`\s]*)[^\n]*$")
+INLINE_CODE = re.compile(r"(`+)(?:(?!\1).)+?\1", re.S)
+LINK = re.compile(
+    r"!?\[(?:[^\[\]]|\[[^\[\]]*\])*\]\(\s*<?(?P<target>[^)\s>]+)>?(?:\s+[\"'(][^)]*)?\)"
+)
+REF_DEF = re.compile(r"^[ ]{0,3}\[[^\]]+\]:\s*<?(?P<target>\S+?)>?(?:\s.*)?$", re.M)
+HTML = re.compile(r"""\b(?:src|href)\s*=\s*["'](?P<target>[^"']+)["']""")
+EXTERNAL = re.compile(r"^(?:[a-zA-Z][a-zA-Z0-9+.-]*:|//|#)")  # a scheme, protocol-relative, anchor
+
+
+class Block(NamedTuple):
+    path: Path
+    index: int  # 0-based among the file's python blocks
+    line: int  # 1-based line of the opening fence
+    code: str
+
+
+def doc_files() -> list[Path]:
+    """README.md and every docs/*.md that exists now (pages are added over time)."""
+    files = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    return [f for f in files if f.is_file()]
+
+
+def _rel(path: Path) -> str:
+    return path.relative_to(ROOT).as_posix()
+
+
+def split_fences(text: str) -> tuple[list[tuple[int, str, str]], str]:
+    """``([(line, info, code)], prose)``: the fenced blocks, and the text with them blanked.
+
+    A fence closes on a line of the same character at least as long (CommonMark); an
+    unclosed fence runs to the end of the file.
+    """
+    blocks, prose, lines = [], [], text.splitlines()
+    i = 0
+    while i < len(lines):
+        m = FENCE.match(lines[i])
+        if not m:
+            prose.append(lines[i])
+            i += 1
+            continue
+        fence, indent = m["fence"], len(m["indent"].expandtabs())
+        start, body = i + 1, []
+        i += 1
+        while i < len(lines):
+            close = FENCE.match(lines[i])
+            if (
+                close
+                and close["fence"][0] == fence[0]
+                and len(close["fence"]) >= len(fence)
+                and not close["info"]
+            ):
+                break
+            body.append(lines[i])
+            i += 1
+        i += 1
+        # Dedent a block inside a list item by its fence's indentation.
+        code = "\n".join(line[indent:] if line[:indent].strip() == "" else line for line in body)
+        blocks.append((start, m["info"].lower(), code + "\n"))
+        prose.extend([""] * (len(body) + 2))
+    return blocks, "\n".join(prose)
+
+
+def python_blocks(path: Path) -> list[Block]:
+    fenced, _ = split_fences(path.read_text(encoding="utf-8"))
+    code = [(line, body) for line, info, body in fenced if info == "python"]
+    return [Block(path, i, line, body) for i, (line, body) in enumerate(code)]
+
+
+def links(path: Path) -> list[tuple[int, str]]:
+    """``[(line, target)]`` of every relative link or image outside code."""
+    _, prose = split_fences(path.read_text(encoding="utf-8"))
+    prose = INLINE_CODE.sub(lambda m: re.sub(r"[^\n]", " ", m.group(0)), prose)
+    found = []
+    for pattern in (LINK, REF_DEF, HTML):
+        for m in pattern.finditer(prose):
+            target = m["target"]
+            if not EXTERNAL.match(target):
+                found.append((m.start(), target))
+    return [(prose.count("\n", 0, start) + 1, target) for start, target in sorted(found)]
+
+
+def _ignored(paths: list[Path]) -> set[Path]:
+    """The paths git ignores (empty when git or the repository is unavailable)."""
+    if not paths or not (ROOT / ".git").exists():
+        return set()
+    try:
+        out = subprocess.run(
+            ["git", "check-ignore", "--stdin", "-z"],
+            cwd=ROOT,
+            input="\0".join(str(p) for p in paths),
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+    except OSError:
+        return set()
+    return {Path(p) for p in out.stdout.split("\0") if p}
+
+
+ALL_BLOCKS = [b for f in doc_files() for b in python_blocks(f)]
+
+
+@pytest.mark.parametrize("block", ALL_BLOCKS, ids=[f"{_rel(b.path)}-{b.index}" for b in ALL_BLOCKS])
+def test_python_block(block: Block, tmp_path, monkeypatch):
+    first = block.code.lstrip().splitlines()[0] if block.code.strip() else ""
+    skip = SKIP.match(first)
+    if skip:
+        reason = (skip["reason"] or "").strip()
+        assert reason, f"{_rel(block.path)}:{block.line}: '# docs: skip' needs a (reason)"
+        pytest.skip(f"{_rel(block.path)}:{block.line}: {reason}")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(ROOT))
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    x64 = jax.config.jax_enable_x64
+    name = f"{_rel(block.path)}:{block.line}"
+    try:
+        exec(compile(block.code, name, "exec"), {"__name__": "__docs__"})
+    finally:
+        jax.config.update("jax_enable_x64", x64)  # a block must not change later blocks
+
+
+@pytest.mark.parametrize("path", doc_files(), ids=_rel)
+def test_links(path: Path):
+    found = links(path)
+    resolved = [(line, t, (path.parent / t.split("#")[0]).resolve()) for line, t in found]
+    ignored = _ignored([p for _, t, p in resolved if t.split("#")[0]])
+    broken = []
+    for line, target, full in resolved:
+        if not target.split("#")[0]:
+            continue  # an anchor in this page
+        if not full.is_relative_to(ROOT):
+            broken.append(f"{_rel(path)}:{line}: {target} (outside the repository)")
+        elif not full.exists():
+            broken.append(f"{_rel(path)}:{line}: {target} (no such file)")
+        elif full in ignored:
+            broken.append(f"{_rel(path)}:{line}: {target} (ignored by git: not in a clone)")
+    assert not broken, "broken links:\n" + "\n".join(broken)
+
+
+def test_extraction(tmp_path):
+    """The extractor finds python blocks (not other languages, not fences inside them) and
+    links outside code only; the skip marker needs a reason."""
+    page = tmp_path / "page.md"
+    page.write_text(
+        'Intro [a](x.md) and `[not](code.md)` and ![img](fig.png "title") [web](https://a.b)\n'
+        "```python\nprint(1)\n```\n"
+        "```bash\necho [no](link.md)\n```\n"
+        "- item\n\n  ```python\n  # docs: skip (needs a GPU)\n  x = 1\n  ```\n"
+        "````markdown\n```python\nnot a block\n```\n````\n"
+        '[ref]: ref/target.md#part\n<img src="html.png">\n[anchor](#local)\n',
+        encoding="utf-8",
+    )
+    blocks = python_blocks(page)
+    assert [b.code for b in blocks] == ["print(1)\n", "# docs: skip (needs a GPU)\nx = 1\n"]
+    assert [b.line for b in blocks] == [2, 10]
+    assert SKIP.match(blocks[1].code)["reason"] == "needs a GPU"
+    assert [t for _, t in links(page)] == ["x.md", "fig.png", "ref/target.md#part", "html.png"]
+
+
+def test_pages_found():
+    """README.md and the docs pages are collected, and each page is linked from README.md."""
+    files = doc_files()
+    assert files and files[0].name == "README.md"
+    assert sum(1 for b in ALL_BLOCKS if b.path.name == "README.md") >= 4
+    readme = {t.split("#")[0] for _, t in links(ROOT / "README.md")}
+    unlinked = [_rel(f) for f in files[1:] if _rel(f) not in readme]
+    assert not unlinked, f"docs pages not linked from README.md: {unlinked}"
+
+
+if __name__ == "__main__":  # python tests/test_docs.py: list the blocks
+    for b in ALL_BLOCKS:
+        print(f"{_rel(b.path)}-{b.index}  line {b.line}", file=sys.stdout)
