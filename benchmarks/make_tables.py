@@ -253,6 +253,15 @@ def render_rejax(js: dict, algo: str) -> str:
     return text
 
 
+def render_ppo_schemes(js: dict) -> str:
+    def pm(r, k):
+        return f"{fmt(r.get(k + '_mean'))} ± {fmt(r.get(k + '_stderr'))}"
+
+    return table(["library", "variant", "seeds", "greedy return (± s.e.)", "sampled return"],
+                 [[r["lib"], r["variant"], r["seeds"], pm(r, "greedy"), pm(r, "sampled")]
+                  for r in js.get("rows", [])])  # fmt: skip
+
+
 def render_tabular(js: dict) -> str:
     rows = js.get("jax", {}).get("steps", [])
     text = table(["seeds", "compile s", "run s", "env steps/s", "x NumPy loop"],
@@ -342,6 +351,7 @@ def render_dp_solvers(js: dict) -> str:
 RENDERERS: dict[str, Callable[[dict], str]] = {
     "rejax_ppo": lambda js: render_rejax(js, "ppo"),
     "rejax_dqn": lambda js: render_rejax(js, "dqn"),
+    "ppo_schemes": render_ppo_schemes,
     "tabular": render_tabular,
     "workflow": render_workflow,
     "mjx_env": render_mjx_env,

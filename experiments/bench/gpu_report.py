@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import collections
 import dataclasses
+import datetime
 import json
 import os
 import signal
@@ -48,33 +49,36 @@ class Section:
     name: str
     module: str  # run as ``python -m module --out DIR [--quick]``
     cap_s: int  # time cap on a GPU (seconds; the subprocess is killed after it)
-    call: int  # which of the two GPU calls it is planned for (docs/benchmarks.md)
+    call: int  # which GPU call it is planned for (docs/benchmarks.md): caps sum <= 480 s
     about: str
+    env: tuple[tuple[str, str], ...] = ()  # extra environment variables of its process
 
 
 SECTIONS: tuple[Section, ...] = (
-    Section("rejax_ppo", "experiments.bench.vs_rejax_ppo", 170, 1,
+    Section("rejax_ppo", "experiments.bench.vs_rejax_ppo", 150, 1,
             "PPO 500k steps on CartPole-v1 vs rejax at 1/16/256/1024 seeds; kernel counts"),
-    Section("rejax_dqn", "experiments.bench.vs_rejax_dqn", 140, 1,
+    Section("rejax_dqn", "experiments.bench.vs_rejax_dqn", 120, 1,
             "DQN 100k steps on CartPole-v1 vs rejax at 1/16/256/1024 seeds; kernel counts"),
-    Section("pqn", "experiments.bench.pqn", 80, 1,
+    Section("pqn", "experiments.bench.pqn", 70, 1,
             "PQN vs DQN vs PPO: wall-clock to a greedy 475 on CartPole-v1, 16 seeds"),
-    Section("tabular", "experiments.bench.tabular", 50, 1,
+    Section("tabular", "experiments.bench.tabular", 40, 1,
             "tabular Q-learning steps/s at 1..131072 seeds vs a NumPy loop"),
-    Section("workflow", "experiments.bench.workflow", 90, 1,
-            "segments + progress overhead vs the fused program; compile-cache relaunch"),
-    Section("mjx_env", "experiments.bench.mjx_env", 120, 2,
+    Section("workflow", "experiments.bench.workflow", 100, 1,
+            "segments + progress overhead vs the fused program; compile-cache relaunch",
+            # it launches `jaxrl train` processes while holding the device itself
+            env=(("XLA_PYTHON_CLIENT_PREALLOCATE", "false"),)),
+    Section("mjx_env", "experiments.bench.mjx_env", 100, 2,
             "raw and wrapped MJX env steps/s at 4096 envs, Ant and Humanoid, vs brax"),
-    Section("mjx_ppo", "experiments.bench.mjx_ppo", 240, 2,
+    Section("mjx_ppo", "experiments.bench.mjx_ppo", 200, 2,
             "PPO Ant/Humanoid vs brax's trainer (3 seeds): speed, compile, first epoch, return"),
-    Section("mjx_sac", "experiments.bench.mjx_sac", 90, 2,
+    Section("mjx_sac", "experiments.bench.mjx_sac", 70, 2,
             "SAC Hopper vs brax's trainer"),
-    Section("mjx_seeds", "experiments.bench.mjx_seeds", 90, 2,
+    Section("mjx_seeds", "experiments.bench.mjx_seeds", 70, 2,
             "8 seeds of Ant PPO in one program vs 1 seed (wall-clock)"),
-    Section("dp_solvers", "experiments.bench.dp_solvers", 90, 2,
-            "batched value iteration / DP solvers vs NumPy (DP benchmark)"),
     Section("vi_unroll", "experiments.bench.vi_unroll", 40, 2,
             "value iteration with unroll: single sparse S=4096 vs dense; one large dense vs NumPy"),
+    Section("dp_solvers", "experiments.bench.dp_solvers", 120, 3,
+            "batched value iteration / DP solvers vs NumPy (DP benchmark)"),
     Section("suite", "experiments.bench.suite", 300, 3,
             "classic-control suite, every agent, 16 seeds"),
 )  # fmt: skip
@@ -132,7 +136,7 @@ def run_section(section: Section, folder: Path, quick: bool, timeout: float, env
     tail: collections.deque[str] = collections.deque(maxlen=80)
     t0 = time.perf_counter()
     proc = subprocess.Popen(
-        cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cmd, env={**env, **dict(section.env)}, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         start_new_session=True,
     )  # fmt: skip
 
@@ -178,6 +182,7 @@ def archive(folder: Path, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> list[dict]:
     args = parse_args(argv)
+    args.started = datetime.datetime.now(datetime.UTC).isoformat()
     start = time.perf_counter()
     env = child_env(args.quick)
     slug = detect_slug(env)
@@ -195,7 +200,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
             write_json(folder / f"{section.name}.skipped.json",
                        {"section": section.name, "skipped": f"no module {section.module}"})  # fmt: skip
             entry = {"section": section.name, "status": "skipped", "why": "module missing"}
-        elif left < 0.5 * min(cap, args.time_budget):
+        elif left < 0.5 * cap:
             entry = {"section": section.name, "status": "skipped_for_time", "left_s": left}
         else:
             print(f"== {section.name} (cap {min(cap, left):.0f} s): {section.about}", flush=True)
@@ -219,9 +224,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
 def _write_log(folder: Path, log: list[dict], args: argparse.Namespace) -> None:
     path = folder / "report.json"
     history = json.loads(path.read_text()).get("calls", []) if path.exists() else []
-    if history and history[-1].get("pid") == os.getpid():
-        history = history[:-1]
-    call = {"pid": os.getpid(), "quick": args.quick, "time_budget_s": args.time_budget,
+    if history and history[-1].get("started") == args.started:
+        history = history[:-1]  # this call's own earlier entry
+    call = {"started": args.started, "quick": args.quick, "time_budget_s": args.time_budget,
             "sections": log}  # fmt: skip
     write_json(path, {"calls": history + [call]})
 

@@ -1,7 +1,7 @@
 """Sections ``mjx_ppo``, ``mjx_sac`` and ``mjx_seeds``: jaxrl's PPO/SAC vs brax's trainers
 on MJX with brax's published settings (:mod:`experiments.mjx_configs`), same device.
 
-* ``mjx_ppo``: PPO on Ant (4M env steps) and Humanoid (2M), 3 seeds per library, through
+* ``mjx_ppo``: PPO on Ant (2M env steps) and Humanoid (1M), 3 seeds per library, through
   :func:`experiments.bench_mjx_ppo.bench_ppo` (3 equal epochs; steady state = last epoch).
 * ``mjx_sac``: SAC on Hopper (65,536 env steps after the 8,192-step prefill), 3 seeds.
 * ``mjx_seeds``: 8 seeds of Ant PPO as one ``jit(vmap(train))`` program vs 1 seed
@@ -41,7 +41,7 @@ from experiments.mjx_configs import ppo_settings, sac_settings
 from experiments.mjx_train import sized
 from jaxrl.agents import ppo
 
-PPO_STEPS = {"ant": 4_000_000, "humanoid": 2_000_000}
+PPO_STEPS = {"ant": 2_000_000, "humanoid": 1_000_000}
 SAC_STEPS = {"hopper": 8_192 + 65_536}
 SEEDS, EPOCHS, EVAL_EPISODES = 3, 3, 128
 SEEDS_SCALING = (1, 8)

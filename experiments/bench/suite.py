@@ -1,8 +1,7 @@
 """Section ``suite``: the classic-control suite, every agent on its tasks, 16 seeds per pair.
 
 Runs :func:`experiments.classic_control_suite.main` with ``--gpu`` (16 seeds, full budgets,
-4 workers). ``--quick``: two pairs (PPO CartPole-v1, SAC Pendulum-v1), 2 seeds, small
-budgets. Each pair's greedy evaluation return and its target (the suite's own) are kept.
+4 workers). ``--quick``: one pair (A2C CartPole-v1), 2 seeds, its quick budget. Each pair's greedy evaluation return and its target (the suite's own) are kept.
 """
 
 from __future__ import annotations
@@ -13,19 +12,14 @@ from experiments import classic_control_suite
 from experiments.bench.common import SectionArgs, section_main, target
 
 FULL = ["--gpu"]
-QUICK_PAIRS = [("ppo", "CartPole-v1"), ("sac", "Pendulum-v1")]
+# the cheapest pair at its quick budget (the suite's own tests cover the rest)
+QUICK = ["--quick", "--seeds", "2", "--agents", "a2c", "--envs", "CartPole-v1",
+         "--eval-episodes", "2", "--curve-points", "4"]  # fmt: skip
 
 
 def run(args: SectionArgs) -> dict:
-    summaries = []
     with tempfile.TemporaryDirectory() as tmp:
-        if args.quick:
-            for agent, env in QUICK_PAIRS:
-                argv = ["--quick", "--seeds", "2", "--agents", agent, "--envs", env,
-                        "--eval-episodes", "2", "--curve-points", "4", "--out", tmp]  # fmt: skip
-                summaries += classic_control_suite.main(argv)
-        else:
-            summaries = classic_control_suite.main(FULL + ["--out", tmp])
+        summaries = classic_control_suite.main((QUICK if args.quick else FULL) + ["--out", tmp])
     known = [s["reached_target"] for s in summaries if s.get("reached_target") is not None]
     return {
         "pairs": summaries,
@@ -40,7 +34,7 @@ def run(args: SectionArgs) -> dict:
             ),
         },  # fmt: skip
         "command_detail": "python -m experiments.classic_control_suite "
-        + ("--quick --seeds 2 (2 pairs)" if args.quick else " ".join(FULL)),
+        + " ".join(QUICK if args.quick else FULL),
     }
 
 

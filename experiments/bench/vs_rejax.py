@@ -10,10 +10,11 @@ actions; epsilon 0.005 for DQN; on gymnax's CartPole) is reported as well. Compi
 (``lower().compile()``) is apart from the run time (median of repeats of the compiled
 program); throughput ratio = rejax run time / jaxrl run time.
 
-PPO variants of jaxrl run at 256 seeds: the default joint actor-critic loss under one
-global-norm clip, and every other ``PPOConfig`` gradient-clipping scheme the installed
-version offers (``grad_clip``), one of which is rejax's (separate actor and critic Adam
-states, element-wise clipping).
+Variants of jaxrl's PPO run at 256 seeds (:data:`PPO_VARIANTS`, where the installed
+``PPOConfig`` has the fields): the default is one Adam (eps 1e-5) over the joint actor-critic
+loss under one global-norm clip; the variants clip each network's gradient separately
+(``grad_clip="per_network"``), use Adam's eps 1e-8, or both of rejax's choices (element-wise
+clipping, eps 1e-8).
 
 Kernel counts (:mod:`experiments.bench.hlo`) come from the compiled one-seed programs of both
 libraries: kernels per environment step (the rollout loop, ``num_steps`` iterations) and per
@@ -46,7 +47,7 @@ from jaxrl.evaluate import evaluate
 
 SEEDS = (1, 16, 256, 1024)
 STEPS = {"ppo": 500_000, "dqn": 100_000}
-QUICK = dict(seeds=(1, 2), steps={"ppo": 4096, "dqn": 1_200}, eval_episodes=4, variant_seeds=2)
+QUICK = dict(seeds=(2,), steps={"ppo": 4096, "dqn": 1_200}, eval_episodes=4, variant_seeds=2)
 EVAL_EPISODES, MAX_STEPS, VARIANT_SEEDS = 128, 500, 256
 SPEED_GOAL = {"ppo": 1.5, "dqn": 2.0}  # issue 12: x rejax's throughput at 256 seeds
 
@@ -76,10 +77,19 @@ def dqn_config(total_steps: int) -> dqn.DQNConfig:
     )  # fmt: skip
 
 
-def grad_clip_schemes() -> tuple[str, ...]:
-    """``PPOConfig.grad_clip`` values of the installed jaxrl (``()`` if it has no such field)."""
-    fields = {f.name: f for f in dataclasses.fields(ppo.PPOConfig)}
-    return tuple(getattr(ppo, "GRAD_CLIP_SCHEMES", ())) if "grad_clip" in fields else ()
+# jaxrl PPO variants at rejax's settings (PPOConfig fields; run where the installed jaxrl
+# has them): the gradient-clipping scheme and Adam's epsilon (rejax: element-wise clipping per
+# network, eps 1e-8; jaxrl's default: one global norm over both networks, eps 1e-5).
+PPO_VARIANTS = (
+    {"grad_clip": "per_network"},
+    {"adam_eps": 1e-8},
+    {"grad_clip": "elementwise", "adam_eps": 1e-8},
+)
+
+
+def ppo_variants() -> list[dict]:
+    fields = {f.name for f in dataclasses.fields(ppo.PPOConfig)}
+    return [v for v in PPO_VARIANTS if set(v) <= fields]
 
 
 def _evaluator(episodes: int) -> Callable:
@@ -198,12 +208,13 @@ def compare(algo: str, args: SectionArgs) -> dict:
                 kernels[lib] = kernel_counts(algo, compiled)
     if algo == "ppo":
         n = QUICK["variant_seeds"] if args.quick else VARIANT_SEEDS
-        for scheme in grad_clip_schemes():
-            row, _ = time_program(ours(algo, steps, episodes, grad_clip=scheme), n, 1)
-            row.update(algo=algo, lib="jaxrl", variant=f"grad_clip={scheme}", steps_per_seed=steps)
+        for overrides in ppo_variants():
+            name = ",".join(f"{k}={v}" for k, v in overrides.items())
+            row, _ = time_program(ours(algo, steps, episodes, **overrides), n, 1)
+            row.update(algo=algo, lib="jaxrl", variant=name, steps_per_seed=steps)
             row["env_steps_per_s"] = n * steps / row["run_s"]
             rows.append(row)
-            print(f"ppo jaxrl grad_clip={scheme} seeds={n} greedy "
+            print(f"ppo jaxrl {name} seeds={n} greedy "
                   f"{row['greedy_return_mean']:.1f} sampled {row['sampled_return_mean']:.1f}")  # fmt: skip
     result = {"algo": algo, "env": "CartPole-v1", "steps_per_seed": steps,
               "eval_episodes": episodes, "rows": rows, "kernels": kernels,

@@ -1,0 +1,153 @@
+"""experiments.bench.gpu_report: resumable sections, failures isolated, time budget, and the
+whole report in --quick mode on CPU (so a GPU call never fails on a typo)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tarfile
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from experiments.bench import gpu_report as gr
+from experiments.bench.hlo import kernels_per_iteration, loop_kernels
+
+ROOT = Path(__file__).resolve().parents[1]
+
+FAKES = {
+    # writes its JSON (no JAX: fast)
+    "fake_ok": "import sys, pathlib; pathlib.Path(sys.argv[2], 'fake_ok.json').write_text('{}')",
+    "fake_fail": "print('boom'); raise SystemExit(3)",
+    "fake_slow": "import time; time.sleep(60)",
+}
+
+
+@pytest.fixture
+def fake_sections(tmp_path, monkeypatch):
+    pkg = tmp_path / "fakepkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    for name, code in FAKES.items():
+        (pkg / f"{name}.py").write_text(textwrap.dedent(code) + "\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    sections = tuple(
+        gr.Section(n, f"fakepkg.{n}", 2 if n == "fake_slow" else 30, 1, n) for n in FAKES
+    )
+    monkeypatch.setattr(gr, "SECTIONS", sections)
+    monkeypatch.setattr(gr, "BY_NAME", {s.name: s for s in sections})
+    monkeypatch.setattr(gr, "detect_slug", lambda env: "testdev")
+    return tmp_path / "out"
+
+
+def test_failures_are_isolated_recorded_and_finished_sections_skipped(fake_sections, tmp_path):
+    out = fake_sections
+    archive = tmp_path / "report.tar.gz"
+    log = gr.main(["--out", str(out), "--no-tables", "--archive", str(archive)])
+    status = {e["section"]: e["status"] for e in log}
+    assert status == {"fake_ok": "ok", "fake_fail": "error", "fake_slow": "error"}
+    folder = out / "testdev"
+    fail = json.loads((folder / "fake_fail.error.json").read_text())
+    assert fail["returncode"] == 3 and not fail["timed_out"] and "boom" in fail["output_tail"]
+    slow = json.loads((folder / "fake_slow.error.json").read_text())
+    assert slow["timed_out"] and slow["elapsed_s"] < 30
+    with tarfile.open(archive) as tar:
+        assert "testdev/fake_ok.json" in tar.getnames()
+    # second call: the finished section is skipped, the failed ones are retried
+    log = gr.main(["--out", str(out), "--no-tables", "--only", "fake_ok,fake_fail"])
+    assert [e["status"] for e in log] == ["present", "error"]
+    calls = json.loads((folder / "report.json").read_text())["calls"]
+    assert len(calls) == 2
+
+
+def test_time_budget_skips_sections_that_do_not_fit(fake_sections):
+    log = gr.main(["--out", str(fake_sections), "--no-tables", "--time-budget", "10"])
+    status = {e["section"]: e["status"] for e in log}
+    assert status["fake_ok"] == "skipped_for_time"  # half its cap (15 s) > 10 s left
+    assert status["fake_slow"] == "error"  # cap 2 s fits: started, timed out
+
+
+def test_bad_arguments_fail_before_running_anything():
+    with pytest.raises(SystemExit, match="unknown section"):
+        gr.parse_args(["--only", "rejax_ppo,nope"])
+    with pytest.raises(SystemExit, match="time-budget"):
+        gr.parse_args(["--time-budget", "0"])
+    assert [s.name for s in gr.parse_args(["--only", "pqn,rejax_ppo"]).sections] == [
+        "rejax_ppo",
+        "pqn",
+    ]  # report order, not argument order
+
+
+def test_every_section_module_exists_and_caps_fit_their_gpu_calls():
+    from experiments.bench.common import have
+
+    for s in gr.SECTIONS:
+        if s.name != "dp_solvers":  # written separately; skipped cleanly while missing
+            assert have(s.module), s.module
+    for call in {s.call for s in gr.SECTIONS}:  # --time-budget 480 in a 600 s device call
+        assert sum(s.cap_s for s in gr.SECTIONS if s.call == call) <= 480
+
+
+def test_loop_kernel_counts_find_loops_by_trip_count():
+    import jax
+    import jax.numpy as jnp
+
+    def f(x, w):
+        def inner(c, _):
+            return jnp.tanh(c @ w) + 1.0, None
+
+        def outer(c, _):
+            c = jax.lax.scan(inner, c, None, length=3)[0]
+            return jnp.sin(c) @ w, None
+
+        return jax.lax.scan(outer, x, None, length=4)[0].sum()
+
+    counts = loop_kernels(jax.jit(f).lower(jnp.ones((8, 4)), jnp.ones((4, 4))).compile())
+    inner, outer = kernels_per_iteration(counts, 3), kernels_per_iteration(counts, 4)
+    assert inner is not None and outer is not None
+    assert outer > 1 and inner >= 1  # the outer body holds the inner loop plus its own ops
+    assert kernels_per_iteration(counts, 99) is None
+
+
+LIGHT = "rejax_ppo,rejax_dqn,pqn,tabular,workflow,dp_solvers,vi_unroll,suite"
+MJX = "mjx_env,mjx_ppo,mjx_sac,mjx_seeds"
+
+
+def _quick(tmp_path, only):
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    shutil.copy(ROOT / "docs" / "benchmarks.md", docs / "benchmarks.md")
+    out = tmp_path / "bench"
+    log = gr.main(["--quick", "--out", str(out), "--only", only, "--docs", str(docs)])
+    folder = out / "cpu"
+    for e in log:
+        name = e["section"]
+        assert e["status"] in ("ok", "skipped"), (name, e, _tail(folder, name))
+        if e["status"] == "ok":
+            js = json.loads((folder / f"{name}.json").read_text())
+            assert js["quick"] and js["device_slug"] == "cpu" and js["elapsed_s"] > 0
+        else:  # a missing peer or learner: the reason is recorded
+            why = json.loads((folder / f"{name}.skipped.json").read_text())["skipped"]
+            assert why.startswith("no ")
+    text = (docs / "benchmarks.md").read_text()
+    assert "Quick (smoke-test) sizes" in text  # the quick JSON reached the tables
+    return log
+
+
+def _tail(folder: Path, name: str) -> str:
+    path = folder / f"{name}.error.json"
+    return "\n".join(json.loads(path.read_text())["output_tail"][-30:]) if path.exists() else ""
+
+
+@pytest.mark.slow
+def test_quick_report_runs_every_light_section_on_cpu(tmp_path):
+    log = _quick(tmp_path, LIGHT)
+    assert [e["section"] for e in log] == LIGHT.split(",")
+
+
+@pytest.mark.slow
+def test_quick_report_runs_every_mjx_section_on_cpu(tmp_path):
+    log = _quick(tmp_path, MJX)
+    assert [e["section"] for e in log] == MJX.split(",")
