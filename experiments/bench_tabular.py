@@ -88,7 +88,7 @@ def numpy_q_learning(env: TabularEnv, num_steps: int, seed: int = 0) -> tuple[fl
 
 
 def time_jax(env, cfg: TabularConfig, num_seeds: int, repeats: int, hlo_stats=False) -> dict:
-    trainer = make_train(env, env.default_params, cfg)
+    trainer = make_train(cfg, env, env.default_params)
     keys = jax.random.split(jax.random.key(0), num_seeds)
     t0 = time.perf_counter()
     compiled = jax.jit(jax.vmap(trainer)).lower(keys).compile()

@@ -80,7 +80,7 @@ def main() -> None:
     modal = {}
     for i, (alg, label) in enumerate(ALGORITHMS.items()):
         cfg = dataclasses.replace(base, algorithm=alg)
-        fn = config_fn(lambda c: make_train(env, env.default_params, c), cfg)
+        fn = config_fn(lambda c: make_train(c, env, env.default_params), cfg)
         with Timer(f"{label}: {args.num_seeds} runs"):
             out = run_sweep(fn, None, num_seeds=args.num_seeds, chunk_size=args.num_seeds).values
         rets = np.asarray(out.episode_returns)

@@ -50,7 +50,7 @@ def history_fn(env, env_params, base_config, record: Callable[[Any], Any]):
     """
 
     def fn(key, hparams):
-        trainer = make_train(env, env_params, dataclasses.replace(base_config, **hparams))
+        trainer = make_train(dataclasses.replace(base_config, **hparams), env, env_params)
         carry0 = trainer.init(key)
 
         def body(carry, _):

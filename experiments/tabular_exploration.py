@@ -50,7 +50,7 @@ def main() -> None:
     }
     returns = {}
     for field, (label, cfg, values) in families.items():
-        fn = config_fn(lambda c: make_train(env, env.default_params, c), cfg)
+        fn = config_fn(lambda c: make_train(c, env, env.default_params), cfg)
         with Timer(f"{label}: {len(values)} values x {args.num_seeds} runs"):
             res = run_sweep(fn, {field: values}, args.num_seeds, chunk_size=args.num_seeds)
         returns[field] = np.asarray(res.values.episode_returns)  # [value, seed, E]

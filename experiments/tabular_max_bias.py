@@ -41,7 +41,7 @@ def main() -> None:
     table = {"episode": episodes}
     for i, (alg, label) in enumerate(ALGORITHMS.items()):
         fn = config_fn(
-            lambda c: make_train(env, env.default_params, c),
+            lambda c: make_train(c, env, env.default_params),
             dataclasses.replace(base, algorithm=alg),
         )
         with Timer(f"{label}: {args.num_seeds} runs"):

@@ -40,7 +40,7 @@ def main() -> None:
     summary = {"num_seeds": args.num_seeds, "num_episodes": args.num_episodes, "alphas": ALPHAS}
     table = {"alpha": np.asarray(ALPHAS)}
     for i, (alg, label) in enumerate(ALGORITHMS.items()):
-        fn = config_fn(lambda c: make_train(env, env.default_params, c), dataclasses.replace(
+        fn = config_fn(lambda c: make_train(c, env, env.default_params), dataclasses.replace(
             base, algorithm=alg))  # fmt: skip
         with Timer(f"{label}: {len(ALPHAS)} alphas x {args.num_seeds} runs"):
             # One chunk per alpha: a batch's episode loop runs until its longest episode ends,

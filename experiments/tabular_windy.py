@@ -57,7 +57,7 @@ def main() -> None:
         algorithm="sarsa", alpha=0.5, epsilon=0.1, num_episodes=args.num_episodes,
         max_episode_steps=100_000,
     )  # fmt: skip
-    fn = config_fn(lambda c: make_train(env, env.default_params, c), cfg)
+    fn = config_fn(lambda c: make_train(c, env, env.default_params), cfg)
     with Timer(f"SARSA, {args.num_seeds} runs x {args.num_episodes} episodes"):
         res = run_sweep(fn, None, num_seeds=args.num_seeds, chunk_size=args.num_seeds)
     out = res.values

@@ -1,8 +1,14 @@
 """Registry of every learner: ``get_algorithm(name) -> Algorithm``.
 
-Each entry gives the learner's frozen config class and a ``make_train(config, env, env_params)
--> Trainer`` with one argument order for all (the tabular learners' own ``make_train`` takes
-``(env, env_params, config)``; the registry adapts it). Modules are imported lazily.
+Each entry gives the learner's frozen config class and its two constructors, with one
+argument order for all:
+
+* ``make_train(config, env, env_params) -> Trainer`` (:mod:`jaxrl.training`);
+* ``make_policy(config, env, env_params) -> act``, ``act(carry_or_params, obs, key=None) ->
+  action``: greedy when ``key`` is None, the learner's exploring policy otherwise;
+  ``carry_or_params`` is a training carry or ``trainer.params(carry)``.
+
+Modules are imported lazily (on ``get_algorithm``).
 """
 
 from __future__ import annotations
@@ -13,29 +19,35 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
-# name -> (module, config class, argument order of the module's make_train)
-_ALGORITHMS: dict[str, tuple[str, str, str]] = {
-    "tabular": ("jaxrl.tabular", "TabularConfig", "env_first"),
-    "reinforce": ("jaxrl.agents.reinforce", "ReinforceConfig", "config_first"),
-    "a2c": ("jaxrl.agents.a2c", "A2CConfig", "config_first"),
-    "ppo": ("jaxrl.agents.ppo", "PPOConfig", "config_first"),
-    "dqn": ("jaxrl.agents.dqn", "DQNConfig", "config_first"),
-    "ddpg": ("jaxrl.agents.ddpg", "DDPGConfig", "config_first"),
-    "td3": ("jaxrl.agents.td3", "TD3Config", "config_first"),
-    "sac": ("jaxrl.agents.sac", "SACConfig", "config_first"),
-    "pqn": ("jaxrl.agents.pqn", "PQNConfig", "config_first"),
+# name -> (module, config class); the module defines make_train and make_policy.
+_ALGORITHMS: dict[str, tuple[str, ...]] = {
+    "tabular": ("jaxrl.tabular", "TabularConfig"),
+    "reinforce": ("jaxrl.agents.reinforce", "ReinforceConfig"),
+    "a2c": ("jaxrl.agents.a2c", "A2CConfig"),
+    "ppo": ("jaxrl.agents.ppo", "PPOConfig"),
+    "dqn": ("jaxrl.agents.dqn", "DQNConfig"),
+    "ddpg": ("jaxrl.agents.ddpg", "DDPGConfig"),
+    "td3": ("jaxrl.agents.td3", "TD3Config"),
+    "sac": ("jaxrl.agents.sac", "SACConfig"),
+    "pqn": ("jaxrl.agents.pqn", "PQNConfig"),
 }
+
+Act = Callable[..., Any]  # act(carry_or_params, obs, key=None) -> action
 
 
 @dataclasses.dataclass(frozen=True)
 class Algorithm:
+    """One registered learner."""
+
     name: str
     config_cls: type
     make_train: Callable[[Any, Any, Any], Any]  # (config, env, env_params) -> Trainer
     module: Any
+    make_policy: Callable[[Any, Any, Any], Act] | None = None  # (config, env, env_params) -> act
 
 
 def algorithm_names() -> list[str]:
+    """The registered learners' names."""
     return list(_ALGORITHMS)
 
 
@@ -58,17 +70,15 @@ def get_algorithm(name: str) -> Algorithm:
         close = difflib.get_close_matches(name, _ALGORITHMS, n=3)
         hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
         raise ValueError(f"Unknown algorithm {name!r}.{hint} Known: {', '.join(_ALGORITHMS)}")
-    module_name, config_name, order = _ALGORITHMS[name]
+    module_name, config_name = _ALGORITHMS[name][:2]
     module = importlib.import_module(module_name)
-    make = module.make_train
-    if order == "env_first":
-
-        def make_train(config, env, env_params, _make=make):
-            return _make(env, env_params, config)
-
-    else:
-        make_train = make
-    return Algorithm(name, _find_config(module, config_name), make_train, module)
+    return Algorithm(
+        name=name,
+        config_cls=_find_config(module, config_name),
+        make_train=module.make_train,
+        module=module,
+        make_policy=module.make_policy,
+    )
 
 
-__all__ = ["Algorithm", "algorithm_names", "get_algorithm"]
+__all__ = ["Act", "Algorithm", "algorithm_names", "get_algorithm"]

@@ -7,6 +7,7 @@ grid point concretely before tracing), so a config can be rebuilt inside ``jit``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -59,6 +60,45 @@ def check_range(
         raise ValueError(f"{name} must be in {lb}{low}, {high}{hb}, got {value!r}")
 
 
+def _all_finite(value: Any) -> bool:
+    """False when ``value`` (a number, array or sequence of them) holds an ``inf`` or ``nan``;
+    traced arrays, booleans, strings and other values count as finite."""
+    if isinstance(value, bool | str | None):
+        return True
+    if isinstance(value, int | float):
+        return math.isfinite(value)
+    if isinstance(value, tuple | list):
+        return all(_all_finite(v) for v in value)
+    if isinstance(value, np.ndarray | np.generic | jax.Array):
+        if not is_concrete(value):
+            return True
+        arr = np.asarray(value)
+        return not np.issubdtype(arr.dtype, np.inexact) or bool(np.isfinite(arr).all())
+    return True
+
+
+def check_finite_fields(config: Any) -> None:
+    """Raise ``ValueError`` naming the first field of the dataclass ``config`` that holds a
+    non-finite number (``inf``/``nan``; in an array or tuple too). Traced values are skipped.
+
+    Every learner config calls this first in its ``__post_init__``.
+    """
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        if not _all_finite(value):
+            shown = value if np.size(value) <= 8 else f"an array of shape {np.shape(value)}"
+            raise ValueError(f"{field.name} must be finite (no inf or nan), got {shown!r}")
+
+
+def check_hidden_sizes(name: str, value: Any) -> None:
+    """Raise ``ValueError`` naming ``name`` unless ``value`` is a non-empty tuple of positive
+    ints (network layer widths)."""
+    if not isinstance(value, tuple) or not value:
+        raise ValueError(f"{name} must be a non-empty tuple of ints, got {value!r}")
+    for width in value:
+        check_positive_int(f"{name} entries", width)
+
+
 def check_positive_int(name: str, value: Any, *, allow_zero: bool = False) -> None:
     """Raise ``ValueError`` naming ``name`` unless ``value`` is a positive int."""
     ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
@@ -79,4 +119,12 @@ def check_divisible(name: str, numerator: int, denominator: int, what: str) -> N
         raise ValueError(f"{name}: {what} ({numerator}) must be divisible by {denominator}")
 
 
-__all__ = ["check_choice", "check_divisible", "check_positive_int", "check_range", "is_concrete"]
+__all__ = [
+    "check_choice",
+    "check_divisible",
+    "check_finite_fields",
+    "check_hidden_sizes",
+    "check_positive_int",
+    "check_range",
+    "is_concrete",
+]

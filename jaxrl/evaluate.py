@@ -1,8 +1,16 @@
-"""Policy evaluation by rollouts: mean undiscounted return over parallel episodes.
+"""Policy evaluation by rollouts, standalone or inside a training program.
 
-``act(obs, key) -> action`` is any policy on single observations (e.g. a trained agent's
-``make_policy`` output with its parameters bound). Episodes run in parallel (``vmap``) for at
-most ``max_steps`` steps; each stops counting at its first ``terminated or truncated``.
+* :func:`evaluate` rolls out ``act(obs, key) -> action`` (any policy on single observations,
+  e.g. a learner's ``make_policy`` output with its carry bound) on ``num_episodes`` parallel
+  episodes of at most ``max_steps`` steps; each stops counting at its first ``terminated or
+  truncated``. It returns every episode's undiscounted return and length.
+* :func:`with_evaluation` wraps a :class:`~jaxrl.training.Trainer` so that every
+  ``eval_every`` updates (and after the last) the greedy policy ``act(carry, obs, None)`` is
+  evaluated inside the same jitted program, reported as the per-update metric
+  ``"eval_return"`` (``nan`` on updates without an evaluation).
+
+Episodes run as a ``lax.while_loop`` that stops once every episode has ended, so evaluating
+a policy that fails fast is cheap, and an update without an evaluation costs only a reset.
 """
 
 from __future__ import annotations
@@ -10,15 +18,80 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+import flax.struct
 import jax
 import jax.numpy as jnp
 
 from envs.core import Environment
+from jaxrl.config import check_positive_int
+from jaxrl.training import Carry, Metrics, Trainer
+
+# fold_in data of the evaluation stream: far from any split count, so it never coincides
+# with a key the trainer derives from the same seed.
+_EVAL_STREAM = 0x6576616C  # "eval"
 
 
 class EvalResult(NamedTuple):
     returns: jax.Array  # [num_episodes] undiscounted episode returns
     lengths: jax.Array  # [num_episodes] episode lengths (capped at max_steps)
+
+
+class _Episode(NamedTuple):
+    obs: jax.Array
+    state: Any
+    ret: jax.Array  # [] undiscounted return so far
+    length: jax.Array  # [] int32 steps taken
+    done: jax.Array  # [] bool: terminated or truncated
+
+
+def _rollouts(
+    act: Callable[[jax.Array, jax.Array], jax.Array],
+    env: Environment,
+    env_params: Any,
+    key: jax.Array,
+    num_episodes: int,
+    max_steps: int,
+    num_steps: jax.Array | int,
+) -> EvalResult:
+    """``num_episodes`` episodes of at most ``num_steps <= max_steps`` steps (may be traced;
+    ``0`` returns zeros after the resets). Step ``t`` of an episode uses the ``t``-th of
+    ``max_steps`` keys split from its loop key."""
+
+    def episode(key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        reset_key, loop_key = jax.random.split(key)
+        obs, state = env.reset(reset_key, env_params)
+        step_keys = jax.random.split(loop_key, max_steps)
+
+        def running(ep: _Episode) -> jax.Array:
+            return (ep.length < num_steps) & ~ep.done
+
+        def step(ep: _Episode) -> _Episode:
+            act_key, env_key = jax.random.split(step_keys[ep.length])
+            action = act(ep.obs, act_key)
+            obs, state, reward, terminated, truncated, _ = env.step(
+                env_key, ep.state, action, env_params
+            )
+            return _Episode(
+                obs, state, ep.ret + reward, ep.length + 1, ep.done | terminated | truncated
+            )
+
+        init = _Episode(obs, state, jnp.zeros(()), jnp.zeros((), jnp.int32), jnp.zeros((), bool))
+        ep = jax.lax.while_loop(running, step, init)
+        return ep.ret, ep.length
+
+    returns, lengths = jax.vmap(episode)(jax.random.split(key, num_episodes))
+    return EvalResult(returns, lengths)
+
+
+def _check_sizes(num_episodes: int, max_steps: int) -> None:
+    if not (isinstance(num_episodes, int) and isinstance(max_steps, int)):
+        raise ValueError(
+            f"num_episodes and max_steps must be ints, got {num_episodes!r}, {max_steps!r}"
+        )
+    if num_episodes < 1 or max_steps < 1:
+        raise ValueError(
+            f"num_episodes and max_steps must be >= 1, got {num_episodes}, {max_steps}"
+        )
 
 
 def evaluate(
@@ -30,33 +103,87 @@ def evaluate(
     max_steps: int = 1000,
 ) -> EvalResult:
     """Roll out ``num_episodes`` episodes of ``act`` on ``env`` (pure; jit/vmap-able)."""
-    if num_episodes < 1 or max_steps < 1:
-        raise ValueError(
-            f"num_episodes and max_steps must be >= 1, got {num_episodes}, {max_steps}"
+    _check_sizes(num_episodes, max_steps)
+    return _rollouts(act, env, env_params, key, num_episodes, max_steps, max_steps)
+
+
+@flax.struct.dataclass
+class EvalCarry:
+    """The carry of a trainer wrapped by :func:`with_evaluation`."""
+
+    train: Carry  # the wrapped trainer's carry, untouched by evaluation
+    key: jax.Array  # the evaluation stream (update n evaluates with fold_in(key, n))
+    update: jax.Array  # [] int32 updates done
+
+
+def with_evaluation(
+    trainer: Trainer,
+    act: Callable[[Carry, jax.Array, jax.Array | None], jax.Array],
+    env: Environment,
+    env_params: Any,
+    eval_every: int,
+    eval_episodes: int,
+    max_steps: int = 1000,
+) -> Trainer:
+    """``trainer`` with a greedy evaluation every ``eval_every`` updates and after the last.
+
+    ``act(carry, obs, key)`` is the learner's policy (``make_policy(config, env,
+    env_params)``), called greedily (``key=None``) on the trainer's carry. Update ``n``
+    (1-based) adds the metric ``"eval_return"``: the mean undiscounted return of
+    ``eval_episodes`` parallel episodes of at most ``max_steps`` steps when ``n`` is a
+    multiple of ``eval_every`` or ``n == trainer.num_updates``, else ``nan``.
+
+    The carry becomes an :class:`EvalCarry`. The wrapped trainer's init gets the same key
+    and its updates run unchanged, so training (carry and its metrics) is bit-identical to
+    ``trainer``'s; evaluation keys come from ``fold_in(key, 0x6576616C)``. ``params`` and
+    ``finalize`` act on the wrapped carry (``finalize`` also receives ``"eval_return"``), so
+    ``wrapped(key)`` returns what ``trainer(key)`` returns, with the extra metric. Under
+    ``vmap`` the evaluation still runs only on its updates (its loop has zero trips
+    elsewhere).
+    """
+    check_positive_int("eval_every", eval_every)
+    check_positive_int("eval_episodes", eval_episodes)
+    check_positive_int("max_steps", max_steps)
+
+    def init(key: jax.Array) -> EvalCarry:
+        return EvalCarry(
+            train=trainer.init(key),
+            key=jax.random.fold_in(key, _EVAL_STREAM),
+            update=jnp.zeros((), jnp.int32),
         )
 
-    def episode(key):
-        reset_key, loop_key = jax.random.split(key)
-        obs, state = env.reset(reset_key, env_params)
+    def update(carry: EvalCarry) -> tuple[EvalCarry, Metrics]:
+        train, metrics = trainer.update(carry.train)
+        n = carry.update + 1
+        due = (n % eval_every == 0) | (n == trainer.num_updates)
+        result = _rollouts(
+            lambda obs, _key: act(train, obs, None),
+            env,
+            env_params,
+            jax.random.fold_in(carry.key, n),
+            eval_episodes,
+            max_steps,
+            jnp.where(due, max_steps, 0),
+        )
+        eval_return = jnp.where(due, jnp.mean(result.returns), jnp.nan).astype(jnp.float32)
+        return EvalCarry(train, carry.key, n), {**metrics, "eval_return": eval_return}
 
-        def step(carry, step_key):
-            obs, state, ret, length, done = carry
-            act_key, env_key = jax.random.split(step_key)
-            action = act(obs, act_key)
-            obs, state, reward, terminated, truncated, _ = env.step(
-                env_key, state, action, env_params
-            )
-            ret = ret + jnp.where(done, 0.0, reward)
-            length = length + jnp.where(done, 0, 1)
-            done = done | terminated | truncated
-            return (obs, state, ret, length, done), None
+    def finalize(carry: EvalCarry, metrics: Metrics) -> Any:
+        return trainer.finalize(carry.train, metrics)
 
-        init = (obs, state, jnp.zeros(()), jnp.zeros((), jnp.int32), jnp.zeros((), bool))
-        (_, _, ret, length, _), _ = jax.lax.scan(step, init, jax.random.split(loop_key, max_steps))
-        return ret, length
+    params = None
+    if trainer.params is not None:
 
-    returns, lengths = jax.vmap(episode)(jax.random.split(key, num_episodes))
-    return EvalResult(returns, lengths)
+        def params(carry: EvalCarry) -> Any:
+            return trainer.params(carry.train)
+
+    return Trainer(
+        init=init,
+        update=update,
+        num_updates=trainer.num_updates,
+        finalize=finalize,
+        params=params,
+    )
 
 
-__all__ = ["EvalResult", "evaluate"]
+__all__ = ["EvalCarry", "EvalResult", "evaluate", "with_evaluation"]

@@ -10,7 +10,10 @@ pieces that segmented execution needs (checkpoint/resume, progress reporting, sw
 * ``update(carry) -> (carry, metrics)``: one training iteration; ``metrics`` is a flat
   dict of scalars (``lax.scan`` stacks them into ``[num_updates]`` arrays);
 * ``finalize(carry, metrics) -> result``: what ``trainer(key)`` returns (by default
-  ``(carry, metrics)``).
+  ``(carry, metrics)``);
+* ``params(carry) -> params`` (optional): the trainable parameters held in a carry (network
+  weights, Q-tables). Sweeps flag a run as diverged when any of them is non-finite; a
+  learner's policy (``make_policy``) acts with the carry or with these parameters.
 
 Running ``init``, then ``update`` ``num_updates`` times in any segmentation, then
 ``finalize`` gives bit-for-bit the result of ``trainer(key)``.
@@ -44,10 +47,13 @@ class Trainer:
     update: Callable[[Carry], tuple[Carry, Metrics]]
     num_updates: int
     finalize: Callable[[Carry, Metrics], Any] = _identity_finalize
+    params: Callable[[Carry], Any] | None = None  # the carry's trainable parameters
 
     def __post_init__(self):
         if not isinstance(self.num_updates, int) or self.num_updates < 1:
             raise ValueError(f"num_updates must be a positive int, got {self.num_updates!r}")
+        if self.params is not None and not callable(self.params):
+            raise ValueError(f"params must be None or a function of the carry, got {self.params!r}")
 
     def run(self, carry: Carry, num_updates: int) -> tuple[Carry, Metrics]:
         """Run ``num_updates`` iterations from ``carry``; metrics stacked ``[num_updates]``."""

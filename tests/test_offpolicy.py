@@ -16,7 +16,7 @@ from envs.core import Environment
 from envs.spaces import Box, Discrete
 from jaxrl.agents import ddpg, dqn, sac, td3
 from jaxrl.agents.off_policy import bootstrap_target
-from jaxrl.evaluate import evaluate
+from jaxrl.evaluate import evaluate, with_evaluation
 from jaxrl.replay import Transition
 
 # --------------------------------------------------------------------------- a toy env
@@ -214,7 +214,7 @@ def test_dqn_loss_is_td_error_of_hand_computed_target():
     """One DQN update on a fixed batch: the reported loss equals the MSE against
     r + gamma (1 - terminated) max_a Q_target(s', a), bootstrapping through truncation."""
     env = CountEnv()
-    config = dqn.DQNConfig(**TINY, total_timesteps=8, gamma=0.5)
+    config = dqn.DQNConfig(**TINY, total_timesteps=16, gamma=0.5)
     qnet = dqn._network(config, env, env.default_params)
     optimizer = dqn.make_optimizer(1e-3, None)
     online = jax.jit(qnet.init)(jax.random.key(0), jnp.zeros(2))
@@ -363,3 +363,34 @@ def test_sac_improves_on_pendulum():
     first = np.nanmean(np.asarray(metrics["episode_return"])[:1_000])  # random-action episodes
     assert first < -900.0  # Pendulum-v1 under random actions scores about -1200
     assert ret > -500.0, ret  # (-200 is reached by about 5k steps with 128-unit nets)
+
+
+def test_dqn_learns_frozen_lake_from_one_hot_observations():
+    """Discrete observations are one-hot encoded (this crashed with ScopeParamShapeError);
+    greedy DQN reaches the optimal return 1.0 on non-slippery FrozenLake-v1, both in the
+    program's own evaluation (with_evaluation) and in evaluate() afterwards."""
+    env, params = envs.make("FrozenLake-v1", is_slippery=False, max_steps_in_episode=30)
+    config = dqn.DQNConfig(
+        num_envs=4,
+        total_timesteps=8_000,
+        learning_rate=3e-3,
+        gamma=0.9,
+        batch_size=64,
+        buffer_size=8_000,
+        learning_starts=1_000,
+        train_frequency=4,
+        grad_updates_per_step=4,
+        target_update_period=25,
+        exploration_fraction=0.5,
+        hidden_sizes=(64,),
+    )
+    act = dqn.make_policy(config, env, params)
+    trainer = with_evaluation(
+        dqn.make_train(config, env, params), act, env, params, 250, eval_episodes=2, max_steps=30
+    )
+    carry, metrics = jax.jit(trainer)(jax.random.key(0))
+    assert carry.buffer.data.obs.shape == (8_000, 16)  # one-hot states in the buffer
+    eval_return = np.asarray(metrics["eval_return"])
+    assert np.isfinite(eval_return).sum() == 2  # updates 250 and 500 (the last)
+    assert eval_return[-1] == 1.0
+    assert _greedy_return(act, carry, env, params, jax.random.key(1), 4, 30) == 1.0

@@ -146,6 +146,19 @@ def test_truncation_bootstraps_value():
     np.testing.assert_allclose(value, 5.0, atol=0.3)
 
 
+def test_ppo_runs_on_discrete_observations():
+    """FrozenLake's Discrete states reach the networks one-hot encoded."""
+    env, params = envs.make("FrozenLake-v1", is_slippery=False)
+    config = ppo.PPOConfig(
+        num_envs=2, unroll_length=8, num_minibatches=2, update_epochs=1, total_timesteps=32
+    )
+    carry, metrics = jax.jit(ppo.make_train(config, env, params))(jax.random.key(0))
+    assert carry.obs.shape == (2, 16)
+    assert np.isfinite(np.asarray(metrics["value_loss"])).all()
+    action = ppo.make_policy(config, env, params)(carry, jnp.array([0, 5, 15]))
+    assert action.shape == (3,) and bool(jnp.all((action >= 0) & (action < 4)))
+
+
 # --------------------------------------------------------------------------- invariances
 
 TINY_PPO = ppo.PPOConfig(
@@ -279,7 +292,7 @@ def test_pmean_update_equals_global_batch():
     )
     half = dataclasses.replace(full, num_envs=2, pmean_axis="d")
     network = ro.build_actor_critic(full, CARTPOLE.observation_space(), CARTPOLE.action_space())
-    optimizer = ro.make_optimizer(full, full.update_epochs)
+    optimizer = ro.actor_critic_optimizer(full, full.update_epochs)
     params = network.init(jax.random.key(0), batch.obs[0])
 
     def step(config, batch):

@@ -66,7 +66,7 @@ TOL = 0.15  # on the mean over 8 seeds (per-seed errors are about 0.05-0.25)
 def trained(problem):
     env = problem[0]
     return {
-        name: jax.jit(jax.vmap(make_train(env, env.default_params, cfg)))(KEYS)
+        name: jax.jit(jax.vmap(make_train(cfg, env, env.default_params)))(KEYS)
         for name, (cfg, _) in CASES.items()
     }
 
@@ -94,7 +94,7 @@ def test_converges_to_dp_solution(problem, trained, name):
 def test_seed_in_batch_equals_seed_alone(problem, trained, name):
     env = problem[0]
     cfg = CASES[name][0]
-    alone = jax.jit(make_train(env, env.default_params, cfg))(KEYS[5])
+    alone = jax.jit(make_train(cfg, env, env.default_params))(KEYS[5])
     jax.tree.map(lambda b, a: np.testing.assert_array_equal(b[5], a), trained[name], alone)
 
 
@@ -107,7 +107,7 @@ def test_deterministic_q_learning_is_exact_in_both_modes():
     steps = dataclasses.replace(episodes, num_steps=6000, steps_per_update=500, scan_unroll=2)
     nonterminal = ~np.asarray(mdp.terminal)
     for cfg in (episodes, steps, dataclasses.replace(steps, count_visits=False)):
-        result = jax.jit(make_train(env, env.default_params, cfg))(jax.random.key(1))
+        result = jax.jit(make_train(cfg, env, env.default_params))(jax.random.key(1))
         np.testing.assert_array_equal(np.asarray(result.q)[nonterminal], q_star[nonterminal])
         assert (result.counts is None) == (not cfg.count_visits)
     assert result.episode_returns.shape == (12,)  # step mode: one mean per update
@@ -123,12 +123,12 @@ def test_truncation_bootstraps():
     env = TabularEnv(mdp, max_steps_in_episode=5)
     for algorithm in ("td0", "q_learning", "mc"):
         cfg = TabularConfig(algorithm=algorithm, num_episodes=300, alpha=0.1, episode_chunk=1)
-        result = jax.jit(make_train(env, env.default_params, cfg))(jax.random.key(0))
+        result = jax.jit(make_train(cfg, env, env.default_params))(jax.random.key(0))
         assert float(result.v[0]) == pytest.approx(5.0, abs=0.05), algorithm
         np.testing.assert_array_equal(result.episode_lengths, 5)
     # max_episode_steps truncates too (before the env's own limit).
     cfg = TabularConfig(algorithm="td0", num_episodes=300, alpha=0.1, max_episode_steps=3)
-    result = jax.jit(make_train(env, env.default_params, cfg))(jax.random.key(0))
+    result = jax.jit(make_train(cfg, env, env.default_params))(jax.random.key(0))
     assert float(result.v[0]) == pytest.approx(5.0, abs=0.05)
     np.testing.assert_array_equal(result.episode_lengths, 3)
 
@@ -139,7 +139,7 @@ def test_segmented_equals_fused_and_chunking_is_invisible(problem):
         algorithm="expected_sarsa", num_episodes=3, temperature=0.5, q_init="random",
         q_init_scale=0.5, alpha_schedule="visit", episode_chunk=1,
     )  # fmt: skip
-    trainer = make_train(env, env.default_params, cfg)
+    trainer = make_train(cfg, env, env.default_params)
     key = jax.random.key(7)
     fused = jax.jit(trainer)(key)
     # Eager (no jit) update by update, as a Python loop.
@@ -153,7 +153,7 @@ def test_segmented_equals_fused_and_chunking_is_invisible(problem):
     jax.tree.map(np.testing.assert_array_equal, fused, segmented)
     # The episode loop's chunk size changes speed, never results.
     chunked = jax.jit(
-        make_train(env, env.default_params, dataclasses.replace(cfg, episode_chunk=4))
+        make_train(dataclasses.replace(cfg, episode_chunk=4), env, env.default_params)
     )
     jax.tree.map(np.testing.assert_array_equal, fused, chunked(key))
 
@@ -161,14 +161,14 @@ def test_segmented_equals_fused_and_chunking_is_invisible(problem):
 def test_sweep_equals_individual_runs(problem):
     env = problem[0]
     base = TabularConfig(algorithm="sarsa", num_episodes=20, episode_chunk=1)
-    fn = config_fn(lambda cfg: make_train(env, env.default_params, cfg), base)
+    fn = config_fn(lambda cfg: make_train(cfg, env, env.default_params), base)
     grid = {"alpha": [0.1, 0.5], "epsilon": [0.05, 0.3]}
     res = run_sweep(fn, grid, num_seeds=3, base_seed=11)
     assert res.axes == ("alpha", "epsilon", "seed")
     assert res.values.q.shape == (2, 2, 3, 4, 2)
     for i, alpha in enumerate(grid["alpha"]):
         cfg = dataclasses.replace(base, alpha=alpha, epsilon=0.3)
-        alone = jax.jit(make_train(env, env.default_params, cfg))
+        alone = jax.jit(make_train(cfg, env, env.default_params))
         for k in range(3):
             out = alone(jax.random.fold_in(jax.random.key(11), k))
             swept = jax.tree.map(lambda x, i=i, k=k: x[i, 1, k], res.values)
@@ -182,9 +182,9 @@ def test_initialisation_options(problem):
         (TabularConfig(q_init="random", q_init_scale=0.01), lambda q: np.abs(q).max() <= 0.01),
         (TabularConfig(), lambda q: np.all(q == 0.0)),
     ]:
-        q = np.asarray(make_train(env, env.default_params, cfg).init(jax.random.key(0)).tables.q)
+        q = np.asarray(make_train(cfg, env, env.default_params).init(jax.random.key(0)).tables.q)
         assert q.shape == (4, 2) and check(q)
-    q = make_train(env, None, TabularConfig(q_init="random")).init(jax.random.key(0)).tables.q
+    q = make_train(TabularConfig(q_init="random"), env, None).init(jax.random.key(0)).tables.q
     assert len(np.unique(np.asarray(q))) == 8
 
 

@@ -188,10 +188,10 @@ def test_bad_configs_raise(kwargs, match):
 def test_bad_shapes_raise_at_make_train():
     env = _env()  # S = 7, A = 1
     with pytest.raises(ValueError, match=r"TD policy must have shape \[S, A\]=\(7, 1\)"):
-        make_train(env, env.default_params, TabularConfig(algorithm="td0", policy=np.ones((5, 1))))
+        make_train(TabularConfig(algorithm="td0", policy=np.ones((5, 1))), env, env.default_params)
     with pytest.raises(ValueError, match="action_mask must have shape"):
         cfg = TabularConfig(action_mask=np.ones((3, 1), bool))
-        make_train(env, env.default_params, cfg)
+        make_train(cfg, env, env.default_params)
     with pytest.raises(ValueError, match="Discrete observation"):
         from envs.spaces import Box
 
@@ -199,7 +199,7 @@ def test_bad_shapes_raise_at_make_train():
             def observation_space(self, params=None):
                 return Box(0.0, 1.0, (2,))
 
-        make_train(BoxEnv(random_walk()), None, TabularConfig())
+        make_train(TabularConfig(), BoxEnv(random_walk()), None)
 
 
 def test_config_is_frozen_and_sweepable():

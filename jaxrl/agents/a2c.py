@@ -25,16 +25,17 @@ import jax.numpy as jnp
 import optax
 
 from envs.core import Environment
+from jaxrl.agents.optim import apply_gradients
 from jaxrl.agents.rollout import (
     ActorCriticState,
     Batch,
     act_with,
-    build_actor_critic,
+    actor_critic_optimizer,
+    actor_critic_params,
+    build_actor_critic_agent,
     check_actor_critic_config,
-    check_actor_critic_env,
     collect_gae_batch,
     init_actor_critic,
-    make_optimizer,
     make_vec_env,
     pmean,
     psum,
@@ -132,10 +133,10 @@ def a2c_update(
     )
     grads, metrics = jax.grad(a2c_loss, has_aux=True)(state.params, network, batch, config)
     grads = pmean(grads, config.pmean_axis)
-    updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
+    params, opt_state = apply_gradients(optimizer, grads, state.opt_state, state.params)
     update_step = state.update_step + 1
     state = state.replace(
-        params=optax.apply_updates(state.params, updates),
+        params=params,
         opt_state=opt_state,
         key=key,
         update_step=update_step,
@@ -151,9 +152,8 @@ def a2c_update(
 def make_train(config: A2CConfig, env: Environment, env_params: Any = None) -> Trainer:
     """A2C on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv)."""
     env_params = env.default_params if env_params is None else env_params
-    obs_space, act_space = check_actor_critic_env(config, env, env_params, "A2C")
-    network = build_actor_critic(config, obs_space, act_space)
-    optimizer = make_optimizer(config, 1)
+    _, _, network = build_actor_critic_agent(config, env, env_params, "A2C")
+    optimizer = actor_critic_optimizer(config, 1)
     vec_env = make_vec_env(env, config.num_envs)
 
     def init(key: jax.Array) -> ActorCriticState:
@@ -162,14 +162,16 @@ def make_train(config: A2CConfig, env: Environment, env_params: Any = None) -> T
     def update(state: ActorCriticState) -> tuple[ActorCriticState, dict[str, jax.Array]]:
         return a2c_update(state, network, optimizer, vec_env, env_params, config)
 
-    return Trainer(init=init, update=update, num_updates=config.num_updates)
+    return Trainer(
+        init=init, update=update, num_updates=config.num_updates, params=actor_critic_params
+    )
 
 
 def make_policy(config: A2CConfig, env: Environment, env_params: Any = None):
-    """``act(carry_or_params, obs, key=None) -> action``; greedy when ``key`` is None."""
+    """``act(carry_or_params, obs, key=None) -> action``; greedy when ``key`` is None.
+    Params: ``Trainer.params(carry)`` = ``carry.params``."""
     env_params = env.default_params if env_params is None else env_params
-    obs_space, act_space = check_actor_critic_env(config, env, env_params, "A2C")
-    network = build_actor_critic(config, obs_space, act_space)
+    obs_space, act_space, network = build_actor_critic_agent(config, env, env_params, "A2C")
     return act_with(network, act_space, obs_space, config.normalize_observations)
 
 

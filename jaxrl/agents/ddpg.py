@@ -57,7 +57,8 @@ def make_train(config: DDPGConfig, env: Environment, env_params: Any) -> Trainer
 
 def make_policy(config: DDPGConfig, env: Environment, env_params: Any):
     """``act(params_or_carry, obs, key=None)``: ``mu(obs)`` when ``key`` is None, else with
-    exploration noise; actions in the base env's bounds. Params: ``carry.learner.actor_params``."""
+    exploration noise; actions in the base env's bounds. Params: ``Trainer.params(carry)``
+    (an ``ActorCriticParams``)."""
     return make_deterministic_policy(
         config, env, env_params, name="DDPG", exploration_noise=config.exploration_noise
     )

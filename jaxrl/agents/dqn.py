@@ -32,8 +32,9 @@ from jaxrl.agents.off_policy import (
     check_action_space,
     make_act,
     make_off_policy_train,
-    make_optimizer,
+    obs_shape,
 )
+from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.config import check_choice, check_positive_int, check_range
 from jaxrl.qnets import DiscreteQNetwork
 from jaxrl.replay import Transition
@@ -124,10 +125,11 @@ def td_loss(td: jax.Array, kind: str) -> jax.Array:
 
 
 def _network(config: DQNConfig, env: Environment, env_params: Any) -> DiscreteQNetwork:
+    """The Q-network of ``make_train`` and ``make_policy`` (built in one place)."""
     space = check_action_space(env, env_params, "DQN", Discrete)
     return DiscreteQNetwork(
         num_actions=space.n,
-        obs_shape=tuple(env.observation_space(env_params).shape),
+        obs_shape=obs_shape(env, env_params),
         hidden=config.hidden_sizes,
         activation=config.activation,
     )
@@ -189,8 +191,7 @@ def _learn(
         return td_loss(q_taken - target, config.loss), q_taken
 
     (loss, q_taken), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
-    updates, opt_state = optimizer.update(grads, state.opt_state, state.params)
-    params = optax.apply_updates(state.params, updates)
+    params, opt_state = apply_gradients(optimizer, grads, state.opt_state, state.params)
     step = state.step + 1
     target_params = periodic_update(
         state.target_params, params, step, config.target_update_period, config.tau
@@ -207,8 +208,14 @@ def make_train(config: DQNConfig, env: Environment, env_params: Any) -> Trainer:
         init=functools.partial(_init, qnet, optimizer),
         explore=functools.partial(_explore, config, qnet),
         learn=functools.partial(_learn, config, qnet, optimizer),
+        params=_params,
     )
     return make_off_policy_train(config, env, env_params, agent)
+
+
+def _params(state: DQNState) -> Any:
+    """The trainable parameters: the online Q-network's."""
+    return state.params
 
 
 def _select(
@@ -228,13 +235,13 @@ def _select(
 
 def make_policy(config: DQNConfig, env: Environment, env_params: Any):
     """``act(params_or_carry, obs, key=None)``: greedy when ``key`` is None, else
-    epsilon-greedy with ``end_e``. Params: ``carry.learner.params``."""
+    epsilon-greedy with ``end_e``. Params: ``Trainer.params(carry)`` = ``carry.learner.params``."""
     qnet = _network(config, env, env_params)
     return make_act(
         config,
         env,
         env_params,
-        lambda learner: learner.params,
+        _params,
         functools.partial(_select, config, qnet),
     )
 

@@ -15,9 +15,12 @@ An agent supplies an :class:`OffPolicyAgent` (three pure functions: ``init``, ``
    this is brax's SAC loop (one env step of ``num_envs`` envs, then ``grad_updates_per_step``
    SGD steps); with ``train_frequency=10, grad_updates_per_step=1`` it is CleanRL's DQN loop.
 
-Rewards are multiplied by ``reward_scaling`` and observations normalised by running
-statistics (``normalize_observations``, :mod:`jaxrl.running_stats`) when a minibatch is
-drawn; the buffer keeps raw values.
+Observations are encoded as every deep agent encodes them (:func:`jaxrl.agents.spaces.
+encode_obs`: one-hot for ``Discrete`` observation spaces, float32 otherwise) as they leave
+the env, so the buffer, the networks and the policy all see encoded observations. Rewards are
+multiplied by ``reward_scaling`` and observations normalised by running statistics
+(``normalize_observations``, :mod:`jaxrl.running_stats`) when a minibatch is drawn; the
+buffer keeps unnormalised values.
 """
 
 from __future__ import annotations
@@ -30,12 +33,19 @@ from typing import Any, NamedTuple
 import flax.struct
 import jax
 import jax.numpy as jnp
-import optax
 
 from envs.core import Environment
-from envs.spaces import Box, Discrete
+from envs.spaces import Box, Discrete, Space
 from envs.wrappers import AutoReset, EpisodeStatistics, RescaleAction, VecEnv
-from jaxrl.config import check_choice, check_positive_int, check_range
+from jaxrl.agents.optim import make_optimizer
+from jaxrl.agents.spaces import encode_obs, encoded_obs_shape
+from jaxrl.config import (
+    check_choice,
+    check_finite_fields,
+    check_hidden_sizes,
+    check_positive_int,
+    check_range,
+)
 from jaxrl.nets import ACTIVATIONS
 from jaxrl.replay import ReplayBuffer, Transition, add_batch, init_buffer, sample
 from jaxrl.running_stats import RunningStats, init_stats, normalize, update_stats
@@ -71,6 +81,7 @@ class OffPolicyConfig:
     activation: str = "relu"
 
     def __post_init__(self):
+        check_finite_fields(self)
         for name in (
             "num_envs",
             "total_timesteps",
@@ -95,6 +106,12 @@ class OffPolicyConfig:
                 f"total_timesteps ({self.total_timesteps}) must be >= num_envs * "
                 f"train_frequency ({self.steps_per_update}), the env steps of one update"
             )
+        if self.num_updates * self.steps_per_update <= self.learning_starts:
+            raise ValueError(
+                f"total_timesteps ({self.total_timesteps}) must exceed learning_starts "
+                f"({self.learning_starts}): the run's {self.num_updates * self.steps_per_update} "
+                "env steps would end before the first gradient update"
+            )
         check_range("learning_rate", self.learning_rate, 0.0, low_open=True)
         check_range("gamma", self.gamma, 0.0, 1.0)
         check_range("tau", self.tau, 0.0, 1.0, low_open=True)
@@ -105,11 +122,7 @@ class OffPolicyConfig:
             raise ValueError(
                 f"normalize_observations must be a bool, got {self.normalize_observations!r}"
             )
-        hidden = self.hidden_sizes
-        if not isinstance(hidden, tuple) or not hidden:
-            raise ValueError(f"hidden_sizes must be a non-empty tuple of ints, got {hidden!r}")
-        for width in hidden:
-            check_positive_int("hidden_sizes", width)
+        check_hidden_sizes("hidden_sizes", self.hidden_sizes)
         check_choice("activation", self.activation, tuple(ACTIVATIONS))
 
     @property
@@ -126,17 +139,30 @@ class OffPolicyConfig:
 class OffPolicyAgent(NamedTuple):
     """What an agent plugs into the shared loop (all pure, jittable).
 
+    Observations reaching ``explore`` and ``learn`` are encoded (:func:`encode_obs`), shape
+    :func:`obs_shape` of the env.
+
     ``init(key) -> learner``: the agent's state (params, targets, optimizer states, counters).
     ``explore(learner, obs [N, *obs_shape], key, env_steps) -> (action [N, ...], metrics)``:
     exploration actions (continuous ones in ``[-1, 1]``); ``env_steps`` drives schedules.
     ``learn(learner, batch, key) -> (learner, metrics)``: one gradient update on a
     :class:`~jaxrl.replay.Transition` minibatch (leaves ``[batch_size, ...]``, observations
     already normalised, rewards already scaled).
+    ``params(learner) -> params`` (optional): the trainable parameters (``Trainer.params``
+    and what the agent's policy accepts in place of the carry).
     """
 
     init: Callable[[jax.Array], Any]
     explore: Callable[[Any, jax.Array, jax.Array, jax.Array], tuple[jax.Array, Metrics]]
     learn: Callable[[Any, Transition, jax.Array], tuple[Any, Metrics]]
+    params: Callable[[Any], Any] | None = None
+
+
+class ActorCriticParams(NamedTuple):
+    """Trainable parameters of the actor-critic agents (DDPG, TD3, SAC)."""
+
+    actor: Any
+    critic: Any  # stacked over the critics
 
 
 @flax.struct.dataclass
@@ -146,7 +172,7 @@ class OffPolicyCarry:
     learner: Any  # agent-specific state (see each agent's docs)
     buffer: ReplayBuffer  # leaves [buffer_size, ...]
     env_state: Any  # vectorised env state, leaves [N, ...]
-    obs: jax.Array  # [N, *obs_shape] current raw observations
+    obs: jax.Array  # [N, *obs_shape] current encoded observations (not normalised)
     obs_stats: RunningStats  # running observation statistics (unused unless normalising)
     key: jax.Array
     env_steps: jax.Array  # [] int32 transitions collected so far
@@ -160,6 +186,7 @@ class _Context(NamedTuple):
     env_params: Any
     agent: OffPolicyAgent
     action_space: Discrete | Box  # per-env space the agent acts in ([-1, 1] boxes)
+    obs_space: Space  # per-env observation space (before encoding)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -176,14 +203,16 @@ def bootstrap_target(
     return r_t + gamma * (1.0 - terminated_t.astype(jnp.float32)) * v_t
 
 
-def make_optimizer(
-    learning_rate: jax.Array | float, max_grad_norm: jax.Array | float | None
-) -> optax.GradientTransformation:
-    """Adam, optionally behind global-norm clipping (``max_grad_norm=None``: no clipping)."""
-    adam = optax.adam(learning_rate)
-    if max_grad_norm is None:
-        return adam
-    return optax.chain(optax.clip_by_global_norm(max_grad_norm), adam)
+def obs_shape(env: Environment, env_params: Any) -> tuple[int, ...]:
+    """Shape of one encoded observation of ``env``: what the agents' networks are built for.
+    ``ValueError`` unless it is a vector (rank 1) or an image (rank 3)."""
+    space = env.observation_space(env_params)
+    shape = encoded_obs_shape(space)
+    if len(shape) not in (1, 3):
+        raise ValueError(
+            f"off-policy agents need vector (rank 1) or image (rank 3) observations, got {space!r}"
+        )
+    return shape
 
 
 def check_action_space(env: Environment, env_params: Any, agent: str, kind: type) -> Any:
@@ -229,6 +258,7 @@ def _prepare_batch(ctx: _Context, stats: RunningStats, batch: Transition) -> Tra
 def _init(ctx: _Context, key: jax.Array) -> OffPolicyCarry:
     key_env, key_learner, key_run = jax.random.split(key, 3)
     obs, env_state = ctx.env.reset(key_env, ctx.env_params)
+    obs = encode_obs(ctx.obs_space, obs)
     if isinstance(ctx.action_space, Discrete):
         action = jnp.zeros((), jnp.int32)
     else:
@@ -264,11 +294,12 @@ def _collect_step(
     obs, env_state, reward, terminated, truncated, info = ctx.env.step(
         key_env, carry.env_state, action, ctx.env_params
     )
+    obs = encode_obs(ctx.obs_space, obs)
     transition = Transition(
         obs=carry.obs,
         action=action,
         reward=reward.astype(jnp.float32),
-        next_obs=info["final_obs"],
+        next_obs=encode_obs(ctx.obs_space, info["final_obs"]),
         terminated=terminated,
     )
     obs_stats = carry.obs_stats
@@ -336,13 +367,26 @@ def make_off_policy_train(
     config: OffPolicyConfig, env: Environment, env_params: Any, agent: OffPolicyAgent
 ) -> Trainer:
     """The :class:`~jaxrl.training.Trainer` of ``agent`` on the base env ``env``."""
+    obs_shape(env, env_params)  # validates the observation space
     venv = wrap_env(env, config.num_envs)
-    ctx = _Context(config, venv, env_params, agent, venv.action_space(env_params))
+    ctx = _Context(
+        config,
+        venv,
+        env_params,
+        agent,
+        venv.action_space(env_params),
+        venv.observation_space(env_params),
+    )
     return Trainer(
         init=functools.partial(_init, ctx),
         update=functools.partial(_update, ctx),
         num_updates=config.num_updates,
+        params=None if agent.params is None else functools.partial(_carry_params, agent),
     )
+
+
+def _carry_params(agent: OffPolicyAgent, carry: OffPolicyCarry) -> Any:
+    return agent.params(carry.learner)
 
 
 # --------------------------------------------------------------------------- evaluation
@@ -352,22 +396,25 @@ def make_act(
     config: OffPolicyConfig,
     env: Environment,
     env_params: Any,
-    policy_params: Callable[[Any], Any],
+    params: Callable[[Any], Any],
     select: Callable[[Any, jax.Array, jax.Array | None], jax.Array],
 ) -> Callable[[Any, jax.Array, jax.Array | None], jax.Array]:
     """Evaluation policy ``act(params_or_carry, obs, key=None) -> action`` on the base env.
 
-    ``select(params, obs, key)`` picks actions from (normalised) observations; continuous
-    actions in ``[-1, 1]`` are mapped to the base env's ``Box``. Pass the
-    :class:`OffPolicyCarry` (``policy_params(carry.learner)`` gives the params; its running
-    statistics normalise ``obs``) or the bare params (only without ``normalize_observations``).
-    ``obs`` is ``[*obs_shape]`` or batched ``[B, *obs_shape]``.
+    ``params(learner)`` gives the agent's trainable parameters (as ``OffPolicyAgent.params``);
+    ``select(params, obs, key)`` picks actions from encoded (and normalised) observations;
+    continuous actions in ``[-1, 1]`` are mapped to the base env's ``Box``. Pass the
+    :class:`OffPolicyCarry` (its running statistics normalise ``obs``) or the parameters
+    (``Trainer.params(carry)``; only without ``normalize_observations``). ``obs`` is a raw env
+    observation ``[*obs_shape]`` or a batch ``[B, *obs_shape]``.
     """
     space = env.action_space(env_params)
+    obs_space = env.observation_space(env_params)
 
     def act(params_or_carry: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
+        obs = encode_obs(obs_space, obs)
         if isinstance(params_or_carry, OffPolicyCarry):
-            params = policy_params(params_or_carry.learner)
+            trained = params(params_or_carry.learner)
             if config.normalize_observations:
                 obs = normalize(params_or_carry.obs_stats, obs)
         elif config.normalize_observations:
@@ -376,8 +423,8 @@ def make_act(
                 "observation statistics), not bare params"
             )
         else:
-            params = params_or_carry
-        action = select(params, obs, key)
+            trained = params_or_carry
+        action = select(trained, obs, key)
         if isinstance(space, Box):
             low = jnp.asarray(space.low, jnp.float32)
             high = jnp.asarray(space.high, jnp.float32)
@@ -388,6 +435,7 @@ def make_act(
 
 
 __all__ = [
+    "ActorCriticParams",
     "OffPolicyAgent",
     "OffPolicyCarry",
     "OffPolicyConfig",
@@ -396,5 +444,6 @@ __all__ = [
     "make_act",
     "make_off_policy_train",
     "make_optimizer",
+    "obs_shape",
     "wrap_env",
 ]

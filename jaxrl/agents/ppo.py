@@ -29,16 +29,17 @@ import jax.numpy as jnp
 import optax
 
 from envs.core import Environment
+from jaxrl.agents.optim import apply_gradients
 from jaxrl.agents.rollout import (
     ActorCriticState,
     Batch,
     act_with,
-    build_actor_critic,
+    actor_critic_optimizer,
+    actor_critic_params,
+    build_actor_critic_agent,
     check_actor_critic_config,
-    check_actor_critic_env,
     collect_gae_batch,
     init_actor_critic,
-    make_optimizer,
     make_vec_env,
     pmean,
     psum,
@@ -200,8 +201,7 @@ def sgd_epochs(
         params, opt_state = carry
         grads, metrics = grad_fn(params, network, minibatch, config)
         grads = pmean(grads, config.pmean_axis)
-        updates, opt_state = optimizer.update(grads, opt_state, params)
-        return (optax.apply_updates(params, updates), opt_state), metrics
+        return apply_gradients(optimizer, grads, opt_state, params), metrics
 
     def epoch(carry, key):
         perm = jax.random.permutation(key, config.batch_size)
@@ -254,9 +254,8 @@ def ppo_update(
 def make_train(config: PPOConfig, env: Environment, env_params: Any = None) -> Trainer:
     """PPO on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv)."""
     env_params = env.default_params if env_params is None else env_params
-    obs_space, act_space = check_actor_critic_env(config, env, env_params, "PPO")
-    network = build_actor_critic(config, obs_space, act_space)
-    optimizer = make_optimizer(config, config.num_minibatches * config.update_epochs)
+    _, _, network = build_actor_critic_agent(config, env, env_params, "PPO")
+    optimizer = actor_critic_optimizer(config, config.num_minibatches * config.update_epochs)
     vec_env = make_vec_env(env, config.num_envs)
 
     def init(key: jax.Array) -> ActorCriticState:
@@ -265,14 +264,16 @@ def make_train(config: PPOConfig, env: Environment, env_params: Any = None) -> T
     def update(state: ActorCriticState) -> tuple[ActorCriticState, dict[str, jax.Array]]:
         return ppo_update(state, network, optimizer, vec_env, env_params, config)
 
-    return Trainer(init=init, update=update, num_updates=config.num_updates)
+    return Trainer(
+        init=init, update=update, num_updates=config.num_updates, params=actor_critic_params
+    )
 
 
 def make_policy(config: PPOConfig, env: Environment, env_params: Any = None):
-    """``act(carry_or_params, obs, key=None) -> action``; greedy when ``key`` is None."""
+    """``act(carry_or_params, obs, key=None) -> action``; greedy when ``key`` is None.
+    Params: ``Trainer.params(carry)`` = ``carry.params``."""
     env_params = env.default_params if env_params is None else env_params
-    obs_space, act_space = check_actor_critic_env(config, env, env_params, "PPO")
-    network = build_actor_critic(config, obs_space, act_space)
+    obs_space, act_space, network = build_actor_critic_agent(config, env, env_params, "PPO")
     return act_with(network, act_space, obs_space, config.normalize_observations)
 
 

@@ -35,6 +35,7 @@ import optax
 from envs.core import Environment
 from envs.spaces import Discrete
 from envs.wrappers import VecEnv
+from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.agents.rollout import (
     Trajectory,
     check_spaces,
@@ -49,7 +50,13 @@ from jaxrl.agents.rollout import (
     reset,
     rollout,
 )
-from jaxrl.config import check_choice, check_positive_int, check_range
+from jaxrl.config import (
+    check_choice,
+    check_finite_fields,
+    check_hidden_sizes,
+    check_positive_int,
+    check_range,
+)
 from jaxrl.losses import (
     entropy_loss,
     normalize_advantages,
@@ -87,6 +94,7 @@ class ReinforceConfig:
     pmean_axis: str | None = None  # data-parallel axis (see jaxrl.agents.ppo)
 
     def __post_init__(self):
+        check_finite_fields(self)
         check_positive_int("num_envs", self.num_envs)
         check_positive_int("max_episode_steps", self.max_episode_steps)
         check_positive_int("total_episodes", self.total_episodes)
@@ -101,16 +109,20 @@ class ReinforceConfig:
         check_range("ent_coef", self.ent_coef, 0.0)
         check_range("max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
         check_choice("activation", self.activation, tuple(ACTIVATIONS))
-        if not isinstance(self.hidden_sizes, tuple) or not self.hidden_sizes:
-            raise ValueError(f"hidden_sizes must be a non-empty tuple, got {self.hidden_sizes!r}")
-        for width in self.hidden_sizes:
-            check_positive_int("hidden_sizes entries", width)
+        check_hidden_sizes("hidden_sizes", self.hidden_sizes)
         if self.init_log_std is not None:
             check_range("init_log_std", self.init_log_std, -20.0, 5.0)
 
     @property
     def num_updates(self) -> int:
         return self.total_episodes // self.num_envs
+
+
+class ReinforceParams(NamedTuple):
+    """``Trainer.params`` of REINFORCE."""
+
+    policy: Any
+    value: Any  # None without a baseline
 
 
 @flax.struct.dataclass
@@ -125,6 +137,8 @@ class ReinforceState:
 
 
 def _networks(config: ReinforceConfig, env: Environment, env_params: Any):
+    """``(obs_space, act_space, policy, value)``: ``make_train`` and ``make_policy`` both
+    build their networks here."""
     obs_space, act_space = check_spaces(env, env_params, "REINFORCE")
     if config.init_log_std is not None and isinstance(act_space, Discrete):
         raise ValueError(
@@ -138,8 +152,9 @@ def _networks(config: ReinforceConfig, env: Environment, env_params: Any):
     return obs_space, act_space, policy, value
 
 
-def _optimizer(config: ReinforceConfig, learning_rate: Any) -> optax.GradientTransformation:
-    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(learning_rate))
+def reinforce_params(state: ReinforceState) -> ReinforceParams:
+    """The trainable parameters of a carry (``Trainer.params``)."""
+    return ReinforceParams(policy=state.policy_params, value=state.value_params)
 
 
 def first_episode_mask(done: jax.Array) -> jax.Array:
@@ -209,26 +224,20 @@ def reinforce_update(
         return pg - config.ent_coef * entropy, {"policy_loss": pg, "entropy": entropy}
 
     grads, metrics = jax.grad(policy_loss, has_aux=True)(state.policy_params)
-    updates, policy_opt_state = learner.policy_opt.update(
-        pmean(grads, axis), state.policy_opt_state, state.policy_params
+    policy_params, policy_opt_state = apply_gradients(
+        learner.policy_opt, pmean(grads, axis), state.policy_opt_state, state.policy_params
     )
-    state = state.replace(
-        policy_params=optax.apply_updates(state.policy_params, updates),
-        policy_opt_state=policy_opt_state,
-    )
+    state = state.replace(policy_params=policy_params, policy_opt_state=policy_opt_state)
     if config.baseline:
 
         def baseline_loss(params):
             return value_loss(value.apply(params, traj.obs), returns, alive)
 
         metrics["value_loss"], grads = jax.value_and_grad(baseline_loss)(state.value_params)
-        updates, value_opt_state = learner.value_opt.update(
-            pmean(grads, axis), state.value_opt_state, state.value_params
+        value_params, value_opt_state = apply_gradients(
+            learner.value_opt, pmean(grads, axis), state.value_opt_state, state.value_params
         )
-        state = state.replace(
-            value_params=optax.apply_updates(state.value_params, updates),
-            value_opt_state=value_opt_state,
-        )
+        state = state.replace(value_params=value_params, value_opt_state=value_opt_state)
     steps = psum(jnp.sum(alive.astype(jnp.int32)), axis)
     state = state.replace(
         key=key, update_step=state.update_step + 1, env_steps=state.env_steps + steps
@@ -252,8 +261,8 @@ def make_train(config: ReinforceConfig, env: Environment, env_params: Any = None
     learner = _Learner(
         policy=policy,
         value=value,
-        policy_opt=_optimizer(config, config.learning_rate),
-        value_opt=_optimizer(config, config.value_learning_rate),
+        policy_opt=make_optimizer(config.learning_rate, config.max_grad_norm),
+        value_opt=make_optimizer(config.value_learning_rate, config.max_grad_norm),
         vec_env=make_vec_env(env, config.num_envs),
         env_params=env_params,
     )
@@ -276,17 +285,25 @@ def make_train(config: ReinforceConfig, env: Environment, env_params: Any = None
     def update(state: ReinforceState) -> tuple[ReinforceState, dict[str, jax.Array]]:
         return reinforce_update(state, learner, config)
 
-    return Trainer(init=init, update=update, num_updates=config.num_updates)
+    return Trainer(
+        init=init, update=update, num_updates=config.num_updates, params=reinforce_params
+    )
 
 
 def make_policy(config: ReinforceConfig, env: Environment, env_params: Any = None):
-    """``act(carry_or_policy_params, obs, key=None) -> action``; greedy when ``key`` is None."""
+    """``act(params_or_carry, obs, key=None) -> action``; greedy when ``key`` is None.
+
+    ``params_or_carry``: the carry, ``Trainer.params(carry)`` (a :class:`ReinforceParams`) or
+    the bare policy parameters ``carry.policy_params``.
+    """
     env_params = env.default_params if env_params is None else env_params
     obs_space, act_space, policy, _ = _networks(config, env, env_params)
 
     def act(params_or_carry: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
         if isinstance(params_or_carry, ReinforceState):
-            params_or_carry = params_or_carry.policy_params
+            params_or_carry = reinforce_params(params_or_carry)
+        if isinstance(params_or_carry, ReinforceParams):
+            params_or_carry = params_or_carry.policy
         dist = policy.apply(params_or_carry, encode_obs(obs_space, obs))
         return env_action(act_space, dist.mode() if key is None else dist.sample(key))
 
@@ -295,10 +312,12 @@ def make_policy(config: ReinforceConfig, env: Environment, env_params: Any = Non
 
 __all__ = [
     "ReinforceConfig",
+    "ReinforceParams",
     "ReinforceState",
     "first_episode_mask",
     "make_policy",
     "make_train",
     "monte_carlo_advantages",
+    "reinforce_params",
     "reinforce_update",
 ]

@@ -13,8 +13,8 @@
   replicas that each run their own slice of the envs) :func:`replica_key` decorrelates the
   env streams, and statistics are averaged with ``lax.pmean``/``psum``.
 
-Observations from ``Discrete`` observation spaces are one-hot encoded (:func:`encode_obs`);
-everything else is cast to float32.
+Observations are encoded by :func:`jaxrl.agents.spaces.encode_obs` (one-hot for ``Discrete``
+observation spaces, float32 otherwise), the step the off-policy loop shares.
 """
 
 from __future__ import annotations
@@ -31,7 +31,15 @@ import optax
 from envs.core import Environment
 from envs.spaces import Box, Discrete, Space
 from envs.wrappers import AutoReset, EpisodeStatistics, VecEnv
-from jaxrl.config import check_choice, check_positive_int, check_range
+from jaxrl.agents.optim import make_optimizer
+from jaxrl.agents.spaces import encode_obs, encoded_obs_shape, env_action
+from jaxrl.config import (
+    check_choice,
+    check_finite_fields,
+    check_hidden_sizes,
+    check_positive_int,
+    check_range,
+)
 from jaxrl.nets import ACTIVATIONS, ActorCritic, activation_fn, actor_critic_for
 from jaxrl.returns import gae_advantages
 from jaxrl.running_stats import RunningStats, init_stats, normalize, update_stats
@@ -40,25 +48,6 @@ ActFn = Callable[[jax.Array, jax.Array], tuple[jax.Array, jax.Array]]  # (key, o
 
 
 # --------------------------------------------------------------------------- spaces
-
-
-def encoded_obs_shape(space: Space) -> tuple[int, ...]:
-    """Shape of :func:`encode_obs` of one observation."""
-    return (int(space.n),) if isinstance(space, Discrete) else tuple(space.shape)
-
-
-def encode_obs(space: Space, obs: jax.Array) -> jax.Array:
-    """One-hot for ``Discrete`` observations, float32 otherwise (any leading batch axes)."""
-    if isinstance(space, Discrete):
-        return jax.nn.one_hot(obs, int(space.n), dtype=jnp.float32)
-    return jnp.asarray(obs, jnp.float32)
-
-
-def env_action(space: Space, action: jax.Array) -> jax.Array:
-    """Action as sent to the env: clipped to a ``Box``'s bounds (log-probs use the raw one)."""
-    if isinstance(space, Box):
-        return jnp.clip(action, jnp.asarray(space.low, action.dtype), space.high)
-    return action
 
 
 def check_spaces(env: Environment, env_params: Any, agent: str) -> tuple[Space, Space]:
@@ -296,7 +285,8 @@ def collect_gae_batch(
 
 
 def check_actor_critic_config(config: Any) -> None:
-    """``__post_init__`` checks of the fields A2C and PPO configs share."""
+    """``__post_init__`` checks of the fields A2C and PPO configs share (run first)."""
+    check_finite_fields(config)
     check_positive_int("num_envs", config.num_envs)
     check_positive_int("unroll_length", config.unroll_length)
     check_positive_int("total_timesteps", config.total_timesteps)
@@ -308,11 +298,7 @@ def check_actor_critic_config(config: Any) -> None:
     check_range("max_grad_norm", config.max_grad_norm, 0.0, low_open=True)
     check_range("reward_scaling", config.reward_scaling, 0.0, low_open=True)
     check_choice("activation", config.activation, tuple(ACTIVATIONS))
-    hidden = config.hidden_sizes
-    if not isinstance(hidden, tuple) or not hidden:
-        raise ValueError(f"hidden_sizes must be a non-empty tuple of ints, got {hidden!r}")
-    for width in hidden:
-        check_positive_int("hidden_sizes entries", width)
+    check_hidden_sizes("hidden_sizes", config.hidden_sizes)
     if config.pmean_axis is not None and not isinstance(config.pmean_axis, str):
         raise ValueError(f"pmean_axis must be None or an axis name, got {config.pmean_axis!r}")
     if config.init_log_std is not None:
@@ -343,10 +329,24 @@ def build_actor_critic(config: Any, obs_space: Space, act_space: Space) -> Actor
     )
 
 
-def make_optimizer(config: Any, steps_per_update: int) -> optax.GradientTransformation:
-    """``clip_by_global_norm(max_grad_norm)`` + Adam (eps 1e-5). With ``anneal_lr`` the rate
-    falls linearly per update (``steps_per_update`` optimizer steps) to 0 after
-    ``num_updates`` (CleanRL's schedule)."""
+def build_actor_critic_agent(
+    config: Any, env: Environment, env_params: Any, agent: str
+) -> tuple[Space, Space, ActorCritic]:
+    """``(obs_space, act_space, network)`` of A2C/PPO: ``make_train`` and ``make_policy``
+    both build their network here."""
+    obs_space, act_space = check_actor_critic_env(config, env, env_params, agent)
+    return obs_space, act_space, build_actor_critic(config, obs_space, act_space)
+
+
+def actor_critic_params(state: ActorCriticState) -> Any:
+    """``Trainer.params`` of A2C/PPO: the policy and value network parameters."""
+    return state.params
+
+
+def actor_critic_optimizer(config: Any, steps_per_update: int) -> optax.GradientTransformation:
+    """A2C/PPO's :func:`~jaxrl.agents.optim.make_optimizer`: ``clip_by_global_norm(
+    max_grad_norm)`` + Adam (eps 1e-5). With ``anneal_lr`` the rate falls linearly per update
+    (``steps_per_update`` optimizer steps) to 0 after ``num_updates`` (CleanRL's schedule)."""
     if config.anneal_lr:
         num_updates = config.num_updates
 
@@ -356,10 +356,7 @@ def make_optimizer(config: Any, steps_per_update: int) -> optax.GradientTransfor
 
     else:
         learning_rate = config.learning_rate
-    return optax.chain(
-        optax.clip_by_global_norm(config.max_grad_norm),
-        optax.adam(learning_rate, eps=1e-5),
-    )
+    return make_optimizer(learning_rate, config.max_grad_norm, eps=1e-5)
 
 
 def act_with(
@@ -401,7 +398,10 @@ __all__ = [
     "Batch",
     "Trajectory",
     "act_with",
+    "actor_critic_optimizer",
+    "actor_critic_params",
     "build_actor_critic",
+    "build_actor_critic_agent",
     "check_actor_critic_config",
     "check_actor_critic_env",
     "check_spaces",
@@ -411,7 +411,6 @@ __all__ = [
     "env_action",
     "episode_return_mean",
     "init_actor_critic",
-    "make_optimizer",
     "make_vec_env",
     "observation_normalizer",
     "pmean",

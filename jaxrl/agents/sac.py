@@ -14,7 +14,8 @@ Per gradient update, on one minibatch (CleanRL's ``sac_continuous_action.py``):
 
 Brax-style scaling for MJX locomotion: ``num_envs`` parallel envs, ``grad_updates_per_step``
 SGD steps per env step, ``reward_scaling``, ``normalize_observations``. The trained actor
-parameters are ``carry.learner.actor_params`` (a :class:`SACState`).
+parameters are ``carry.learner.actor_params`` (a :class:`SACState`); ``Trainer.params`` gives
+actor and critics.
 """
 
 from __future__ import annotations
@@ -31,14 +32,16 @@ import optax
 from envs.core import Environment
 from envs.spaces import Box
 from jaxrl.agents.off_policy import (
+    ActorCriticParams,
     OffPolicyAgent,
     OffPolicyConfig,
     bootstrap_target,
     check_action_space,
     make_act,
     make_off_policy_train,
-    make_optimizer,
+    obs_shape,
 )
+from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.config import check_positive_int, check_range
 from jaxrl.distributions import TanhGaussian
 from jaxrl.qnets import CriticEnsemble, GaussianActor
@@ -89,20 +92,28 @@ class _Nets(NamedTuple):
 
 
 def _nets(config: SACConfig, env: Environment, env_params: Any) -> _Nets:
+    """The networks and optimizers of ``make_train`` and ``make_policy`` (built in one place)."""
     space = check_action_space(env, env_params, "SAC", Box)
-    obs_shape = tuple(env.observation_space(env_params).shape)
-    kw = dict(obs_shape=obs_shape, hidden=config.hidden_sizes, activation=config.activation)
+    kw = dict(
+        obs_shape=obs_shape(env, env_params),
+        hidden=config.hidden_sizes,
+        activation=config.activation,
+    )
     return _Nets(
         actor=GaussianActor(action_dim=int(space.shape[-1]), **kw),
         critic=CriticEnsemble(num_critics=config.num_critics, **kw),
         actor_opt=make_optimizer(config.learning_rate, config.max_grad_norm),
         critic_opt=make_optimizer(config.learning_rate, config.max_grad_norm),
-        alpha_opt=optax.adam(config.learning_rate),
+        alpha_opt=make_optimizer(config.learning_rate),
     )
 
 
 def _policy(nets: _Nets, actor_params: Any, obs: jax.Array) -> TanhGaussian:
     return TanhGaussian(*nets.actor.apply(actor_params, obs))
+
+
+def _params(state: SACState) -> ActorCriticParams:
+    return ActorCriticParams(actor=state.actor_params, critic=state.critic_params)
 
 
 def _init(config: SACConfig, nets: _Nets, key: jax.Array) -> SACState:
@@ -156,11 +167,6 @@ def _alpha_loss(log_alpha: jax.Array, log_prob: jax.Array, target_entropy: jax.A
     return -jnp.mean(jnp.exp(log_alpha) * (log_prob + target_entropy))
 
 
-def _apply(opt: optax.GradientTransformation, grads: Any, opt_state: Any, params: Any):
-    updates, opt_state = opt.update(grads, opt_state, params)
-    return optax.apply_updates(params, updates), opt_state
-
-
 def _learn(
     config: SACConfig, nets: _Nets, state: SACState, batch: Transition, key: jax.Array
 ) -> tuple[SACState, dict[str, jax.Array]]:
@@ -179,7 +185,7 @@ def _learn(
     (critic_loss, q), grads = jax.value_and_grad(_critic_loss, argnums=1, has_aux=True)(
         nets, state.critic_params, batch, target
     )
-    critic_params, critic_opt_state = _apply(
+    critic_params, critic_opt_state = apply_gradients(
         nets.critic_opt, grads, state.critic_opt_state, state.critic_params
     )
 
@@ -187,7 +193,7 @@ def _learn(
     (actor_loss, log_prob), grads = jax.value_and_grad(_actor_loss, argnums=1, has_aux=True)(
         nets, state.actor_params, critic_params, alpha, batch.obs, key_actor
     )
-    actor_params, actor_opt_state = _apply(
+    actor_params, actor_opt_state = apply_gradients(
         nets.actor_opt, grads, state.actor_opt_state, state.actor_params
     )
 
@@ -195,7 +201,7 @@ def _learn(
     target_entropy = -config.target_entropy_scale * nets.actor.action_dim
     log_prob = jax.lax.stop_gradient(log_prob)
     alpha_loss, grads = jax.value_and_grad(_alpha_loss)(state.log_alpha, log_prob, target_entropy)
-    log_alpha, alpha_opt_state = _apply(
+    log_alpha, alpha_opt_state = apply_gradients(
         nets.alpha_opt, grads, state.alpha_opt_state, state.log_alpha
     )
     if not config.autotune:
@@ -232,20 +238,22 @@ def make_train(config: SACConfig, env: Environment, env_params: Any) -> Trainer:
         init=functools.partial(_init, config, nets),
         explore=functools.partial(_explore, nets),
         learn=functools.partial(_learn, config, nets),
+        params=_params,
     )
     return make_off_policy_train(config, env, env_params, agent)
 
 
 def make_policy(config: SACConfig, env: Environment, env_params: Any):
     """``act(params_or_carry, obs, key=None)``: ``tanh(mean)`` when ``key`` is None, else a
-    sample; actions in the base env's bounds. Params: ``carry.learner.actor_params``."""
+    sample; actions in the base env's bounds. Params: ``Trainer.params(carry)``
+    (an ``ActorCriticParams``)."""
     nets = _nets(config, env, env_params)
 
-    def select(params: Any, obs: jax.Array, key: jax.Array | None) -> jax.Array:
-        pi = _policy(nets, params, obs)
+    def select(params: ActorCriticParams, obs: jax.Array, key: jax.Array | None) -> jax.Array:
+        pi = _policy(nets, params.actor, obs)
         return pi.mode() if key is None else pi.sample(key)
 
-    return make_act(config, env, env_params, lambda learner: learner.actor_params, select)
+    return make_act(config, env, env_params, _params, select)
 
 
 __all__ = ["SACConfig", "SACState", "make_policy", "make_train"]

@@ -27,14 +27,16 @@ import optax
 from envs.core import Environment
 from envs.spaces import Box
 from jaxrl.agents.off_policy import (
+    ActorCriticParams,
     OffPolicyAgent,
     OffPolicyConfig,
     bootstrap_target,
     check_action_space,
     make_act,
     make_off_policy_train,
-    make_optimizer,
+    obs_shape,
 )
+from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.config import check_positive_int, check_range
 from jaxrl.qnets import CriticEnsemble, DeterministicActor
 from jaxrl.replay import Transition
@@ -91,15 +93,23 @@ class DeterministicSettings(NamedTuple):
 
 
 def _nets(config: OffPolicyConfig, env: Environment, env_params: Any, name: str, num_critics: int):
+    """The networks and optimizers of ``make_train`` and ``make_policy`` (built in one place)."""
     space = check_action_space(env, env_params, name, Box)
-    obs_shape = tuple(env.observation_space(env_params).shape)
-    kw = dict(obs_shape=obs_shape, hidden=config.hidden_sizes, activation=config.activation)
+    kw = dict(
+        obs_shape=obs_shape(env, env_params),
+        hidden=config.hidden_sizes,
+        activation=config.activation,
+    )
     return _Nets(
         actor=DeterministicActor(action_dim=int(space.shape[-1]), **kw),
         critic=CriticEnsemble(num_critics=num_critics, **kw),
         actor_opt=make_optimizer(config.learning_rate, config.max_grad_norm),
         critic_opt=make_optimizer(config.learning_rate, config.max_grad_norm),
     )
+
+
+def _params(state: TD3State) -> ActorCriticParams:
+    return ActorCriticParams(actor=state.actor_params, critic=state.critic_params)
 
 
 def _init(nets: _Nets, key: jax.Array) -> TD3State:
@@ -152,10 +162,9 @@ def _actor_and_targets(
     loss, grads = jax.value_and_grad(_actor_loss, argnums=1)(
         nets, state.actor_params, state.critic_params, obs
     )
-    updates, actor_opt_state = nets.actor_opt.update(
-        grads, state.actor_opt_state, state.actor_params
+    actor_params, actor_opt_state = apply_gradients(
+        nets.actor_opt, grads, state.actor_opt_state, state.actor_params
     )
-    actor_params = optax.apply_updates(state.actor_params, updates)
     state = state.replace(
         actor_params=actor_params,
         actor_opt_state=actor_opt_state,
@@ -183,11 +192,11 @@ def _learn(
     (critic_loss, q), grads = jax.value_and_grad(_critic_loss, argnums=1, has_aux=True)(
         nets, state.critic_params, batch, target
     )
-    updates, critic_opt_state = nets.critic_opt.update(
-        grads, state.critic_opt_state, state.critic_params
+    critic_params, critic_opt_state = apply_gradients(
+        nets.critic_opt, grads, state.critic_opt_state, state.critic_params
     )
     state = state.replace(
-        critic_params=optax.apply_updates(state.critic_params, updates),
+        critic_params=critic_params,
         critic_opt_state=critic_opt_state,
         step=state.step + 1,
     )
@@ -218,6 +227,7 @@ def make_deterministic_train(
         init=functools.partial(_init, nets),
         explore=functools.partial(_explore, settings, nets),
         learn=functools.partial(_learn, settings, nets),
+        params=_params,
     )
     return make_off_policy_train(config, env, env_params, agent)
 
@@ -226,15 +236,15 @@ def make_deterministic_policy(
     config: OffPolicyConfig, env: Environment, env_params: Any, *, name: str, exploration_noise: Any
 ):
     """``act(params_or_carry, obs, key=None)`` of a deterministic actor (noise iff key)."""
-    nets = _nets(config, env, env_params, name, 1)
+    nets = _nets(config, env, env_params, name, 1)  # the actor is the same for any num_critics
 
-    def select(params: Any, obs: jax.Array, key: jax.Array | None) -> jax.Array:
-        mu = nets.actor.apply(params, obs)
+    def select(params: ActorCriticParams, obs: jax.Array, key: jax.Array | None) -> jax.Array:
+        mu = nets.actor.apply(params.actor, obs)
         if key is None:
             return mu
         return jnp.clip(mu + exploration_noise * jax.random.normal(key, mu.shape), -1.0, 1.0)
 
-    return make_act(config, env, env_params, lambda learner: learner.actor_params, select)
+    return make_act(config, env, env_params, _params, select)
 
 
 def _settings(config: TD3Config) -> DeterministicSettings:
@@ -257,7 +267,8 @@ def make_train(config: TD3Config, env: Environment, env_params: Any) -> Trainer:
 
 def make_policy(config: TD3Config, env: Environment, env_params: Any):
     """``act(params_or_carry, obs, key=None)``: ``mu(obs)`` when ``key`` is None, else with
-    exploration noise; actions in the base env's bounds. Params: ``carry.learner.actor_params``."""
+    exploration noise; actions in the base env's bounds. Params: ``Trainer.params(carry)``
+    (an ``ActorCriticParams``)."""
     return make_deterministic_policy(
         config, env, env_params, name="TD3", exploration_noise=config.exploration_noise
     )

@@ -4,7 +4,7 @@ Learners run on any env of the common protocol with ``Discrete`` observation and
 spaces (every :mod:`envs.tabular` problem through :class:`envs.tabular.TabularEnv`):
 
     from jaxrl.tabular import TabularConfig, make_train
-    trainer = make_train(env, env_params, TabularConfig(algorithm="sarsa", alpha=0.5))
+    trainer = make_train(TabularConfig(algorithm="sarsa", alpha=0.5), env, env_params)
     result = jax.jit(jax.vmap(trainer))(jax.random.split(jax.random.key(0), 100))
 
 Modules: :mod:`~jaxrl.tabular.updates` (one-transition update rules), :mod:`~jaxrl.tabular.
@@ -23,7 +23,7 @@ from jaxrl.tabular.policies import (
     greedy_probs,
     sample_action,
 )
-from jaxrl.tabular.train import Tables, TabularCarry, TabularResult, make_train
+from jaxrl.tabular.train import Tables, TabularCarry, TabularResult, make_policy, make_train
 from jaxrl.tabular.updates import (
     discounted_returns,
     double_q_learning,
@@ -58,6 +58,7 @@ __all__ = [
     "first_visits",
     "greedy_probs",
     "greedy_rollout",
+    "make_policy",
     "make_train",
     "mc_update",
     "q_learning",

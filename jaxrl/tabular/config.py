@@ -7,7 +7,14 @@ from typing import Any
 
 import numpy as np
 
-from jaxrl.config import check_choice, check_divisible, check_positive_int, check_range, is_concrete
+from jaxrl.config import (
+    check_choice,
+    check_divisible,
+    check_finite_fields,
+    check_positive_int,
+    check_range,
+    is_concrete,
+)
 
 ALGORITHMS = (
     "td0",
@@ -92,6 +99,7 @@ class TabularConfig:
     episode_chunk: int = 4
 
     def __post_init__(self):
+        check_finite_fields(self)
         check_choice("algorithm", self.algorithm, ALGORITHMS)
         check_positive_int("num_episodes", self.num_episodes)
         check_positive_int("max_episode_steps", self.max_episode_steps)
@@ -114,6 +122,11 @@ class TabularConfig:
         check_positive_int("episode_chunk", self.episode_chunk)
         if self.num_steps is not None:
             check_positive_int("num_steps", self.num_steps)
+            if self.num_steps < self.steps_per_update:
+                raise ValueError(
+                    f"num_steps ({self.num_steps}) must be at least steps_per_update "
+                    f"({self.steps_per_update}), the env steps of one update"
+                )
             check_divisible("num_steps", self.num_steps, self.steps_per_update, "num_steps")
             if self.algorithm == "mc":
                 raise ValueError("algorithm 'mc' needs episodes: leave num_steps=None")

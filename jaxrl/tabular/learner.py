@@ -231,7 +231,10 @@ def _policy_matrix(config: TabularConfig, S: int, A: int, dtype) -> jax.Array:
 def make_spec(env: Environment, env_params: Any, config: TabularConfig) -> Spec:
     """Check the env and config against each other and gather the run's constants."""
     if not isinstance(config, TabularConfig):
-        raise ValueError(f"config must be a TabularConfig, got {type(config).__name__}")
+        raise ValueError(
+            f"config must be a TabularConfig, got {type(config).__name__} (the argument order "
+            "is make_train(config, env, env_params))"
+        )
     if env_params is None:
         env_params = env.default_params
     S = _discrete_size(env.observation_space(env_params), "observation")

@@ -1,4 +1,4 @@
-"""Training loops of the tabular learners: ``make_train(env, env_params, config) -> Trainer``.
+"""Training loops of the tabular learners: ``make_train(config, env, env_params) -> Trainer``.
 
 Two modes, one transition function (:func:`jaxrl.tabular.learner.env_step`):
 
@@ -14,10 +14,12 @@ Two modes, one transition function (:func:`jaxrl.tabular.learner.env_step`):
 
 Truncated steps bootstrap from the value of the state reached (``discount = gamma``); only
 ``terminated`` zeroes the discount. The trained tables are ``carry.tables`` (a
-:class:`Tables`); ``trainer(key)`` returns a :class:`TabularResult`.
+:class:`Tables`, also ``trainer.params(carry)``); ``trainer(key)`` returns a
+:class:`TabularResult`; :func:`make_policy` acts greedily (or with the behaviour policy) on
+any of them.
 
     env, params = envs.make("cliff_walking")
-    trainer = make_train(env, params, TabularConfig(algorithm="q_learning", alpha=0.5))
+    trainer = make_train(TabularConfig(algorithm="q_learning", alpha=0.5), env, params)
     result = jax.jit(jax.vmap(trainer))(jax.random.split(jax.random.key(0), 100))
     result.episode_returns  # [100, num_episodes]
 """
@@ -44,6 +46,7 @@ from jaxrl.tabular.learner import (
     plan_tables,
     step_size,
 )
+from jaxrl.tabular.policies import behaviour_probs, sample_action
 from jaxrl.training import Trainer
 
 
@@ -83,6 +86,14 @@ class TabularResult(NamedTuple):
 # --- episode mode ---------------------------------------------------------------------------
 
 
+class _Trace(NamedTuple):
+    """Monte Carlo's record of the running episode (padded to ``max_episode_steps``)."""
+
+    states: jax.Array  # [T] int32 s_t
+    rewards: jax.Array  # [T] r_{t+1}
+    discounts: jax.Array  # [T] gamma (1 - terminated); 1 on padding steps
+
+
 class _Episode(NamedTuple):
     tables: Tables
     env_state: Any
@@ -92,7 +103,7 @@ class _Episode(NamedTuple):
     done: jax.Array  # [] bool
     truncated: jax.Array  # [] bool
     ret: jax.Array  # [] undiscounted return
-    trace: tuple | None  # mc: (states [T], rewards [T], discounts [T])
+    trace: _Trace | None  # mc only
 
 
 def _keep(done: jax.Array, old: Any, new: Any) -> Any:
@@ -108,10 +119,12 @@ def _episode_step(spec: Spec, key: jax.Array, ep: _Episode) -> _Episode:
     )
     trace = ep.trace
     if trace is not None:
-        t = jnp.minimum(ep.t, trace[0].shape[0] - 1)
-        trace = tuple(
-            buf.at[t].set(jnp.where(active, x, buf[t]))
-            for buf, x in zip(trace, (ep.s, tr.reward, tr.discount), strict=True)
+        t = jnp.minimum(ep.t, trace.states.shape[0] - 1)
+        trace = _Trace(
+            *(
+                buf.at[t].set(jnp.where(active, x, buf[t]))
+                for buf, x in zip(trace, (ep.s, tr.reward, tr.discount), strict=True)
+            )
         )
     moved = (env_state, tr.obs, a_next, ep.t + 1, tr.terminated | tr.truncated, tr.truncated)
     kept = (ep.env_state, ep.s, ep.a, ep.t, ep.done, ep.truncated)
@@ -151,7 +164,7 @@ def run_episode(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, dict[str
     if spec.config.algorithm == "mc":
         T = spec.config.max_episode_steps
         dtype = spec.gamma.dtype
-        trace = (jnp.zeros(T, jnp.int32), jnp.zeros(T, dtype), jnp.ones(T, dtype))
+        trace = _Trace(jnp.zeros(T, jnp.int32), jnp.zeros(T, dtype), jnp.ones(T, dtype))
     false = jnp.zeros((), bool)
     ep = _Episode(
         carry.tables, env_state, s0, a0, jnp.zeros((), jnp.int32), false, false,
@@ -172,8 +185,18 @@ def run_episode(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, dict[str
 # --- step mode ------------------------------------------------------------------------------
 
 
-def _stream_body(spec: Spec, key: jax.Array, state, i):
-    tables, stream, done_sum, done_ret, done_len = state
+class _StreamSteps(NamedTuple):
+    """The ``lax.scan`` carry of one step-mode update."""
+
+    tables: Tables
+    stream: Stream
+    episodes: jax.Array  # [] episodes finished so far in this update
+    return_sum: jax.Array  # [] sum of their returns
+    length_sum: jax.Array  # [] sum of their lengths
+
+
+def _stream_body(spec: Spec, key: jax.Array, state: _StreamSteps, i: jax.Array) -> _StreamSteps:
+    tables, stream = state.tables, state.stream
     k_step = jax.random.fold_in(key, i)
     k_reset, k_step = jax.random.split(k_step)
     tables, env_state, tr, a_next = env_step(
@@ -198,7 +221,13 @@ def _stream_body(spec: Spec, key: jax.Array, state, i):
         episode_length=jnp.where(done, 0, length),
     )
     done_f = done.astype(ret.dtype)
-    return (tables, stream, done_sum + done_f, done_ret + done_f * ret, done_len + done_f * length)
+    return _StreamSteps(
+        tables=tables,
+        stream=stream,
+        episodes=state.episodes + done_f,
+        return_sum=state.return_sum + done_f * ret,
+        length_sum=state.length_sum + done_f * length,
+    )
 
 
 def init_stream(spec: Spec, tables: Tables, key: jax.Array) -> Stream:
@@ -219,15 +248,15 @@ def run_steps(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, dict[str, 
     key, k_steps = jax.random.split(carry.key)
     zero = jnp.zeros((), spec.gamma.dtype)
     body = functools.partial(_stream_body, spec, k_steps)
-    state = (carry.tables, carry.stream, zero, zero, zero)
+    state = _StreamSteps(carry.tables, carry.stream, zero, zero, zero)
     state, _ = jax.lax.scan(
         lambda st, i: (body(st, i), None),
         state,
         jnp.arange(spec.config.steps_per_update),
         unroll=spec.config.scan_unroll,
     )
-    tables, stream, count, ret_sum, len_sum = state
-    tables = plan_tables(spec, tables)
+    count, ret_sum, len_sum = state.episodes, state.return_sum, state.length_sum
+    tables = plan_tables(spec, state.tables)
     env_steps = carry.env_steps + spec.config.steps_per_update
     nan = jnp.full((), jnp.nan, zero.dtype)
     metrics = {
@@ -236,7 +265,7 @@ def run_steps(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, dict[str, 
         "episode_length": jnp.where(count > 0, len_sum / jnp.maximum(count, 1), nan),
         "episodes": count,
     }
-    return TabularCarry(tables=tables, key=key, env_steps=env_steps, stream=stream), metrics
+    return TabularCarry(tables=tables, key=key, env_steps=env_steps, stream=state.stream), metrics
 
 
 # --- the Trainer ----------------------------------------------------------------------------
@@ -249,16 +278,26 @@ def init(spec: Spec, key: jax.Array) -> TabularCarry:
     return TabularCarry(tables=tables, key=key, env_steps=jnp.zeros((), jnp.int32), stream=stream)
 
 
+def action_values(spec: Spec, tables: Tables) -> jax.Array:
+    """The learned ``q [S, A]`` (double Q: ``(Q1 + Q2) / 2``; ``-inf`` at illegal actions);
+    ``NaN`` for prediction (``td0`` / ``mc``)."""
+    if spec.config.is_prediction:
+        return jnp.full((spec.num_states, spec.num_actions), jnp.nan, tables.v.dtype)
+    q = tables.q if tables.q2 is None else 0.5 * (tables.q + tables.q2)
+    if spec.legal is not None:
+        q = jnp.where(spec.legal, q, -jnp.inf)
+    return q
+
+
+def tabular_params(carry: TabularCarry) -> Tables:
+    """``Trainer.params``: the learned tables of a carry."""
+    return carry.tables
+
+
 def finalize(spec: Spec, carry: TabularCarry, metrics: dict[str, jax.Array]) -> TabularResult:
     t = carry.tables
-    if spec.config.is_prediction:
-        q = jnp.full((spec.num_states, spec.num_actions), jnp.nan, t.v.dtype)
-        v = t.v
-    else:
-        q = t.q if t.q2 is None else 0.5 * (t.q + t.q2)
-        if spec.legal is not None:
-            q = jnp.where(spec.legal, q, -jnp.inf)
-        v = jnp.max(q, axis=-1)
+    q = action_values(spec, t)
+    v = t.v if spec.config.is_prediction else jnp.max(q, axis=-1)
     return TabularResult(
         q=q,
         v=v,
@@ -269,13 +308,14 @@ def finalize(spec: Spec, carry: TabularCarry, metrics: dict[str, jax.Array]) -> 
     )
 
 
-def make_train(env: Environment, env_params: Any, config: TabularConfig) -> Trainer:
+def make_train(config: TabularConfig, env: Environment, env_params: Any = None) -> Trainer:
     """The training run of ``config`` on ``env`` as a :class:`~jaxrl.training.Trainer`.
 
     ``trainer(key) -> TabularResult``; ``jax.jit(jax.vmap(trainer))(keys)`` trains a batch of
-    seeds; numeric config fields may be tracers (sweeps). Raises ``ValueError`` for envs
-    without discrete spaces, a prediction policy of the wrong shape, or ``gamma=None`` on an
-    env whose params carry no MDP.
+    seeds; numeric config fields may be tracers (sweeps). ``trainer.params(carry)`` is the
+    carry's :class:`Tables`. Raises ``ValueError`` for envs without discrete spaces, a
+    prediction policy of the wrong shape, or ``gamma=None`` on an env whose params carry no
+    MDP.
     """
     spec = make_spec(env, env_params, config)
     update = run_episode if config.num_steps is None else run_steps
@@ -284,14 +324,60 @@ def make_train(env: Environment, env_params: Any, config: TabularConfig) -> Trai
         update=functools.partial(update, spec),
         num_updates=config.num_updates,
         finalize=functools.partial(finalize, spec),
+        params=tabular_params,
     )
+
+
+def _policy_probs(spec: Spec, tables_or_q: Any, obs: jax.Array, greedy: bool) -> jax.Array:
+    """Action probabilities ``[..., A]`` at the states ``obs [...]``."""
+    if spec.config.is_prediction:
+        probs = spec.policy[obs]  # td0 / mc follow the evaluated policy
+        return jax.nn.one_hot(jnp.argmax(probs, -1), spec.num_actions) if greedy else probs
+    q = action_values(spec, tables_or_q) if isinstance(tables_or_q, Tables) else tables_or_q
+    q = jnp.asarray(q)[obs]
+    if greedy:
+        return jax.nn.one_hot(jnp.argmax(q, -1), spec.num_actions, dtype=q.dtype)
+    cfg = spec.config
+    legal = None if spec.legal is None else spec.legal[obs]
+    return behaviour_probs(jnp.where(jnp.isneginf(q), 0.0, q), cfg.epsilon, cfg.temperature, legal)
+
+
+def make_policy(config: TabularConfig, env: Environment, env_params: Any = None):
+    """``act(carry_or_params, obs, key=None) -> action`` of a tabular learner.
+
+    ``carry_or_params``: a :class:`TabularCarry`, its :class:`Tables` (``trainer.params``), a
+    :class:`TabularResult` or a ``q [S, A]`` array. ``obs`` is a state ``[]`` or a batch
+    ``[B]``. ``key=None``: greedy, ``argmax_a q[s, a]`` (ties to the lowest index, as
+    :func:`~jaxrl.tabular.greedy_rollout`); with a key: the config's behaviour policy
+    (epsilon-greedy or Boltzmann). Prediction learners (``td0`` / ``mc``) act with the
+    evaluated ``policy`` (greedy: its most probable action).
+    """
+    spec = make_spec(env, env_params, config)
+
+    def act(carry_or_params: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
+        source = carry_or_params
+        if isinstance(source, TabularCarry):
+            source = source.tables
+        elif isinstance(source, TabularResult):
+            source = source.q
+        obs = jnp.asarray(obs, jnp.int32)
+        probs = _policy_probs(spec, source, obs, key is None)
+        if key is None:
+            return jnp.argmax(probs, -1).astype(jnp.int32)
+        u = jax.random.uniform(key, obs.shape, probs.dtype)
+        return jnp.vectorize(sample_action, signature="(a),()->()")(probs, u)
+
+    return act
 
 
 __all__ = [
     "Stream",
     "TabularCarry",
     "TabularResult",
+    "action_values",
+    "make_policy",
     "make_train",
     "run_episode",
     "run_steps",
+    "tabular_params",
 ]

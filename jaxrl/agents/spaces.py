@@ -1,0 +1,38 @@
+"""How the deep agents see an env's spaces: one observation encoding for every learner.
+
+* :func:`encode_obs` is the single observation-encoding step of the on-policy rollouts and
+  the off-policy loop alike: ``Discrete`` observations become one-hot ``float32`` vectors
+  ``[n]`` (so a tabular env such as ``FrozenLake-v1`` feeds an MLP), everything else is
+  cast to ``float32``. :func:`encoded_obs_shape` is the shape networks are built for.
+* :func:`env_action` clips actions to a ``Box``'s bounds before they reach the env.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from envs.spaces import Box, Discrete, Space
+
+
+def encoded_obs_shape(space: Space) -> tuple[int, ...]:
+    """Shape of :func:`encode_obs` of one observation: ``(n,)`` for ``Discrete(n)``."""
+    return (int(space.n),) if isinstance(space, Discrete) else tuple(space.shape)
+
+
+def encode_obs(space: Space, obs: jax.Array) -> jax.Array:
+    """One-hot for ``Discrete`` observations, float32 otherwise (any leading batch axes):
+    ``[..., *space.shape] -> [..., *encoded_obs_shape(space)]``."""
+    if isinstance(space, Discrete):
+        return jax.nn.one_hot(obs, int(space.n), dtype=jnp.float32)
+    return jnp.asarray(obs, jnp.float32)
+
+
+def env_action(space: Space, action: jax.Array) -> jax.Array:
+    """Action as sent to the env: clipped to a ``Box``'s bounds (log-probs use the raw one)."""
+    if isinstance(space, Box):
+        return jnp.clip(action, jnp.asarray(space.low, action.dtype), space.high)
+    return action
+
+
+__all__ = ["encode_obs", "encoded_obs_shape", "env_action"]

@@ -1,0 +1,72 @@
+"""The learner registry: one ``make_train(config, env, env_params)`` and one
+``make_policy(config, env, env_params) -> act(carry_or_params, obs, key=None)`` per learner;
+``trainer.params(carry)`` gives parameters ``act`` accepts in place of the carry."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from jaxrl import tabular
+from jaxrl.algorithms import algorithm_names, get_algorithm
+
+# The learners of jaxrl.agents / jaxrl.tabular checked here, each on a small env:
+# FrozenLake (Discrete observations, one-hot encoded for the deep learners) or Pendulum.
+LAKE = ("FrozenLake-v1", {"is_slippery": False})
+PENDULUM = ("Pendulum-v1", {})
+LEARNERS = {
+    "tabular": LAKE,
+    "reinforce": LAKE,
+    "a2c": LAKE,
+    "ppo": LAKE,
+    "dqn": LAKE,
+    "ddpg": PENDULUM,
+    "td3": PENDULUM,
+    "sac": PENDULUM,
+}
+
+
+def test_registry_has_both_constructors_for_every_learner():
+    assert set(LEARNERS) <= set(algorithm_names())
+    for name in algorithm_names():
+        alg = get_algorithm(name)
+        assert alg.make_train is alg.module.make_train
+        assert alg.make_policy is alg.module.make_policy
+        assert isinstance(alg.config_cls(), alg.config_cls)
+    with pytest.raises(ValueError, match="Did you mean 'ppo'"):
+        get_algorithm("ppo2")
+
+
+def test_tabular_make_train_takes_config_first():
+    env, params = envs.make("FrozenLake-v1")
+    assert get_algorithm("tabular").make_train is tabular.make_train
+    trainer = tabular.make_train(tabular.TabularConfig(num_episodes=3), env, params)
+    assert trainer.num_updates == 3
+    with pytest.raises(ValueError, match=r"make_train\(config, env, env_params\)"):
+        tabular.make_train(env, params, tabular.TabularConfig())
+
+
+@pytest.mark.parametrize("name", list(LEARNERS))
+def test_policy_acts_with_carry_or_trainer_params(name):
+    env_name, kwargs = LEARNERS[name]
+    env, params = envs.make(env_name, **kwargs)
+    alg = get_algorithm(name)
+    config = alg.config_cls()
+    trainer = alg.make_train(config, env, params)
+    carry = jax.jit(trainer.init)(jax.random.key(0))
+    trained = trainer.params(carry)
+    leaves = [x for x in jax.tree.leaves(trained) if jnp.issubdtype(x.dtype, jnp.floating)]
+    assert leaves and all(bool(jnp.all(jnp.isfinite(x))) for x in leaves)
+    act = jax.jit(alg.make_policy(config, env, params))
+    obs = jax.vmap(lambda k: env.reset(k, params)[0])(jax.random.split(jax.random.key(1), 5))
+    greedy = act(carry, obs)
+    np.testing.assert_array_equal(greedy, act(trained, obs))  # params in place of the carry
+    space = env.action_space(params)
+    sampled = act(carry, obs, jax.random.key(2))
+    assert greedy.shape == sampled.shape == (5, *space.shape)
+    assert all(bool(space.contains(a)) for a in list(greedy) + list(sampled))
+    single = act(carry, obs[0])  # unbatched observations too
+    np.testing.assert_array_equal(single, greedy[0])
