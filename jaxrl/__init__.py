@@ -8,4 +8,13 @@ from jaxrl.training import Trainer
 
 __version__ = "0.1.0"
 
-__all__ = ["Trainer", "__version__"]
+
+def load_policy(run_dir, run: int = 0, checkpoint: int | None = None):
+    """``policy(obs, key=None) -> action`` of a trained run of a ``jaxrl train`` run directory
+    (greedy when ``key`` is None); see :func:`jaxrl.cli.eval.load_policy`."""
+    from jaxrl.cli.eval import load_policy as _load
+
+    return _load(run_dir, run, checkpoint)
+
+
+__all__ = ["Trainer", "__version__", "load_policy"]

@@ -45,10 +45,12 @@ class ToyConfig:
     num_updates: int = 12  # updates per run
     rate: float = 0.5  # numeric: mixing rate
     steps_per_update: int = 10  # env steps counted per update
+    growth: float = 1.0  # numeric: x is multiplied by this (1e30 overflows: a diverged run)
 
     def __post_init__(self):
         check_positive_int("num_updates", self.num_updates)
         check_range("rate", self.rate, 0.0, 1.0)
+        check_range("growth", self.growth, 0.0, 1e38)
 
 
 def make_train(config: ToyConfig, env, env_params) -> Trainer:
@@ -57,12 +59,23 @@ def make_train(config: ToyConfig, env, env_params) -> Trainer:
 
     def update(carry):
         key, sub = jax.random.split(carry["key"])
-        x = (1 - config.rate) * carry["x"] + jax.random.normal(sub)
+        x = config.growth * ((1 - config.rate) * carry["x"] + jax.random.normal(sub))
         steps = carry["steps"] + config.steps_per_update
         metrics = {"env_steps": steps, "episode_return": x, "loss": x * x}
         return {"x": x, "key": key, "steps": steps}, metrics
 
     return Trainer(init, update, config.num_updates)
+
+
+def make_policy(config: ToyConfig, env, env_params):
+    """Greedy: action 1 when x > 0 (so the evaluation depends on the trained carry)."""
+
+    def act(carry, obs, key=None):
+        if key is not None:
+            return jax.random.bernoulli(key).astype(jnp.int32)
+        return (carry["x"] > 0).astype(jnp.int32)
+
+    return act
 
 
 def run_cli(*args, expect: int = 0) -> None:
