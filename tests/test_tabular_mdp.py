@@ -422,8 +422,14 @@ def test_from_gymnasium_rejects_envs_without_a_model():
 def test_from_gymnasium_errors_and_conventions():
     with pytest.raises(ValueError, match="no explicit model"):
         from_gymnasium(object())
-    with pytest.raises(ValueError, match="entered both"):
-        from_gymnasium(_FakeEnv(consistent=False))
+    # state 2 entered with and without termination: terminated outcomes go to a sink (3)
+    sink = from_gymnasium(_FakeEnv(consistent=False), gamma=0.5)
+    np.testing.assert_array_equal(sink.terminal, [False, False, False, True])
+    np.testing.assert_array_equal(sink.P[0, 0], [0.0, 0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(sink.R[0, 0], [0.0, 0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(sink.P[1, 0], [0.0, 0.0, 1.0, 0.0])
+    np.testing.assert_array_equal(sink.P[2, 0], [1.0, 0.0, 0.0, 0.0])  # kept, not absorbing
+    np.testing.assert_allclose(sink.init, [1 / 3, 1 / 3, 1 / 3, 0.0], rtol=1e-6)
     m = from_gymnasium(_FakeEnv(consistent=True), gamma=0.5)
     np.testing.assert_array_equal(m.terminal, [False, False, True])
     np.testing.assert_array_equal(m.P[2, 0], [0.0, 0.0, 1.0])  # made absorbing

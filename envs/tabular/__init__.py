@@ -15,6 +15,7 @@ from envs.tabular.gridworld import (
     grid_info,
     gridworld,
     gridworld_with_info,
+    open_grid_sparse,
 )
 from envs.tabular.gymnasium_adapter import from_gymnasium, gymnasium_mdp
 from envs.tabular.mdp import TabularMDP, make_mdp, stack
@@ -67,6 +68,7 @@ __all__ = [
     "make_mdp",
     "make_sparse_mdp",
     "markov_chain",
+    "open_grid_sparse",
     "maximization_bias",
     "maximization_bias_action_mask",
     "problem_grid_info",

@@ -43,11 +43,15 @@ from __future__ import annotations
 
 import textwrap
 from collections.abc import Mapping, Sequence
+from functools import partial
 from typing import NamedTuple
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from envs.tabular.mdp import TabularMDP, make_mdp
+from envs.tabular.sparse import SparseMDP
 
 WALL = "#"
 
@@ -277,6 +281,60 @@ def gridworld(layout: Layout, **kwargs) -> TabularMDP:
     return gridworld_with_info(layout, **kwargs)[0]
 
 
+@partial(jax.jit, static_argnames=("rows", "cols"))
+def _open_grid_sparse(rows: int, cols: int, slip, goal_reward, gamma) -> SparseMDP:
+    dtype = jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
+    S = rows * cols
+    s = jnp.arange(S, dtype=jnp.int32)
+    r, c = s // cols, s % cols
+    d = jnp.asarray(_action_deltas(COMPASS), jnp.int32)  # [A, 2]
+    # outcomes per action: intended, then the two perpendicular slips (as _outcomes)
+    dr = jnp.stack([d[:, 0], d[:, 1], -d[:, 1]], axis=-1)  # [A, 3]
+    dc = jnp.stack([d[:, 1], d[:, 0], -d[:, 0]], axis=-1)
+    r2 = jnp.clip(r[:, None, None] + dr, 0, rows - 1)
+    c2 = jnp.clip(c[:, None, None] + dc, 0, cols - 1)
+    slip = jnp.asarray(slip, dtype)
+    probs = jnp.broadcast_to(jnp.stack([1 - slip, slip / 2, slip / 2]), (S, 4, 3))
+    live = probs > 0
+    next_states = jnp.where(live, r2 * cols + c2, s[:, None, None])  # padding points at s
+    goal = (rows // 2) * cols + cols // 2
+    rewards = jnp.where(live & (next_states == goal), jnp.asarray(goal_reward, dtype), 0.0)
+    return SparseMDP(
+        next_states=next_states.astype(jnp.int32),
+        probs=probs,
+        rewards=rewards.astype(dtype),
+        gamma=jnp.asarray(gamma, dtype),
+        terminal=jnp.zeros((S,), bool),
+        init=jnp.full((S,), 1.0 / S, dtype),
+    )
+
+
+def open_grid_sparse(
+    rows: int, cols: int | None = None, slip: float = 0.2, goal_reward: float = 1.0, gamma=0.99
+) -> SparseMDP:
+    """A wall-free ``rows x cols`` slippery grid as a :class:`SparseMDP` (``K = 3``), on device.
+
+    The same MDP as ``gridworld(layout, rewards={"G": goal_reward}, slip=slip, gamma=gamma)``
+    for a layout of ``.`` cells with ``G`` at ``(rows // 2, cols // 2)``: compass actions,
+    perpendicular slips, bumps stay put, ``goal_reward`` on every entry of the goal (a
+    continuing task, no terminal states), ``init`` uniform. Slow-mixing (a random walk needs
+    ``~rows^2`` steps to cross it), so ``gamma`` near 1 is hard for value iteration. Built by
+    one jitted program without Python loops over states (``rows = cols = 4096`` gives
+    ``S = 2^24``); successor slots of zero probability point at ``s``.
+    """
+    cols = rows if cols is None else cols
+    for name, v in (("rows", rows), ("cols", cols)):
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"open_grid_sparse: {name} must be a positive Python int, got {v!r}")
+    if not 0.0 <= float(slip) <= 1.0:
+        raise ValueError(f"open_grid_sparse: slip must be in [0, 1], got {slip!r}")
+    if not 0.0 <= float(gamma) <= 1.0:
+        raise ValueError(f"open_grid_sparse: gamma must be in [0, 1], got {gamma!r}")
+    if not np.isfinite(float(goal_reward)):
+        raise ValueError(f"open_grid_sparse: goal_reward must be finite, got {goal_reward!r}")
+    return _open_grid_sparse(rows, cols, slip, goal_reward, gamma)
+
+
 __all__ = [
     "COMPASS",
     "DIRECTIONS",
@@ -285,5 +343,6 @@ __all__ = [
     "grid_info",
     "gridworld",
     "gridworld_with_info",
+    "open_grid_sparse",
     "parse_layout",
 ]

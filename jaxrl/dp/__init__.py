@@ -9,10 +9,14 @@ tracing and raise ``ValueError`` naming the problem.
 Backups: :func:`q_values`, :func:`greedy_policy`, :func:`policy_chain`.
 Evaluation: :func:`policy_evaluation`, :func:`policy_evaluation_exact`,
 :func:`markov_chain_values`.
-Control: :func:`value_iteration`, :func:`policy_iteration`, :func:`modified_policy_iteration`
-(all return a :class:`DPResult`). Finite horizon: :func:`finite_horizon_values`.
+Control: :func:`value_iteration`, :func:`policy_iteration`, :func:`modified_policy_iteration`,
+:func:`inexact_policy_iteration` (Krylov evaluation), :func:`anchored_value_iteration`,
+:func:`anderson_value_iteration` (all return a :class:`DPResult`, share the stop rules and the
+``stop="span"`` certificate of :mod:`jaxrl.dp.gpi`). Finite horizon: :func:`finite_horizon_values`.
+Scale: :func:`memory_estimate`, :func:`check_memory`, :func:`device_free_bytes`.
 """
 
+from jaxrl.dp.accelerated import anchored_value_iteration, anderson_value_iteration
 from jaxrl.dp.backup import (
     expected_next,
     greedy_policy,
@@ -21,7 +25,6 @@ from jaxrl.dp.backup import (
     uniform_policy,
 )
 from jaxrl.dp.control import (
-    DPResult,
     modified_policy_iteration,
     policy_iteration,
     value_iteration,
@@ -33,15 +36,25 @@ from jaxrl.dp.evaluation import (
     policy_evaluation_exact,
 )
 from jaxrl.dp.finite_horizon import FiniteHorizonResult, finite_horizon_values
+from jaxrl.dp.gpi import DPResult
+from jaxrl.dp.krylov import inexact_policy_iteration
+from jaxrl.dp.memory import MemoryEstimate, check_memory, device_free_bytes, memory_estimate
 
 __all__ = [
     "DPResult",
     "EvaluationResult",
     "FiniteHorizonResult",
+    "MemoryEstimate",
+    "anchored_value_iteration",
+    "anderson_value_iteration",
+    "check_memory",
+    "device_free_bytes",
     "expected_next",
     "finite_horizon_values",
     "greedy_policy",
+    "inexact_policy_iteration",
     "markov_chain_values",
+    "memory_estimate",
     "modified_policy_iteration",
     "policy_chain",
     "policy_evaluation",

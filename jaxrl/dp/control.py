@@ -35,6 +35,7 @@ from jaxrl.dp.backup import (
 )
 from jaxrl.dp.evaluation import initial_values, iterate_chain, solve_chain
 from jaxrl.dp.gpi import DPResult, check_common, gpi
+from jaxrl.dp.memory import check_model_memory
 from jaxrl.dp.stopping import check_loop_args
 
 UNROLL = 1  # value iteration's default backups per loop-condition check
@@ -77,7 +78,7 @@ def value_iteration(
       :class:`DPResult`; ``policy`` is greedy w.r.t. the last backed-up values, so
       ``error_bound`` bounds its suboptimality.
     """
-    check_common(model, tol, max_iters, stop)
+    check_common(model, tol, max_iters, stop, "value_iteration")
     check_positive_int("unroll", unroll)
     return _value_iteration(model, initial_values(model, v0), tol, max_iters, stop, unroll)
 
@@ -125,7 +126,7 @@ def modified_policy_iteration(
     """
     check_positive_int("m", m)
     check_positive_int("unroll", unroll)
-    check_common(model, tol, max_iters, stop)
+    check_common(model, tol, max_iters, stop, "modified_policy_iteration")
     v0 = initial_values(model, v0)
     return _modified_policy_iteration(model, v0, m, tol, max_iters, stop, unroll)
 
@@ -176,6 +177,7 @@ def policy_iteration(
     if evaluation is None:
         evaluation = "exact" if isinstance(model, TabularMDP) else "iterative"
     check_choice("evaluation", evaluation, ("exact", "iterative"))
+    check_model_memory(model, "policy_iteration", evaluation=evaluation)
     return _policy_iteration(model, tol, max_iters, evaluation, eval_max_iters)
 
 

@@ -40,6 +40,7 @@ from jaxrl.dp.backup import (
     mask_terminal,
     q_from,
 )
+from jaxrl.dp.memory import check_model_memory
 from jaxrl.dp.stopping import (
     STALL_ULPS,
     check_loop_args,
@@ -170,9 +171,11 @@ def gpi(
     )
 
 
-def check_common(model: Model, tol, max_iters: int, stop: str) -> None:
-    """Checks every solver's public wrapper runs before tracing."""
+def check_common(model: Model, tol, max_iters: int, stop: str, solver: str, **memory) -> None:
+    """Checks every solver's public wrapper runs before tracing (``memory``: options of
+    :func:`jaxrl.dp.memory.memory_estimate`, e.g. the Anderson memory)."""
     check_model(model)
+    check_model_memory(model, solver, **memory)
     check_loop_args(tol, max_iters)
     check_choice("stop", stop, STOPS)
     if stop == "span" and is_concrete(model.gamma) and float(model.gamma) >= 1.0:
