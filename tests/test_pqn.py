@@ -77,7 +77,7 @@ def test_q_lambda_targets_match_python_loop(cartpole):
         final_obs=final_obs,
         episode_return=jnp.zeros((T, N)),
     )
-    net_params = qnet.init(k_net, obs[0, 0])
+    net_params = jax.jit(qnet.init)(k_net, obs[0, 0])
     next_q = np.asarray(qnet.apply(net_params, final_obs), np.float64)  # [T, N, A]
     expected = _reference_q_lambda(
         0.5 * np.asarray(reward, np.float64), next_q, terminated, truncated, 0.9, 0.7
@@ -215,17 +215,18 @@ def test_policy_greedy_and_epsilon(cartpole, tiny_runs):
 
 @pytest.mark.slow
 def test_learns_cartpole(cartpole):
-    """60k steps (one seed, ~15 s of CPU): greedy return far above a random policy's ~22."""
+    """50k steps of one seed on a small network: the greedy return is far above a random
+    policy's ~22 (2 CPU seeds of this config at 50k steps: 500 and 493)."""
     env, params = cartpole
     config = PQNConfig(
         num_envs=16,
         rollout_len=32,
         num_minibatches=4,
-        update_epochs=2,
-        total_timesteps=60_000,
+        update_epochs=4,
+        total_timesteps=50_000,
         hidden_sizes=(64, 64),
-        learning_rate=1e-3,
-        exploration_fraction=0.2,
+        learning_rate=3e-3,
+        exploration_fraction=0.1,
     )
     trainer = make_train(config, env, params)
     act = make_policy(config, env, params)
@@ -237,7 +238,7 @@ def test_learns_cartpole(cartpole):
 
     metrics, returns = jax.jit(run)(jax.random.key(0))
     assert int(metrics["env_steps"][-1]) == config.num_updates * config.batch_size
-    assert float(jnp.mean(returns)) >= 150.0, returns
+    assert float(jnp.mean(returns)) >= 300.0, returns
     assert np.all(np.isfinite(np.asarray(metrics["loss"])))
 
 
