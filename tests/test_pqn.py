@@ -200,7 +200,8 @@ def test_policy_greedy_and_epsilon(cartpole, tiny_runs):
     act = make_policy(TINY, env, params)
     obs = jax.random.normal(jax.random.key(1), (32, 4))
     greedy = act(carry, obs)
-    np.testing.assert_array_equal(greedy, act(carry.params, obs))
+    trained = make_train(TINY, env, params).params(carry)  # Trainer.params
+    np.testing.assert_array_equal(greedy, act(trained, obs))
     qnet, _ = pqn._network(TINY, env, params)
     np.testing.assert_array_equal(greedy, jnp.argmax(qnet.apply(carry.params, obs), axis=-1))
     assert act(carry, obs[0]).shape == () and greedy.dtype == jnp.int32

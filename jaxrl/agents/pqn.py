@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
@@ -37,22 +36,28 @@ from envs.core import Environment
 from envs.spaces import Discrete, Space
 from jaxrl.agents.dqn import linear_schedule
 from jaxrl.agents.off_policy import check_action_space
+from jaxrl.agents.optim import apply_gradients
+from jaxrl.agents.optim import make_optimizer as make_adam
 from jaxrl.agents.rollout import (
     Trajectory,
     check_spaces,
-    encode_obs,
-    encoded_obs_shape,
     episode_return_mean,
     make_vec_env,
     reset,
     rollout,
 )
-from jaxrl.config import check_choice, check_divisible, check_positive_int, check_range
+from jaxrl.agents.spaces import encode_obs, encoded_obs_shape
+from jaxrl.config import (
+    check_choice,
+    check_divisible,
+    check_finite_fields,
+    check_hidden_sizes,
+    check_positive_int,
+    check_range,
+)
 from jaxrl.nets import ACTIVATIONS, MLP, activation_fn, orthogonal, torso_for
 from jaxrl.returns import lambda_returns
 from jaxrl.training import Trainer
-
-_INF = math.inf
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,6 +93,7 @@ class PQNConfig:
     layer_norm: bool = True  # LayerNorm after every hidden Dense layer (the paper's)
 
     def __post_init__(self):
+        check_finite_fields(self)
         for name in ("num_envs", "rollout_len", "num_minibatches", "update_epochs"):
             check_positive_int(name, getattr(self, name))
         check_positive_int("total_timesteps", self.total_timesteps)
@@ -103,13 +109,11 @@ class PQNConfig:
             self.num_minibatches,
             "transitions per update (num_envs * rollout_len)",
         )
-        # Finite, in range (check_range skips traced sweep values).
-        check_range("learning_rate", self.learning_rate, 0.0, _INF, low_open=True, high_open=True)
+        # (check_range skips traced sweep values; sweeps validate grid points concretely)
+        check_range("learning_rate", self.learning_rate, 0.0, low_open=True)
         if self.max_grad_norm is not None:
-            check_range(
-                "max_grad_norm", self.max_grad_norm, 0.0, _INF, low_open=True, high_open=True
-            )
-        check_range("reward_scaling", self.reward_scaling, 0.0, _INF, low_open=True, high_open=True)
+            check_range("max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
+        check_range("reward_scaling", self.reward_scaling, 0.0, low_open=True)
         check_range("gamma", self.gamma, 0.0, 1.0)
         check_range("q_lambda", self.q_lambda, 0.0, 1.0)
         check_range("start_e", self.start_e, 0.0, 1.0)
@@ -120,11 +124,7 @@ class PQNConfig:
         for name in ("anneal_lr", "layer_norm"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
-        hidden = self.hidden_sizes
-        if not isinstance(hidden, tuple) or not hidden:
-            raise ValueError(f"hidden_sizes must be a non-empty tuple of ints, got {hidden!r}")
-        for width in hidden:
-            check_positive_int("hidden_sizes entries", width)
+        check_hidden_sizes("hidden_sizes", self.hidden_sizes)
 
     @property
     def batch_size(self) -> int:
@@ -216,10 +216,12 @@ def make_optimizer(config: PQNConfig) -> optax.GradientTransformation:
 
     else:
         learning_rate = config.learning_rate
-    opt = optax.radam(learning_rate) if config.optimizer == "radam" else optax.adam(learning_rate)
+    if config.optimizer == "adam":
+        return make_adam(learning_rate, config.max_grad_norm)
+    radam = optax.radam(learning_rate)
     if config.max_grad_norm is None:
-        return opt
-    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), opt)
+        return radam
+    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), radam)
 
 
 # --------------------------------------------------------------------------- pieces
@@ -279,8 +281,7 @@ def sgd_epochs(
     def minibatch_step(carry, minibatch):
         params, opt_state = carry
         grads, metrics = grad_fn(params, minibatch)
-        updates, opt_state = optimizer.update(grads, opt_state, params)
-        return (optax.apply_updates(params, updates), opt_state), metrics
+        return apply_gradients(optimizer, grads, opt_state, params), metrics
 
     def epoch(carry, key):
         perm = jax.random.permutation(key, size)
@@ -361,6 +362,11 @@ def update(ctx: _Context, state: PQNState) -> tuple[PQNState, dict[str, jax.Arra
     return state, metrics
 
 
+def pqn_params(state: PQNState) -> Any:
+    """``Trainer.params`` of PQN: the Q-network parameters."""
+    return state.params
+
+
 def make_train(config: PQNConfig, env: Environment, env_params: Any = None) -> Trainer:
     """PQN on the base env ``env`` (discrete actions; wrapped here with
     AutoReset/EpisodeStatistics/VecEnv)."""
@@ -373,6 +379,7 @@ def make_train(config: PQNConfig, env: Environment, env_params: Any = None) -> T
         init=functools.partial(init, ctx),
         update=functools.partial(update, ctx),
         num_updates=config.num_updates,
+        params=pqn_params,
     )
 
 
@@ -406,6 +413,7 @@ __all__ = [
     "make_optimizer",
     "make_policy",
     "make_train",
+    "pqn_params",
     "q_lambda_targets",
     "q_loss",
     "sgd_epochs",
