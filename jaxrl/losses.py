@@ -1,18 +1,25 @@
 """Policy-gradient losses (scalars to minimise), with optional masks over the batch.
 
 Every function reduces with :func:`masked_mean` over all axes of its inputs, so callers
-can pass ``[B]`` or ``[T, B]`` arrays alike. Advantages and targets are treated as
+can pass ``[B]`` or ``[T, B]`` arrays alike; the inputs of one loss (and its mask) must have
+equal shapes (checked with ``chex`` before tracing). Advantages and targets are treated as
 constants (``stop_gradient``).
 """
 
 from __future__ import annotations
 
+import chex
 import jax
 import jax.numpy as jnp
 
 
+def _check_same_shape(*arrays: jax.Array | None) -> None:
+    chex.assert_equal_shape([a for a in arrays if a is not None])
+
+
 def masked_mean(x: jax.Array, mask: jax.Array | None = None) -> jax.Array:
     """Mean of ``x`` over the entries where ``mask`` is true (all entries if ``None``)."""
+    _check_same_shape(x, mask)
     if mask is None:
         return jnp.mean(x)
     mask = jnp.asarray(mask, x.dtype)
@@ -44,6 +51,7 @@ def policy_gradient_loss(
 
     Williams (1992); Sutton & Barto eq. 13.8 with ``A = gamma^t (G_t - b(s_t))``.
     """
+    _check_same_shape(log_prob, advantages, mask)
     return -masked_mean(jax.lax.stop_gradient(advantages) * log_prob, mask)
 
 
@@ -60,6 +68,7 @@ def ppo_clip_loss(
     ``rho = exp(log_prob - old_log_prob)``. Returns ``(loss, aux)`` where ``aux`` holds
     ``approx_kl`` (the ``(rho - 1) - log rho`` estimator) and ``clip_fraction``.
     """
+    _check_same_shape(log_prob, old_log_prob, advantages, mask)
     advantages = jax.lax.stop_gradient(advantages)
     old_log_prob = jax.lax.stop_gradient(old_log_prob)
     log_ratio = log_prob - old_log_prob
@@ -82,6 +91,7 @@ def value_loss(
     mask: jax.Array | None = None,
 ) -> jax.Array:
     """``0.5 * mean((V(s) - target)^2)``."""
+    _check_same_shape(values, targets, mask)
     return 0.5 * masked_mean((values - jax.lax.stop_gradient(targets)) ** 2, mask)
 
 

@@ -14,16 +14,50 @@ Every function takes the same truncation-aware description of a trajectory segme
 The end of the segment is treated like a truncation: every function bootstraps there from
 ``next_value_{T-1}``. Pass ``next_value_t = 0`` for pure Monte-Carlo returns (REINFORCE
 without a critic); ``gamma`` and ``lambda_`` may be traced arrays.
+
+:func:`discounted_sum` is the plain backward recursion ``G_t = r_t + discount_t G_{t+1}`` on
+per-step discounts (what tabular Monte Carlo uses). Inputs are checked with ``chex`` (rank
+1, equal shapes) before tracing.
 """
 
 from __future__ import annotations
 
+import chex
 import jax
 import jax.numpy as jnp
 
 
 def _f32(x: jax.Array) -> jax.Array:
     return jnp.asarray(x, jnp.float32)
+
+
+def _check_trajectory(*arrays: jax.Array) -> None:
+    """``chex`` checks of one trajectory: every array ``[T]``, all of the same ``T >= 1``."""
+    chex.assert_rank(arrays, 1)
+    chex.assert_equal_shape(arrays)
+    if arrays[0].shape[0] < 1:
+        raise ValueError("a trajectory needs at least one step (T >= 1)")
+
+
+def discounted_sum(
+    reward_t: jax.Array, discount_t: jax.Array, bootstrap: jax.Array | float
+) -> jax.Array:
+    """``G_t = r_t + discount_t G_{t+1}`` backwards from ``G_T = bootstrap``, ``[T]``.
+
+    ``discount_t`` is ``gamma (1 - terminated_t)`` of step ``t`` (padding steps after an
+    episode's end carry ``reward 0, discount 1``). Keeps the dtype of ``reward_t``.
+    """
+    _check_trajectory(reward_t, discount_t)
+    chex.assert_rank(bootstrap, 0)
+
+    def step(g, x):
+        r, d = x
+        g = r + d * g
+        return g, g
+
+    _, g = jax.lax.scan(step, jnp.asarray(bootstrap, reward_t.dtype), (reward_t, discount_t),
+                        reverse=True)  # fmt: skip
+    return g
 
 
 def td_errors(
@@ -34,6 +68,7 @@ def td_errors(
     gamma: float | jax.Array,
 ) -> jax.Array:
     """``delta_t = r_t + gamma (1 - terminated_t) V(s'_t) - V(s_t)``, ``[T]``."""
+    _check_trajectory(reward_t, value_t, next_value_t, terminated_t)
     not_term = 1.0 - _f32(terminated_t)
     return _f32(reward_t) + gamma * not_term * _f32(next_value_t) - _f32(value_t)
 
@@ -52,6 +87,7 @@ def gae_advantages(
     ``A_t = delta_t + gamma lambda (1 - terminated_t)(1 - truncated_t) A_{t+1}``,
     ``A_T = 0``. Value targets are ``A_t + V(s_t)`` (the lambda-return).
     """
+    _check_trajectory(reward_t, value_t, next_value_t, terminated_t, truncated_t)
     delta = td_errors(reward_t, value_t, next_value_t, terminated_t, gamma)
     cont = (1.0 - _f32(terminated_t)) * (1.0 - _f32(truncated_t))
 
@@ -79,6 +115,7 @@ def lambda_returns(
     targets. Equals ``gae_advantages + value_t`` when ``value_{t+1} == next_value_t``
     wherever the episode continues.
     """
+    _check_trajectory(reward_t, next_value_t, terminated_t, truncated_t)
     reward_t, next_value_t = _f32(reward_t), _f32(next_value_t)
     not_term = 1.0 - _f32(terminated_t)
     lam_t = lambda_ * (1.0 - _f32(truncated_t))
@@ -128,6 +165,7 @@ def n_step_bootstrap(
     """
     if not isinstance(n, int) or n < 1:
         raise ValueError(f"n must be a positive int, got {n!r}")
+    _check_trajectory(reward_t, terminated_t, truncated_t)
     reward_t = _f32(reward_t)
     horizon = reward_t.shape[0]
     t = jnp.arange(horizon)
@@ -158,12 +196,14 @@ def n_step_returns(
 
     See :func:`n_step_bootstrap`; ``n = 1`` gives TD(0) targets.
     """
+    chex.assert_equal_shape([reward_t, next_value_t])
     reward_sum, discount, last = n_step_bootstrap(reward_t, terminated_t, truncated_t, gamma, n)
     return reward_sum + discount * _f32(next_value_t)[last]
 
 
 __all__ = [
     "discounted_returns",
+    "discounted_sum",
     "gae_advantages",
     "lambda_returns",
     "n_step_bootstrap",

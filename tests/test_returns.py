@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import functools
+
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -71,6 +74,45 @@ def random_trajectory(seed: int, horizon: int = 13):
 
 
 # --------------------------------------------------------------------------- returns
+
+
+class ReturnsVariantsTest(chex.TestCase):
+    """The returns math with and without ``jit`` (chex variants) against the loops."""
+
+    @chex.variants(with_jit=True, without_jit=True)
+    def test_returns_match_loops(self):
+        r, v, nv, term, trunc = random_trajectory(4)
+        gae = self.variant(returns.gae_advantages)(r, v, nv, term, trunc, GAMMA, LAM)
+        np.testing.assert_allclose(gae, ref_gae(r, v, nv, term, trunc, GAMMA, LAM), atol=1e-5)
+        lam = self.variant(returns.lambda_returns)(r, nv, term, trunc, GAMMA, LAM)
+        np.testing.assert_allclose(lam, ref_lambda(r, nv, term, trunc, GAMMA, LAM), atol=1e-5)
+        n_step = self.variant(functools.partial(returns.n_step_returns, n=3))
+        np.testing.assert_allclose(
+            n_step(r, nv, term, trunc, GAMMA), ref_n_step(r, nv, term, trunc, GAMMA, 3), atol=1e-5
+        )
+
+    @chex.variants(with_jit=True, without_jit=True)
+    def test_discounted_sum_by_hand(self):
+        # r = 1, 2, 3 with discounts 0.5, 0 (terminal), 0.5 and bootstrap 4:
+        # G_2 = 3 + 0.5 * 4 = 5, G_1 = 2 + 0 * 5 = 2, G_0 = 1 + 0.5 * 2 = 2.
+        g = self.variant(returns.discounted_sum)(
+            jnp.array([1.0, 2.0, 3.0]), jnp.array([0.5, 0.0, 0.5]), jnp.float32(4.0)
+        )
+        np.testing.assert_allclose(g, [2.0, 2.0, 5.0])
+
+
+def test_shape_errors_are_caught_at_the_boundary():
+    r, v, nv, term, trunc = random_trajectory(0)
+    with pytest.raises(AssertionError):  # a [T, B] batch must be vmapped, not passed whole
+        returns.gae_advantages(r[:, None], v[:, None], nv[:, None], term, trunc, GAMMA, LAM)
+    with pytest.raises(AssertionError):  # mismatched lengths
+        returns.lambda_returns(r, nv[:-1], term, trunc, GAMMA, LAM)
+    with pytest.raises(AssertionError):
+        returns.discounted_sum(r, r, jnp.zeros(2))
+    with pytest.raises(AssertionError):
+        losses.value_loss(jnp.zeros(4), jnp.zeros(5))
+    with pytest.raises(AssertionError):
+        losses.policy_gradient_loss(jnp.zeros(4), jnp.zeros(4), jnp.ones(3, bool))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

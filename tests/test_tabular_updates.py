@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from envs.tabular import TabularEnv, random_walk
+from jaxrl.returns import discounted_sum
 from jaxrl.tabular import (
     TabularConfig,
     boltzmann_probs,
-    discounted_returns,
     double_q_learning_update,
     epsilon_greedy_probs,
     expected_sarsa_update,
@@ -100,7 +100,7 @@ def test_mc_returns_and_updates_by_hand():
     states = jnp.array([1, 2, 1, 0, 0])
     rewards = jnp.array([0.0, 0.0, 1.0, 0.0, 0.0])
     discounts = jnp.array([0.9, 0.9, 0.0, 1.0, 1.0])
-    g = both(lambda: discounted_returns(rewards, discounts, jnp.float32(5.0)))
+    g = both(lambda: discounted_sum(rewards, discounts, jnp.float32(5.0)))
     np.testing.assert_allclose(g[:3], [0.81, 0.9, 1.0], rtol=1e-6)
     mask = jnp.arange(5) < 3
     np.testing.assert_array_equal(first_visits(states, mask, 3), [True, True, False, False, False])

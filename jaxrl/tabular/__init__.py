@@ -25,7 +25,6 @@ from jaxrl.tabular.policies import (
 )
 from jaxrl.tabular.train import Tables, TabularCarry, TabularResult, make_policy, make_train
 from jaxrl.tabular.updates import (
-    discounted_returns,
     double_q_learning,
     double_q_learning_update,
     expected_sarsa,
@@ -49,7 +48,6 @@ __all__ = [
     "Tables",
     "behaviour_probs",
     "boltzmann_probs",
-    "discounted_returns",
     "double_q_learning",
     "double_q_learning_update",
     "epsilon_greedy_probs",

@@ -34,6 +34,7 @@ import jax
 import jax.numpy as jnp
 
 from envs.core import Environment
+from jaxrl.returns import discounted_sum
 from jaxrl.tabular import updates
 from jaxrl.tabular.config import TabularConfig
 from jaxrl.tabular.learner import (
@@ -144,7 +145,7 @@ def _mc_learn(spec: Spec, ep: _Episode) -> Tables:
     states, rewards, discounts = ep.trace
     v = ep.tables.v
     bootstrap = jnp.where(ep.truncated, v[ep.s], 0.0)
-    returns = updates.discounted_returns(rewards, discounts, bootstrap)
+    returns = discounted_sum(rewards, discounts, bootstrap)
     mask = jnp.arange(states.shape[0]) < ep.t
     use = (
         updates.first_visits(states, mask, spec.num_states) if spec.config.mc_first_visit else mask

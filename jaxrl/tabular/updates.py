@@ -106,22 +106,6 @@ def double_q_learning_update(
     return q1, q2
 
 
-def discounted_returns(rewards, discounts, bootstrap):
-    """``G_t = r_t + discount_t G_{t+1}`` backwards from ``G_T = bootstrap`` -> ``[T]``.
-
-    ``rewards [T]`` and ``discounts [T]`` (``r_{t+1}`` and ``gamma (1 - terminated)`` of step
-    ``t``); padding steps after the episode end must carry ``reward 0, discount 1``.
-    """
-
-    def body(g, x):
-        r, d = x
-        g = r + d * g
-        return g, g
-
-    _, returns = jax.lax.scan(body, bootstrap, (rewards, discounts), reverse=True)
-    return returns
-
-
 def first_visits(states, mask, num_states: int):
     """``[T]`` bool: step ``t`` is in the episode (``mask``) and is ``states[t]``'s first visit."""
     T = states.shape[0]
@@ -135,7 +119,7 @@ def mc_update(v, n, states, returns, use, alpha_fn):
 
     ``V(S_t) += alpha (G_t - V(S_t))`` for the steps ``t`` with ``use[t]``, in time order
     (every-visit: ``use`` = the episode's steps; first-visit: :func:`first_visits`).
-    ``returns [T]`` come from :func:`discounted_returns`; ``n [S]`` counts earlier updates of
+    ``returns [T]`` come from :func:`jaxrl.returns.discounted_sum`; ``n [S]`` counts earlier updates of
     each state and ``alpha_fn(n_s) -> alpha`` gives the step size (constant or ``c / (c + n)``).
     Returns ``(v, n)``.
     """
@@ -153,7 +137,6 @@ def mc_update(v, n, states, returns, use, alpha_fn):
 
 
 __all__ = [
-    "discounted_returns",
     "double_q_learning",
     "double_q_learning_update",
     "expected_sarsa",
