@@ -99,6 +99,26 @@ def check_hidden_sizes(name: str, value: Any) -> None:
         check_positive_int(f"{name} entries", width)
 
 
+POLICY_SUM_TOL = 1e-5  # |sum_a pi(a|s) - 1| allowed in a stochastic policy's rows
+
+
+def check_policy_rows(what: str, probs: Any) -> None:
+    """Raise ``ValueError`` (message starting with ``what``) unless the concrete ``[..., A]``
+    array ``probs`` holds finite, non-negative probabilities whose rows sum to 1 within
+    :data:`POLICY_SUM_TOL`. The one policy check of ``jaxrl.dp`` and ``jaxrl.tabular``."""
+    p = np.asarray(probs, np.float64)
+    if not np.isfinite(p).all() or (p < 0).any():
+        raise ValueError(f"{what}: probabilities must be finite and non-negative")
+    sums = p.sum(-1)
+    bad = np.abs(sums - 1.0) > POLICY_SUM_TOL
+    if bad.any():
+        s = np.unravel_index(int(np.argmax(bad)), bad.shape)
+        row = s[0] if len(s) == 1 else s
+        raise ValueError(
+            f"{what}: rows must sum to 1 (tol {POLICY_SUM_TOL}); row {row} sums to {sums[s]:.6g}"
+        )
+
+
 def check_positive_int(name: str, value: Any, *, allow_zero: bool = False) -> None:
     """Raise ``ValueError`` naming ``name`` unless ``value`` is a positive int."""
     ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
@@ -120,10 +140,12 @@ def check_divisible(name: str, numerator: int, denominator: int, what: str) -> N
 
 
 __all__ = [
+    "POLICY_SUM_TOL",
     "check_choice",
     "check_divisible",
     "check_finite_fields",
     "check_hidden_sizes",
+    "check_policy_rows",
     "check_positive_int",
     "check_range",
     "is_concrete",

@@ -11,7 +11,7 @@ import pytest
 
 from jaxrl.agents import a2c, ddpg, dqn, ppo, reinforce, sac, td3
 from jaxrl.algorithms import algorithm_names, get_algorithm
-from jaxrl.config import check_finite_fields
+from jaxrl.config import POLICY_SUM_TOL, check_finite_fields, check_policy_rows
 from jaxrl.tabular import TabularConfig
 
 CONFIGS = {name: get_algorithm(name).config_cls for name in algorithm_names()}
@@ -112,3 +112,15 @@ def test_tabular_step_budget_must_fit_one_update():
     with pytest.raises(ValueError, match=r"num_steps \(500\).*steps_per_update \(1000\)"):
         TabularConfig(num_steps=500, steps_per_update=1000)
     assert TabularConfig(num_steps=1000, steps_per_update=1000).num_updates == 1
+
+
+def test_policy_rows_share_one_check_and_tolerance():
+    check_policy_rows("policy", [[0.5, 0.5 + 0.5 * POLICY_SUM_TOL]])
+    with pytest.raises(ValueError, match=r"policy: rows must sum to 1 \(tol 1e-05\); row 1"):
+        check_policy_rows("policy", [[0.5, 0.5], [0.5, 0.5 + 2 * POLICY_SUM_TOL]])
+    with pytest.raises(ValueError, match="finite and non-negative"):
+        check_policy_rows("pi", [[1.5, -0.5]])
+    # the tabular config uses it for the policy td0 / mc evaluate
+    with pytest.raises(ValueError, match=r"rows must sum to 1 \(tol"):
+        TabularConfig(algorithm="td0", policy=np.array([[0.5, 0.5 + 2 * POLICY_SUM_TOL]]))
+    TabularConfig(algorithm="td0", policy=np.array([[0.5, 0.5 + 0.5 * POLICY_SUM_TOL]]))

@@ -11,6 +11,7 @@ from jaxrl.config import (
     check_choice,
     check_divisible,
     check_finite_fields,
+    check_policy_rows,
     check_positive_int,
     check_range,
     is_concrete,
@@ -28,7 +29,6 @@ ALGORITHMS = (
 PREDICTION = ("td0", "mc")  # evaluate ``policy``; learn ``v [S]``
 ALPHA_SCHEDULES = ("constant", "visit")
 Q_INITS = ("zeros", "constant", "random")
-POLICY_SUM_TOL = 1e-5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -183,13 +183,7 @@ def _check_policy_values(policy: Any) -> np.ndarray:
         raise ValueError(
             f"policy must have shape [S, A] (probabilities) or [S] (ints), got {p.shape}"
         )
-    if not np.isfinite(p).all() or (p < 0).any():
-        raise ValueError("policy: probabilities must be finite and non-negative")
-    sums = p.sum(-1)
-    bad = np.abs(sums - 1.0) > POLICY_SUM_TOL
-    if bad.any():
-        s = int(np.argmax(bad))
-        raise ValueError(f"policy: rows must sum to 1; row {s} sums to {sums[s]:.6g}")
+    check_policy_rows("policy", p)
     return p
 
 
