@@ -19,6 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 FAKES = {
     # writes its JSON (no JAX: fast)
     "fake_ok": "import sys, pathlib; pathlib.Path(sys.argv[2], 'fake_ok.json').write_text('{}')",
+    "fake_partial": "import sys, pathlib; "
+    "pathlib.Path(sys.argv[2], 'fake_partial.json').write_text('{\"complete\": false}')",
     "fake_fail": "print('boom'); raise SystemExit(3)",
     "fake_slow": "import time; time.sleep(60)",
 }
@@ -47,7 +49,12 @@ def test_failures_are_isolated_recorded_and_finished_sections_skipped(fake_secti
     archive = tmp_path / "report.tar.gz"
     log = gr.main(["--out", str(out), "--no-tables", "--archive", str(archive)])
     status = {e["section"]: e["status"] for e in log}
-    assert status == {"fake_ok": "ok", "fake_fail": "error", "fake_slow": "error"}
+    assert status == {
+        "fake_ok": "ok",
+        "fake_partial": "ok",
+        "fake_fail": "error",
+        "fake_slow": "error",
+    }
     folder = out / "testdev"
     fail = json.loads((folder / "fake_fail.error.json").read_text())
     assert fail["returncode"] == 3 and not fail["timed_out"] and "boom" in fail["output_tail"]
@@ -55,9 +62,9 @@ def test_failures_are_isolated_recorded_and_finished_sections_skipped(fake_secti
     assert slow["timed_out"] and slow["elapsed_s"] < 30
     with tarfile.open(archive) as tar:
         assert "testdev/fake_ok.json" in tar.getnames()
-    # second call: the finished section is skipped, the failed ones are retried
-    log = gr.main(["--out", str(out), "--no-tables", "--only", "fake_ok,fake_fail"])
-    assert [e["status"] for e in log] == ["present", "error"]
+    # second call: the finished section is skipped; failed and incomplete ones are retried
+    log = gr.main(["--out", str(out), "--no-tables", "--only", "fake_ok,fake_partial,fake_fail"])
+    assert [e["status"] for e in log] == ["present", "ok", "error"]
     calls = json.loads((folder / "report.json").read_text())["calls"]
     assert len(calls) == 2
 

@@ -7,8 +7,9 @@ Sections (:data:`SECTIONS`, in this order) run one at a time, each in its own Py
 (``python -m <module> --out benchmarks/<device-slug> [--quick]``), so that a crash, an
 out-of-memory error or a time-out in one leaves the others running and every section starts
 with the whole accelerator. Each writes ``<section>.json`` (and a PNG where cheap) as soon as
-it finishes. A section whose ``<section>.json`` is already there is skipped, so a second call
-over the same folder finishes what the first could not. A failed section leaves
+it finishes. A section whose ``<section>.json`` is already there (and complete: not run
+without its peer library) is skipped, so a second call over the same folder finishes what
+the first could not. A failed section leaves
 ``<section>.error.json`` (exit status, time-out, the last lines of its output); a section
 that cannot run here (a peer library or a learner is missing) leaves
 ``<section>.skipped.json``. Neither blocks a later retry.
@@ -172,6 +173,14 @@ def run_section(section: Section, folder: Path, quick: bool, timeout: float, env
             "timed_out": timed_out}  # fmt: skip
 
 
+def finished(path: Path) -> bool:
+    """A section's JSON is there and complete (a run without its peer library is not)."""
+    try:
+        return json.loads(path.read_text()).get("complete", True) is not False
+    except (OSError, ValueError):
+        return False
+
+
 def archive(folder: Path, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -194,7 +203,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         done = folder / f"{section.name}.json"
         left = args.time_budget - (time.perf_counter() - start)
         cap = QUICK_CAP_S if args.quick else section.cap_s
-        if done.exists() and not args.force:
+        if finished(done) and not args.force:
             entry = {"section": section.name, "status": "present"}
         elif not have(section.module):
             write_json(folder / f"{section.name}.skipped.json",

@@ -2,7 +2,7 @@
 wrappers, Ant and Humanoid, jaxrl's envs vs brax's (``backend="mjx"``), same device.
 
 Runs :func:`experiments.bench_mjx_env.main` (zero actions, one ``jit(vmap(step))`` call per
-env step, median of 5 x 20 calls). ``--quick``: Hopper, 2 envs. Without brax only jaxrl's
+env step, median of 5 x 20 calls). ``--quick``: Hopper, 2 envs, raw only. Without brax only jaxrl's
 envs are timed (recorded in ``note``).
 """
 
@@ -19,7 +19,8 @@ QUICK = ["--envs", "hopper", "--num-envs", "2", "--calls", "1", "--repeats", "1"
 
 
 def run(args: SectionArgs) -> dict:
-    argv = (QUICK if args.quick else FULL) + ["--wrapped"]
+    # quick: raw only (the wrapped envs are compiled by the mjx_ppo/mjx_sac quick runs)
+    argv = list(QUICK) if args.quick else FULL + ["--wrapped"]
     with_brax = have("brax")
     if not with_brax:
         argv.append("--no-brax")
