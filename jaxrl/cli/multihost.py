@@ -2,14 +2,16 @@
 
 With ``--coordinator-address HOST:PORT --num-processes N --process-id I`` every process runs
 the same command; the batch of each chunk is sharded over the devices of all processes and
-every process sees every metric (all-gathered), so process 0 writes all the outputs (the run
-directory must be on a file system that process 0 can write; the others only read it).
+every process sees every metric (all-gathered). Process 0 writes the run directory's files
+(config, metrics, summary, plots) and holds its lock; orbax checkpoints and final carries are
+written by every process (its shards), so the directory must be on a file system that all
+processes share.
 
 On CPU the cross-process collectives use gloo. A process that dies is reported by the others:
 :class:`Watchdog` ends a process (exit status 4, with a message naming the step it was
-waiting at) when no step of the run completes within ``--multihost-timeout`` seconds, and
-JAX's own coordination service, with the same heartbeat timeout, ends processes whose peer
-stopped answering.
+waiting at) when no step of the run completes within ``--multihost-timeout`` seconds. JAX's
+own coordination service would end it too, by an abort, after twice that timeout without
+heartbeats (set longer so that the watchdog's message comes first).
 """
 
 from __future__ import annotations
@@ -45,7 +47,9 @@ def initialize(opts: Any) -> None:
         num_processes=opts.num_processes,
         process_id=opts.process_id,
         initialization_timeout=timeout,
-        heartbeat_timeout_seconds=timeout,
+        # (longer than the watchdog's, so that a lost peer is reported by the watchdog's
+        # message rather than by the coordination service's abort)
+        heartbeat_timeout_seconds=2 * timeout + 10,
     )
 
 
@@ -58,6 +62,7 @@ class Watchdog:
         self.stream = stream or sys.stderr
         self.what = "start-up"
         self._last = time.monotonic()
+        self._paused = False
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._watch, daemon=True)
 
@@ -67,11 +72,15 @@ class Watchdog:
 
     def pet(self, what: str) -> None:
         """Progress was made; the next wait is for ``what``."""
-        self._last, self.what = time.monotonic(), what
+        self._last, self.what, self._paused = time.monotonic(), what, False
+
+    def pause(self, what: str) -> None:
+        """Local work of unknown length follows (compiling): no deadline until :meth:`pet`."""
+        self.what, self._paused = what, True
 
     def _watch(self) -> None:
         while not self._stop.wait(min(1.0, self.timeout_s / 4)):
-            if time.monotonic() - self._last > self.timeout_s:
+            if not self._paused and time.monotonic() - self._last > self.timeout_s:
                 import jax
 
                 print(

@@ -207,6 +207,11 @@ class Driver:
         self.checkpoints_written = 0
         self.ckpt = None
         self.progress = self.tb = None
+        self.watchdog = None  # several processes: ends this one when a peer is lost
+
+    def _pet(self, what: str) -> None:
+        if self.watchdog is not None:
+            self.watchdog.pet(what)
 
     def say(self, text: str) -> None:
         if self.main and self.verbose:
@@ -312,8 +317,11 @@ class Driver:
         seg.progress_interval = interval if opts.progress else 0
         stored_chunk = spec.chunk_size
         ticker = CompileTicker(self.stream, enabled=self.main and self.opts.progress)
+        if self.watchdog is not None:
+            self.watchdog.pause("compiling")
         with ticker:
             chunk = seg.fit_chunk_size(k)
+        self._pet("the other processes after compiling")
         if self.req.resume and stored_chunk is not None and chunk != stored_chunk:
             raise ValueError(
                 f"{self.rd.path} was run with chunk_size {stored_chunk}, which is not a "
@@ -355,10 +363,16 @@ class Driver:
                 return done
         self._check_dir()
         self._acquire_lock()
+        if not self.single_process:
+            from jaxrl.cli.multihost import Watchdog
+
+            self.watchdog = Watchdog(self.opts.multihost_timeout, self.stream).start()
         try:
             return self._run_locked(t_begin)
         finally:
             self.lock.release()
+            if self.watchdog is not None:
+                self.watchdog.stop()
 
     def _run_locked(self, t_begin: float) -> dict[str, Any]:
         from jaxrl.progress import Progress, TensorBoardLogger
@@ -398,7 +412,9 @@ class Driver:
                         self.progress.start_chunk(c)
                         self.progress.finish_chunk()
                     continue
+                self._pet(f"chunk {c}")
                 results[c] = self._run_chunk(c)
+                self._pet(f"the end of chunk {c}")
                 self.units_done += int(self.spec.fused)
                 if self.stopping() and c < plan.num_chunks - 1:
                     raise _Stopped
@@ -615,6 +631,7 @@ class Driver:
         for k, v in host.items():
             history[k] = np.concatenate([history[k], v], axis=1) if k in history else v
         done = s + length
+        self._pet(f"chunk {c}, after update {done}")
         self.committed = self._append(c, history, s, done)
         if self.progress:
             steps = float(host["env_steps"][:, -1].mean()) if "env_steps" in host else 0.0

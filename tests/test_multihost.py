@@ -1,0 +1,93 @@
+"""Two processes on one machine (CPU, gloo collectives, one device each) training one sweep
+through ``--coordinator-address/--num-processes/--process-id``: the same results as one
+process, process 0 writes the run directory, and a killed process is reported by the other
+within ``--multihost-timeout`` (exit status 4) instead of a hang."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from jaxrl.cli import main
+from tests.test_cli import TOY, final_leaves, metrics
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def _launch(args, run_dir: Path, logs: Path, timeout: int) -> list[subprocess.Popen]:
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env.update(PYTHONPATH=str(ROOT), JAX_PLATFORMS="cpu",
+               XLA_FLAGS="--xla_force_host_platform_device_count=1")  # fmt: skip
+    port = _port()
+    procs = []
+    for i in range(2):
+        cmd = [sys.executable, "-m", "jaxrl", "train", *TOY, *map(str, args), "--run-dir",
+               str(run_dir), "--coordinator-address", f"localhost:{port}", "--num-processes",
+               "2", "--process-id", str(i), "--multihost-timeout", str(timeout)]  # fmt: skip
+        with open(logs / f"log{i}.txt", "w") as f:
+            procs.append(subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=f,
+                                          stderr=subprocess.STDOUT))  # fmt: skip
+    return procs
+
+
+def test_two_processes_give_the_one_process_results(tmp_path):
+    args = ["--grid", "rate=0.1,0.9", "--num-seeds", 3, "--segment-updates", 5]
+    two = tmp_path / "two"
+    procs = _launch(args, two, tmp_path, timeout=120)
+    codes = [p.wait(timeout=300) for p in procs]
+    assert codes == [0, 0], (tmp_path / "log0.txt").read_text()[-3000:] + (
+        tmp_path / "log1.txt"
+    ).read_text()[-3000:]
+    env = yaml.safe_load((two / "environment.json").read_text())
+    assert env["process_count"] == 2 and env["device_count"] == 2
+    assert yaml.safe_load((two / "config.yaml").read_text())["chunk_size"] == 6
+    one = tmp_path / "one"
+    assert main(["train", *TOY, *map(str, args), "--run-dir", str(one)]) == 0
+    assert (two / "metrics.csv").read_bytes() == (one / "metrics.csv").read_bytes()
+    m2, m1 = metrics(two), metrics(one)
+    for k in m1:
+        np.testing.assert_array_equal(m2[k], m1[k], err_msg=k)
+    for a, b in zip(final_leaves(two), final_leaves(one), strict=True):
+        np.testing.assert_array_equal(a, b)
+    # Process 0 alone wrote the summary table; both printed no traceback.
+    assert "| config | rate |" in (tmp_path / "log0.txt").read_text()
+    assert "| config | rate |" not in (tmp_path / "log1.txt").read_text()
+
+
+def test_a_killed_process_is_reported_by_the_other(tmp_path):
+    d = tmp_path / "run"
+    timeout = 10
+    procs = _launch(["--num-updates", 5000, "--segment-updates", 1], d, tmp_path, timeout)
+    try:
+        deadline = time.time() + 180
+        while not any(p.name.isdigit() for p in (d / "checkpoints").glob("*")):
+            assert all(p.poll() is None for p in procs), (tmp_path / "log0.txt").read_text()
+            assert time.time() < deadline, "no checkpoint appeared"
+            time.sleep(0.1)
+        procs[1].send_signal(signal.SIGKILL)
+        t0 = time.time()
+        code = procs[0].wait(timeout=timeout + 60)
+        waited = time.time() - t0
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    log = (tmp_path / "log0.txt").read_text()
+    assert code == 4, log[-3000:]
+    assert "made no progress for 10s" in log and "another process has probably died" in log
+    assert waited < timeout + 30
