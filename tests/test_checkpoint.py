@@ -95,13 +95,26 @@ def test_checkpoint_errors(tmp_path):
         ckpt.restore(other)
     # Damaged files.
     (tmp_path / "ck" / "1" / "carry" / "manifest.ocdbt").write_bytes(b"not a manifest")
-    with pytest.raises(CheckpointError, match=r"ck/1 is damaged or unreadable.*Delete that folder"):
+    with pytest.raises(CheckpointError, match=r"ck/1 is damaged or unreadable"):
         ckpt.restore(abstract(make_carry()))
     shutil.rmtree(tmp_path / "ck" / "1" / "meta")
     with pytest.raises(CheckpointError, match="damaged or unreadable"):
         ckpt.read_meta(1)
     with pytest.raises(ValueError, match="max_to_keep"):
         Checkpointer(tmp_path / "x", max_to_keep=0)
+
+
+def test_set_aside_a_damaged_step(tmp_path):
+    ckpt = Checkpointer(tmp_path / "ck", max_to_keep=3)
+    for step in (1, 2):
+        ckpt.save(step, make_carry(step), {}, {"chunk": 0})
+    moved = ckpt.set_aside(2)
+    assert moved.name.startswith("damaged-2-") and moved.is_dir()
+    assert ckpt.steps() == [1]
+    ckpt.save(2, make_carry(7), {}, {"chunk": 0})  # the step can be written again
+    assert ckpt.steps() == [1, 2]
+    assert_carry_equal(ckpt.restore(abstract(make_carry()))[0], make_carry(7))
+    ckpt.close()
 
 
 def test_save_tree_and_load_tree(tmp_path):
