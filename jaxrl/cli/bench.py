@@ -28,15 +28,19 @@ def time_fused(req: TrainRequest, repeats: int = 3) -> dict[str, Any]:
     from jaxrl.sweep import _make_batched, config_fn
 
     seg = build_sweep(req.spec, req.config)
-    batched = _make_batched(config_fn(seg.make_trainer, seg.base_config), req.spec.seed)
-    inputs = [seg.inputs(c) for c, _ in seg.plan.chunk_slices()]
+    fn = config_fn(seg.make_trainer, seg.base_config)
+    inputs = [seg.inputs(c) for c in range(seg.plan.num_chunks)]
     t0 = time.perf_counter()
-    compiled = batched.lower(inputs[0].seeds, inputs[0].hparams).compile()
+    compiled = {}  # one program per structural group
+    for x in inputs:
+        if x.group not in compiled:
+            batched = _make_batched(fn, req.spec.seed, seg.plan.groups[x.group])
+            compiled[x.group] = batched.lower(x.seeds, x.hparams).compile()
     compile_s = time.perf_counter() - t0
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
-        jax.block_until_ready([compiled(x.seeds, x.hparams) for x in inputs])
+        jax.block_until_ready([compiled[x.group](x.seeds, x.hparams) for x in inputs])
         times.append(time.perf_counter() - t)
     return _row("fused jit(vmap(trainer))", compile_s, times, float("nan"))
 

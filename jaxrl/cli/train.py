@@ -229,7 +229,7 @@ class Driver:
                 raise ValueError(f"--resume {rd.path}: no such run directory")
             for path in (rd.path, rd.checkpoints, rd.chunks, rd.final, rd.plots):
                 if path.is_dir():
-                    check_writable(path, "the run directory" if path == rd.path else "")
+                    check_writable(path, "the run directory" if path == rd.path else "folder")
             return
         check_writable(rd.path, "the run directory")
         contents = [p.name for p in rd.path.iterdir()] if rd.path.is_dir() else []
@@ -528,7 +528,9 @@ class Driver:
                     + (f"checkpoint {earlier[-1]}." if earlier else "the start of the chunk."),
                     file=self.stream,
                 )
-                ckpt.set_aside(step)
+                if self.main:  # (one process renames; the others see it after the barrier)
+                    ckpt.set_aside(step)
+                self._sync(f"set aside checkpoint {step}")
         if self.rd.finished_chunks() or c == 0:
             return None
         raise CheckpointError(f"No readable checkpoint of chunk {c} in {self.rd.checkpoints}")
