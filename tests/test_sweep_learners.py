@@ -72,7 +72,8 @@ def test_run_sweep_returns_every_learners_full_result(name):
     make = lambda cfg: algo.make_train(cfg, env, env_params)  # noqa: E731
     field = "learning_rate" if hasattr(config, "learning_rate") else "alpha"
     value = getattr(config, field)
-    res = run_sweep(config_fn(make, config), {field: [value, value / 2]}, num_seeds=2)
+    grid = {field: [value, value / 2]}
+    res = run_sweep(config_fn(make, config), grid, num_seeds=2, chunk_size=4)  # no memory probe
     expected = jax.eval_shape(make(config), jax.random.key(0))
     assert jax.tree.structure(res.values) == jax.tree.structure(expected)
     got = [(x.shape, x.dtype) for x in jax.tree.leaves(res.values)]

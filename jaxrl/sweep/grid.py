@@ -21,12 +21,15 @@ from __future__ import annotations
 import dataclasses
 import functools
 import itertools
+import logging
 import math
 import typing
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 Grid = Mapping[str, Sequence[Any]]
 
@@ -39,7 +42,8 @@ def _declares_float(config_cls: type, name: str) -> bool | None:
     """Whether the dataclass field's annotation admits ``float`` (``None``: unknown)."""
     try:
         hint = typing.get_type_hints(config_cls)[name]
-    except Exception:  # noqa: BLE001 - unresolvable annotations: fall back to the values
+    except (NameError, TypeError, KeyError) as exc:  # annotations that do not resolve here
+        log.debug("Type of %s.%s unknown (%s); judging by values", config_cls, name, exc)
         return None
     args = typing.get_args(hint) or (hint,)
     return float in args

@@ -56,7 +56,8 @@ def _pad_value(dtype: np.dtype) -> Any:
 
 
 def _scatter(plan: SweepPlan, chunks: list[tuple[np.ndarray, np.ndarray]]) -> tuple:
-    """Leaves ``[(runs, leaf [n, ...])]`` of every chunk -> ``(values, mask)`` ``[total, ...]``."""
+    """Leaves ``[(runs, leaf [n, ...])]`` of every chunk -> ``(values, mask)`` ``[total, ...]``
+    (``mask`` None where nothing was padded)."""
     shapes = [leaf.shape[1:] for _, leaf in chunks]
     if len({len(s) for s in shapes}) != 1:
         raise ValueError(f"Sweep outputs have different ranks across groups: {shapes}")
@@ -64,8 +65,7 @@ def _scatter(plan: SweepPlan, chunks: list[tuple[np.ndarray, np.ndarray]]) -> tu
     dtype = np.result_type(*[leaf.dtype for _, leaf in chunks])
     ragged = any(s != full for s in shapes)
     if not ragged and np.array_equal(plan.order, np.arange(plan.total)):
-        flat = np.concatenate([leaf for _, leaf in chunks]).astype(dtype, copy=False)
-        return flat, np.broadcast_to(True, flat.shape)
+        return np.concatenate([leaf for _, leaf in chunks]).astype(dtype, copy=False), None
     out = np.full((plan.total, *full), _pad_value(dtype), dtype)
     mask = np.zeros((plan.total, *full), bool) if ragged else None
     for runs, leaf in chunks:
@@ -73,7 +73,7 @@ def _scatter(plan: SweepPlan, chunks: list[tuple[np.ndarray, np.ndarray]]) -> tu
         out[index] = leaf
         if ragged:
             mask[index] = True
-    return out, (np.broadcast_to(True, out.shape) if mask is None else mask)
+    return out, mask
 
 
 def assemble(plan: SweepPlan, outputs: Mapping[int, Any]) -> SweepResult:
@@ -108,9 +108,14 @@ def assemble(plan: SweepPlan, outputs: Mapping[int, Any]) -> SweepResult:
         values=jax.tree.unflatten(tree, [shape(v) for v, _ in merged]),
         axes=plan.axes,
         coords=coords,
-        mask=jax.tree.unflatten(tree, [shape(m) for _, m in merged]),
+        mask=jax.tree.unflatten(tree, [_mask(shape(v), m, shape) for v, m in merged]),
         diverged=diverged,
     )
+
+
+def _mask(values: np.ndarray, mask: np.ndarray | None, shape: Callable) -> np.ndarray:
+    """The leaf's mask: a read-only broadcast of True (no memory) where nothing was padded."""
+    return np.broadcast_to(True, values.shape) if mask is None else shape(mask)
 
 
 def _coords(values: tuple) -> np.ndarray:

@@ -26,7 +26,7 @@ SweepFn = Callable[[jax.Array, dict[str, Any]], Any]
 BATCH_AXIS = "batch"
 
 # What memory analysis raises where a backend lacks it (or returns None: AttributeError).
-_NO_MEMORY_ANALYSIS = (NotImplementedError, AttributeError, TypeError, jax.errors.JaxRuntimeError)
+_NO_MEMORY_ANALYSIS = (NotImplementedError, AttributeError, jax.errors.JaxRuntimeError)
 
 
 def nonfinite(trainer: Any, carry: Any, metrics: Any) -> jax.Array:
