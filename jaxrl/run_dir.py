@@ -146,9 +146,9 @@ class RunDir:
                         out.append(f"{name}/{sub.name}")
         return out
 
-    def remove_contents(self) -> None:
-        """Delete what jaxrl wrote here (not the lock file). Refuses (``ValueError``) when the
-        folder is not a run directory or holds any file jaxrl did not write."""
+    def check_replaceable(self) -> None:
+        """``ValueError`` unless :meth:`remove_contents` may run: the folder holds the marker
+        and nothing that jaxrl did not write."""
         if not self.is_run_dir():
             raise ValueError(
                 f"--overwrite refuses to delete {self.path}: not a jaxrl run directory "
@@ -160,6 +160,10 @@ class RunDir:
                 f"--overwrite refuses to delete {self.path}: it holds files jaxrl did not "
                 f"write: {', '.join(foreign)}"
             )
+
+    def remove_contents(self) -> None:
+        """Delete what jaxrl wrote here (not the lock file), after :meth:`check_replaceable`."""
+        self.check_replaceable()
         for entry in self.path.iterdir():
             if entry.name == LOCK:
                 continue

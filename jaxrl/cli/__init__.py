@@ -101,8 +101,9 @@ def _train(argv: Sequence[str], command: str) -> int:
     from jaxrl.cli.args import parse_train
 
     req = parse_train(argv, command)
+    from jaxrl.cli.build import setup_jax
     from jaxrl.cli.outputs import divergence_warning
-    from jaxrl.cli.train import setup_jax, train
+    from jaxrl.cli.train import train
 
     setup_jax(req.options)
     summary = train(req)
@@ -133,7 +134,7 @@ def _eval(argv: Sequence[str]) -> int:
 def _bench(argv: Sequence[str]) -> int:
     from jaxrl.cli.args import parse_train
     from jaxrl.cli.bench import compare, format_rows
-    from jaxrl.cli.train import setup_jax
+    from jaxrl.cli.build import setup_jax
 
     req = parse_train(argv, "bench", extra=BenchArgs)
     setup_jax(req.options)

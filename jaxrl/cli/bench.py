@@ -24,7 +24,7 @@ def time_fused(req: TrainRequest, repeats: int = 3) -> dict[str, Any]:
     """Compile once, then time ``repeats`` calls of ``jit(vmap(trainer))`` per chunk."""
     import jax
 
-    from jaxrl.cli.train import build_sweep
+    from jaxrl.cli.build import build_sweep
     from jaxrl.sweep import _make_batched, config_fn
 
     seg = build_sweep(req.spec, req.config)

@@ -31,7 +31,7 @@ class _Run:
 
 def _open(run_dir: str | Path) -> _Run:
     from jaxrl.cli.args import resolve_algorithm
-    from jaxrl.cli.train import base_config, build_sweep, make_env, policy_maker
+    from jaxrl.cli.build import base_config, build_sweep, make_env, policy_maker
     from jaxrl.runs import RunDir, RunSpec, load_config_file
 
     rd = RunDir(run_dir)

@@ -116,6 +116,21 @@ def finish(driver, results: dict[int, dict[str, np.ndarray]]) -> dict[str, Any]:
     return summary
 
 
+def already_complete(rd, spec) -> dict[str, Any] | None:
+    """The run directory's summary when it is complete for ``spec``, else ``None``."""
+    import json
+
+    if not rd.summary.is_file():
+        return None
+    try:
+        summary = json.loads(rd.summary.read_text())
+    except ValueError:
+        return None
+    if not summary.get("complete") or summary.get("fingerprint") != spec.fingerprint():
+        return None
+    return summary
+
+
 def divergence_warning(summary: dict[str, Any]) -> str | None:
     """The CLI's warning for a complete run with diverged runs (``None``: none diverged)."""
     bad = int(summary.get("diverged_runs") or 0)
@@ -132,4 +147,4 @@ def divergence_warning(summary: dict[str, Any]) -> str | None:
     )
 
 
-__all__ = ["block", "divergence_warning", "finish"]
+__all__ = ["already_complete", "block", "divergence_warning", "finish"]

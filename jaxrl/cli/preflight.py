@@ -49,6 +49,32 @@ def check_writable(path: Path, what: str) -> None:
         ) from None
 
 
+def check_run_dir(rd: Any, resume: bool, overwrite: bool) -> None:
+    """Refuse, before anything is written, what would lose data or fail late: a missing or
+    unwritable run directory on resume; an unwritable output; an existing directory without
+    ``overwrite``; with it, one that is not a run directory or holds files jaxrl did not write.
+    """
+    from jaxrl.run_dir import LOCK
+
+    if resume:
+        if not rd.path.is_dir():
+            raise ValueError(f"--resume {rd.path}: no such run directory")
+        for path in (rd.path, rd.checkpoints, rd.chunks, rd.final, rd.plots):
+            if path.is_dir():
+                check_writable(path, "the run directory" if path == rd.path else "folder")
+        return
+    check_writable(rd.path, "the run directory")
+    contents = [p.name for p in rd.path.iterdir()] if rd.path.is_dir() else []
+    if not [name for name in contents if name != LOCK]:
+        return
+    if not overwrite:
+        raise ValueError(
+            f"Run directory {rd.path} already exists: continue it with --resume {rd.path}, "
+            "replace it with --overwrite, or pick another --run-dir"
+        )
+    rd.check_replaceable()
+
+
 @dataclasses.dataclass(frozen=True)
 class Estimate:
     """The size of a run, computed from shapes only (nothing is compiled)."""
@@ -166,6 +192,7 @@ def memory_per_chunk(seg: Any) -> int | None:
 __all__ = [
     "Estimate",
     "check_disk",
+    "check_run_dir",
     "check_writable",
     "estimate_run",
     "format_bytes",

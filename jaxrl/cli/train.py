@@ -18,18 +18,26 @@ exceeds the free space (unless ``--force``).
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import os
 import sys
 import time
 import warnings
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from jaxrl.cli.args import RunOptions, TrainRequest
+from jaxrl.cli.args import TrainRequest
+from jaxrl.cli.build import (  # noqa: F401  (re-exported: jaxrl.cli.train.setup_jax, ...)
+    auto_segment_updates,
+    base_config,
+    build_sweep,
+    compile_cache_dir,
+    config_labels,
+    make_env,
+    make_trainer_fn,
+    policy_maker,
+    setup_jax,
+)
 
 try:  # the clock starts when the process does (imports included), where psutil can tell
     import psutil
@@ -37,128 +45,6 @@ try:  # the clock starts when the process does (imports included), where psutil 
     PROCESS_START = psutil.Process().create_time()
 except Exception:  # pragma: no cover
     PROCESS_START = time.time()
-
-NONFINITE = "nonfinite"  # the sweep's per-update divergence flag (jaxrl.sweep)
-
-
-def compile_cache_dir() -> Path:
-    env = os.environ.get("JAXRL_CACHE_DIR")
-    return Path(env) if env else Path.home() / ".cache" / "jaxrl" / "jax"
-
-
-def setup_jax(opts: RunOptions, stream=None) -> str | None:
-    """Multi-host initialisation and the persistent compilation cache; call before any JAX
-    computation. Returns the cache directory in use (``None``: off). A cache directory that
-    cannot be written is a warning: the run goes on without the persistent cache."""
-    import jax
-
-    from jaxrl.cli.multihost import initialize
-
-    initialize(opts)
-    if not opts.compile_cache:
-        if jax.config.jax_compilation_cache_dir:  # set through JAX's own variables
-            jax.config.update("jax_enable_compilation_cache", False)
-        return None
-    path = os.environ.get("JAXRL_CACHE_DIR") or jax.config.jax_compilation_cache_dir
-    path = path or str(compile_cache_dir())
-    try:
-        from jaxrl.cli.preflight import check_writable
-
-        Path(path).mkdir(parents=True, exist_ok=True)
-        check_writable(Path(path), "the compilation cache")
-    except (OSError, ValueError) as exc:
-        print(
-            f"jaxrl: warning: compilation cache {path} is not usable ({exc}); running without "
-            "the persistent cache (set JAXRL_CACHE_DIR to a writable folder, or "
-            "--no-compile-cache)",
-            file=stream or sys.stderr,
-        )
-        if jax.config.jax_compilation_cache_dir:
-            jax.config.update("jax_enable_compilation_cache", False)
-        return None
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-    return path
-
-
-def make_env(name: str, kwargs: dict[str, Any]):
-    import envs
-
-    try:
-        return envs.make(name, **kwargs)
-    except TypeError as exc:
-        raise ValueError(
-            f"Environment {name!r} does not take these keyword arguments: {exc}"
-        ) from None
-
-
-def make_trainer_fn(spec):
-    """``config -> Trainer`` of the spec's learner on its environment, with the greedy-policy
-    evaluation of ``spec.eval_every`` wrapped around it (:func:`jaxrl.evaluate.with_evaluation`)."""
-    from jaxrl.cli.args import resolve_algorithm
-
-    algo = resolve_algorithm(spec.algo)
-    env, env_params = make_env(spec.env, spec.env_kwargs)
-    if not spec.eval_every:
-        return lambda cfg: algo.make_train(cfg, env, env_params)
-    from jaxrl.evaluate import with_evaluation
-
-    make_policy = policy_maker(algo)
-
-    def make(cfg):
-        trainer = algo.make_train(cfg, env, env_params)
-        act = make_policy(cfg, env, env_params)
-        return with_evaluation(trainer, act, env, env_params, spec.eval_every, spec.eval_episodes)
-
-    return make
-
-
-def policy_maker(algo):
-    make_policy = getattr(algo, "make_policy", None) or getattr(algo.module, "make_policy", None)
-    if make_policy is None:
-        raise ValueError(
-            f"--algo {algo.name} has no make_policy(config, env, env_params), which evaluation "
-            "needs"
-        )
-    return make_policy
-
-
-def base_config(spec):
-    from jaxrl.cli.args import config_from_dict, resolve_algorithm
-
-    return config_from_dict(resolve_algorithm(spec.algo).config_cls, spec.config, "config.yaml")
-
-
-def build_sweep(spec, config, progress=None, progress_interval: int = 0):
-    from jaxrl.sweep import SegmentedSweep
-
-    return SegmentedSweep(
-        make_trainer_fn(spec),
-        config,
-        spec.grid,
-        spec.num_seeds,
-        spec.seed,
-        spec.chunk_size,
-        progress=progress,
-        progress_interval=progress_interval,
-    )
-
-
-def auto_segment_updates(num_updates: int, segments: int = 20) -> int:
-    return max(1, math.ceil(num_updates / segments))
-
-
-def _labels(grid: dict[str, tuple]) -> list[str]:
-    import itertools
-
-    from jaxrl.summary import format_value
-
-    points = list(itertools.product(*grid.values()))
-    return [
-        ",".join(f"{n}={format_value(v)}" for n, v in zip(grid, p, strict=True)) or "all"
-        for p in points
-    ]
 
 
 class _Stopped(Exception):
@@ -220,37 +106,9 @@ class Driver:
     # -- setup -----------------------------------------------------------------------------
     def _check_dir(self) -> None:
         """Refuse what would lose data, before writing anything."""
-        from jaxrl.cli.preflight import check_writable
-        from jaxrl.run_dir import LOCK
+        from jaxrl.cli.preflight import check_run_dir
 
-        rd = self.rd
-        if self.req.resume:
-            if not rd.path.is_dir():
-                raise ValueError(f"--resume {rd.path}: no such run directory")
-            for path in (rd.path, rd.checkpoints, rd.chunks, rd.final, rd.plots):
-                if path.is_dir():
-                    check_writable(path, "the run directory" if path == rd.path else "folder")
-            return
-        check_writable(rd.path, "the run directory")
-        contents = [p.name for p in rd.path.iterdir()] if rd.path.is_dir() else []
-        if not [name for name in contents if name != LOCK]:
-            return
-        if not self.opts.overwrite:
-            raise ValueError(
-                f"Run directory {rd.path} already exists: continue it with --resume "
-                f"{rd.path}, replace it with --overwrite, or pick another --run-dir"
-            )
-        if not rd.is_run_dir():
-            raise ValueError(
-                f"--overwrite refuses to delete {rd.path}: not a jaxrl run directory (no "
-                ".jaxrl-run marker)"
-            )
-        foreign = rd.foreign_files()
-        if foreign:
-            raise ValueError(
-                f"--overwrite refuses to delete {rd.path}: it holds files jaxrl did not write: "
-                f"{', '.join(foreign)}"
-            )
+        check_run_dir(self.rd, self.req.resume, self.opts.overwrite)
 
     def _acquire_lock(self) -> None:
         if not self.main:  # process 0 owns the run directory
@@ -263,18 +121,14 @@ class Driver:
 
     def _already_complete(self) -> dict[str, Any] | None:
         """The summary of a finished run with this spec (nothing to do), else ``None``."""
-        if not self.rd.summary.is_file():
-            return None
-        try:
-            summary = json.loads(self.rd.summary.read_text())
-        except ValueError:
-            return None
-        if not summary.get("complete") or summary.get("fingerprint") != self.spec.fingerprint():
-            return None
-        from jaxrl.summary import format_summary
+        from jaxrl.cli.outputs import already_complete
 
-        self.say(format_summary(summary["configs"], tuple(self.spec.grid), "episode_return"))
-        self.say(f"{self.rd.path} is already complete: nothing to do")
+        summary = already_complete(self.rd, self.spec)
+        if summary is not None:
+            from jaxrl.summary import format_summary
+
+            self.say(format_summary(summary["configs"], tuple(self.spec.grid), "episode_return"))
+            self.say(f"{self.rd.path} is already complete: nothing to do")
         return summary
 
     def _print_config(self) -> None:
@@ -341,8 +195,8 @@ class Driver:
         rd = self.rd
         if self.req.resume or not self.main:
             return
-        if rd.is_run_dir() or rd.foreign_files():
-            rd.remove_contents()  # checked in _check_dir: only what jaxrl wrote
+        if rd.is_run_dir():
+            rd.remove_contents()  # (--overwrite, checked before: only what jaxrl wrote)
         rd.write_marker()
         rd.write_spec(self.spec)
         write_json(rd.environment, environment_info())
@@ -398,7 +252,7 @@ class Driver:
         )
         self.forward.target = self.progress
         self.tb = (
-            TensorBoardLogger(str(self.rd.tensorboard), _labels(plan.grid))
+            TensorBoardLogger(str(self.rd.tensorboard), config_labels(plan.grid))
             if self.opts.tensorboard and self.main
             else None
         )
@@ -438,38 +292,14 @@ class Driver:
         return finish(self, results)
 
     def _check_fingerprint(self) -> None:
-        """A resumed run's checkpoints and chunk files must come from this configuration."""
-        from jaxrl.checkpoint import CheckpointError
+        from jaxrl.cli.resume import check_fingerprint
 
-        fp = self.spec.fingerprint()
-        ckpt = self._checkpointer()
-        if ckpt is None:
-            return
-        for step in reversed(ckpt.steps()):
-            try:
-                meta = ckpt.read_meta(step)
-            except CheckpointError:
-                continue  # damaged: the chunk's restore falls back past it
-            if meta.get("fingerprint") != fp:
-                raise CheckpointError(
-                    f"Checkpoint {self.rd.checkpoints / str(step)} was written by a different "
-                    f"run configuration (fingerprint {meta.get('fingerprint')}, this run {fp}); "
-                    "start a new run directory"
-                )
-            return
+        check_fingerprint(self)
 
     def _checkpointer(self):
-        """The run's checkpoint manager, created with the folder at the first save (so an
-        existing but empty ``checkpoints/`` means checkpoints were lost)."""
-        from jaxrl.checkpoint import Checkpointer
+        from jaxrl.cli.resume import checkpointer
 
-        if self.spec.fused:
-            return None
-        if self.ckpt is None and self.rd.checkpoints.is_dir():
-            self.ckpt = Checkpointer(
-                self.rd.checkpoints, self.opts.keep_checkpoints, asynchronous=True
-            )
-        return self.ckpt
+        return checkpointer(self)
 
     def _load_chunk(self, c: int) -> dict[str, np.ndarray]:
         from jaxrl.runs import load_npz
@@ -497,43 +327,9 @@ class Driver:
         return sum(self.seg.chunk_num_updates(i) for i in range(c)) + done
 
     def _restore(self, c: int, inputs):
-        """``(carry, history, meta)`` of the latest readable checkpoint of chunk ``c``, or
-        ``None`` to start the chunk afresh; a damaged checkpoint falls back to the one before
-        (with a warning, the damaged one is moved aside)."""
-        from jaxrl.checkpoint import CheckpointError
+        from jaxrl.cli.resume import restore_chunk
 
-        ckpt = self._checkpointer()
-        if ckpt is None:
-            return None
-        steps = ckpt.steps()
-        if not steps:
-            if any("tmp" in p.name for p in self.rd.checkpoints.iterdir()):
-                return None  # the first save was interrupted: nothing was lost
-            raise CheckpointError(
-                f"{self.rd.checkpoints} is empty, but this run wrote checkpoints there: its "
-                f"progress is lost. Start again with --overwrite (or delete "
-                f"{self.rd.checkpoints} to restart chunk {c} from update 0)"
-            )
-        for step in reversed(steps):
-            try:
-                meta = ckpt.read_meta(step)
-                if meta.get("chunk") != c:
-                    return None  # the latest is of a finished chunk: start this one
-                carry, history, meta = ckpt.restore(self.seg.abstract_carry(inputs), step)
-                return carry, history, meta
-            except CheckpointError as exc:
-                earlier = [s for s in steps if s < step]
-                print(
-                    f"jaxrl: warning: {exc} Falling back to "
-                    + (f"checkpoint {earlier[-1]}." if earlier else "the start of the chunk."),
-                    file=self.stream,
-                )
-                if self.main:  # (one process renames; the others see it after the barrier)
-                    ckpt.set_aside(step)
-                self._sync(f"set aside checkpoint {step}")
-        if self.rd.finished_chunks() or c == 0:
-            return None
-        raise CheckpointError(f"No readable checkpoint of chunk {c} in {self.rd.checkpoints}")
+        return restore_chunk(self, c, inputs)
 
     def _run_chunk(self, c: int) -> dict[str, np.ndarray]:
         import jax
