@@ -82,14 +82,13 @@ def test_q_lambda_targets_match_python_loop(cartpole):
     expected = _reference_q_lambda(
         0.5 * np.asarray(reward, np.float64), next_q, terminated, truncated, 0.9, 0.7
     )
-    got = pqn.q_lambda_targets(qnet, net_params, traj, config)
-    np.testing.assert_allclose(np.asarray(got), expected, rtol=1e-5, atol=1e-5)
-    got_jit = jax.jit(lambda p, tr: pqn.q_lambda_targets(qnet, p, tr, config))(net_params, traj)
-    np.testing.assert_allclose(np.asarray(got_jit), expected, rtol=1e-5, atol=1e-5)
-    # lambda = 0: one-step Q-learning targets r + gamma (1 - term) max_a Q(final_obs)
-    one_step = pqn.q_lambda_targets(
-        qnet, net_params, traj, dataclasses.replace(config, q_lambda=0.0)
+    config0 = dataclasses.replace(config, q_lambda=0.0)
+    targets = jax.jit(
+        lambda p, tr: [pqn.q_lambda_targets(qnet, p, tr, c) for c in (config, config0)]
     )
+    got, one_step = targets(net_params, traj)
+    np.testing.assert_allclose(np.asarray(got), expected, rtol=1e-5, atol=1e-5)
+    # lambda = 0: one-step Q-learning targets r + gamma (1 - term) max_a Q(final_obs)
     td0 = 0.5 * np.asarray(reward) + 0.9 * (1 - terminated) * next_q.max(-1)
     np.testing.assert_allclose(np.asarray(one_step), td0, rtol=1e-5, atol=1e-5)
 
@@ -258,6 +257,7 @@ def test_cli_train(tmp_path):
             "--no-progress",
             "--no-plots",
             "--no-compile-cache",
+            "--fused",
             "--total-timesteps",
             "192",
             "--num-envs",
