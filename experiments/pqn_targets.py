@@ -13,6 +13,8 @@ the target and writes everything to ``--out`` (JSON).
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -34,6 +36,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     p.add_argument("--eval-episodes", type=int, default=32)
     p.add_argument("--quick", action="store_true", help="the suite's small budgets")
     p.add_argument("--out", default="benchmarks/cpu/pqn_targets.json")
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = p.parse_args(argv)
     if args.seeds < 1 or args.eval_episodes < 1:
         p.error("--seeds and --eval-episodes must be >= 1")
@@ -53,11 +56,13 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             flush=True,
         )
     result = {
-        "command": "python -m experiments.pqn_targets " + " ".join(argv or []),
+        "command": " ".join(["python -m experiments.pqn_targets", *argv]),
         "num_seeds": args.seeds,
         "budget": "quick" if args.quick else "full",
         "device": device,
         "total_seconds": time.perf_counter() - t0,
+        "cpu_count": os.cpu_count(),
+        "load_average_1min_at_end": os.getloadavg()[0],  # other jobs sharing the CPU
         "pairs": pairs,
     }
     out = Path(args.out)

@@ -186,13 +186,25 @@ _DQN_MOUNTAINCAR = DQNConfig(
     hidden_sizes=(64, 64),
 )
 
-# PQN (Gallici et al. 2024): purejaxql's CartPole settings (32 envs x 64 steps, 4 epochs x
-# 16 minibatches, 2 x 256 LayerNorm MLP, RAdam 1e-4 annealed, rewards x 0.1, lambda 0.95),
-# final epsilon 0.05 instead of 0.2 (PQNConfig's defaults).
-_PQN_CARTPOLE = PQNConfig(total_timesteps=500_000)
+# PQN (Gallici et al. 2024). CartPole: 16 envs x 32 steps, 4 epochs x 4 minibatches, 2 x 64
+# LayerNorm MLP, RAdam 3e-3 annealed, rewards x 0.1, lambda 0.95, epsilon 1 -> 0.05 over the
+# first 10%, 200k steps (CPU tuning, 4 seeds: 500 x 4; epsilon over 20%: one seed of 4 at
+# 157). purejaxql's settings (PQNConfig's defaults: 32 x 64 steps, 2 x 256, lr 1e-4) gave
+# 500, 500, 500, 135 after 500k steps.
+_PQN_CARTPOLE = PQNConfig(
+    num_envs=16,
+    rollout_len=32,
+    num_minibatches=4,
+    update_epochs=4,
+    total_timesteps=200_000,
+    hidden_sizes=(64, 64),
+    learning_rate=3e-3,
+    exploration_fraction=0.1,
+)
 # rejax's gymnax PQN settings for Acrobot and MountainCar (16 envs x 128 steps, 5 epochs x 16
 # minibatches, 2 x 64 LayerNorm MLP, constant Adam 3e-4, lambda 0.9, epsilon over half the
-# run) with rewards x 0.1.
+# run) with rewards x 0.1 (MountainCar CPU tuning, 4 seeds: mean -118, min -137; epsilon over
+# 30%: -138, min -172; lr 1e-3: one seed of 4 at -200).
 _PQN_SMALL = PQNConfig(
     num_envs=16,
     rollout_len=128,
