@@ -12,7 +12,8 @@ and no target network: LayerNorm in the Q-network keeps the bootstrapped regress
 the optimizer is RAdam behind global-norm clipping with an optionally annealed rate, as in
 the paper's code (purejaxql) and CleanRL's ``pqn.py``.
 
-The carry is a :class:`PQNState`; the trained Q-network parameters are ``carry.params``.
+The carry is a :class:`PQNState`; the trained Q-network parameters are ``carry.params``
+(``trainer.params(carry)``), which :func:`make_policy`'s ``act`` accepts in place of it.
 
     config = PQNConfig(total_timesteps=100_000)
     trainer = make_train(config, *envs.make("CartPole-v1"))
