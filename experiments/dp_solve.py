@@ -11,6 +11,9 @@
    Fig. 17.3), printed as OK / MISMATCH.
 3. A batch: ``jax.jit(jax.vmap(value_iteration))`` over ``--batch`` (1000) Garnet MDPs in one
    call, timed against solving a sample of them one call at a time.
+4. Accelerated solvers on a slow-mixing open grid (``--accel-grid`` 24 x 24, gamma 0.999,
+   float64): value iteration, Anderson VI, anchored VI and Krylov inexact policy iteration to an
+   ``eps``-optimal policy (``stop="span"``), each policy's true gap by exact evaluation.
 
 Outputs under ``results/dp_solve/``: ``results.json``, ``results.csv``, ``<problem>.png``.
 """
@@ -205,6 +208,29 @@ def batch_garnets(batch: int, S: int, A: int, b: int, gamma: float, sample: int)
                 dtype=str(res.values.dtype))  # fmt: skip
 
 
+def accelerated_on_grid(size: int, gamma: float) -> list[dict]:
+    """VI vs Anderson / anchored VI and Krylov iPI to an eps-optimal policy (float64)."""
+    with jax.enable_x64(True):
+        sp = T.open_grid_sparse(size, slip=0.2, gamma=gamma)
+        eps = 1e-3 / (1 - gamma)
+        mdp = T.to_dense(sp)
+        v_star = dp.policy_iteration(mdp).values
+        rows = []
+        for method, solve in (("value_iteration", dp.value_iteration),
+                              ("anderson_value_iteration", dp.anderson_value_iteration),
+                              ("anchored_value_iteration", dp.anchored_value_iteration),
+                              ("inexact_policy_iteration", dp.inexact_policy_iteration)):  # fmt: skip
+            fn = jax.jit(lambda m, solve=solve: solve(m, tol=eps, stop="span"))
+            res, _, t = timed(fn, sp, repeats=1)
+            gap = float(jnp.max(v_star - dp.policy_evaluation_exact(mdp, res.policy)))
+            rows.append(dict(method=method, states=sp.num_states, gamma=gamma, eps=eps,
+                             iterations=int(res.iterations),
+                             evaluation_sweeps=int(res.evaluation_sweeps),
+                             converged=bool(res.converged), error_bound=float(res.error_bound),
+                             time_ms=1e3 * t, true_gap=gap))  # fmt: skip
+        return rows
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="results/dp_solve")
@@ -214,6 +240,8 @@ def main(argv=None) -> dict:
     p.add_argument("--garnet", type=int, nargs=3, default=(50, 4, 5), metavar=("S", "A", "B"))
     p.add_argument("--garnet-gamma", type=float, default=0.9)
     p.add_argument("--single-sample", type=int, default=20, help="single calls timed")
+    p.add_argument("--accel-grid", type=int, default=24, help="open grid side (0: skip)")
+    p.add_argument("--accel-gamma", type=float, default=0.999)
     args = p.parse_args(argv)
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -262,8 +290,21 @@ def main(argv=None) -> dict:
               f"{batch['iterations_mean']:.0f} max {batch['iterations_max']}, "
               f"max |batch - single| {batch['max_abs_diff_batch_vs_single']:.1e}")  # fmt: skip
 
+    accel = None
+    if args.accel_grid > 0:
+        accel = accelerated_on_grid(args.accel_grid, args.accel_gamma)
+        print(
+            f"\n== accelerated solvers, {args.accel_grid}x{args.accel_grid} open grid, gamma "
+            f"{args.accel_gamma}, eps {accel[0]['eps']:.3g} (float64; time after compilation)"
+        )
+        for r in accel:
+            print(f"{r['method']:28s} backups {r['iterations']:6d} + sweeps "
+                  f"{r['evaluation_sweeps']:5d}  {r['time_ms']:8.2f} ms  bound "
+                  f"{r['error_bound']:.3g}  true gap {r['true_gap']:.2e}  "
+                  f"{'OK' if r['true_gap'] <= r['eps'] else 'MISMATCH'}")  # fmt: skip
+
     summary = dict(device=jax.devices()[0].device_kind, jax=jax.__version__, solvers=rows,
-                   textbook=checks, batch=batch, figures=figures,
+                   textbook=checks, batch=batch, accelerated=accel, figures=figures,
                    wall_s=time.perf_counter() - t_start)  # fmt: skip
     (out_dir / "results.json").write_text(json.dumps(summary, indent=2))
     with open(out_dir / "results.csv", "w", newline="") as f:
