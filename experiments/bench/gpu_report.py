@@ -56,15 +56,15 @@ class Section:
 
 
 SECTIONS: tuple[Section, ...] = (
-    Section("rejax_ppo", "experiments.bench.vs_rejax_ppo", 150, 1,
+    Section("rejax_ppo", "experiments.bench.vs_rejax_ppo", 170, 1,
             "PPO 500k steps on CartPole-v1 vs rejax at 1/16/256/1024 seeds; kernel counts"),
-    Section("rejax_dqn", "experiments.bench.vs_rejax_dqn", 120, 1,
+    Section("rejax_dqn", "experiments.bench.vs_rejax_dqn", 130, 1,
             "DQN 100k steps on CartPole-v1 vs rejax at 1/16/256/1024 seeds; kernel counts"),
-    Section("pqn", "experiments.bench.pqn", 70, 1,
+    Section("pqn", "experiments.bench.pqn", 60, 1,
             "PQN vs DQN vs PPO: wall-clock to a greedy 475 on CartPole-v1, 16 seeds"),
     Section("tabular", "experiments.bench.tabular", 40, 1,
             "tabular Q-learning steps/s at 1..131072 seeds vs a NumPy loop"),
-    Section("workflow", "experiments.bench.workflow", 100, 1,
+    Section("workflow", "experiments.bench.workflow", 80, 1,
             "segments + progress overhead vs the fused program; compile-cache relaunch",
             # it launches `jaxrl train` processes while holding the device itself
             env=(("XLA_PYTHON_CLIENT_PREALLOCATE", "false"),)),

@@ -1,11 +1,21 @@
-"""Why jaxrl's PPO returns less than rejax's at rejax's CartPole settings: a study.
+"""Why jaxrl's PPO returned less than rejax's at rejax's CartPole settings: a study.
 
 Trains ``--seeds`` seeds (one program per variant) of jaxrl's PPO at rejax's settings
-(:func:`experiments.bench.vs_rejax.ppo_config`, 500k steps) with each optimiser variant of
-:data:`experiments.bench.vs_rejax.PPO_VARIANTS`, and rejax's PPO, and evaluates every final
-policy with the same evaluator (``jaxrl.evaluate`` on jaxrl's CartPole-v1, 128 episodes, greedy
-and sampled). Writes ``<out>/ppo_schemes.json``; not part of the GPU report (it runs on a CPU
-in about 2-3 minutes per variant at 8 seeds).
+(:func:`experiments.bench.vs_rejax.ppo_config`, 500k steps), and rejax's PPO, and evaluates
+every final policy with the same evaluator (``jaxrl.evaluate`` on jaxrl's CartPole-v1, 128
+episodes, greedy and sampled). Variants, each changing one thing that differs from rejax:
+
+* ``default``: one Adam (eps 1e-5) over the joint loss under one global-norm clip,
+  orthogonal initialisation (hidden gain sqrt 2, policy head 0.01, value head 1), no value
+  clipping;
+* ``clip_value_loss=True``: the ``PPOConfig`` option (rejax's and CleanRL's value clipping);
+* ``lecun_init`` (study only, no option): every kernel initialised with flax's default
+  (LeCun normal) instead, by swapping ``jaxrl.nets``' initialiser while the program is built;
+* ``per_network_clip`` (study only): the gradient clipped on each network's own global norm
+  (as separate actor and critic optimisers would), by swapping PPO's optimiser builder.
+
+Writes ``<out>/ppo_schemes.json``; not part of the GPU report (a CPU runs it in a few minutes
+per variant at 8 seeds).
 
     python -m experiments.bench.ppo_schemes --out benchmarks/cpu --seeds 8
 """
@@ -13,25 +23,75 @@ in about 2-3 minutes per variant at 8 seeds).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import flax.linen as nn
 import jax
 import numpy as np
+import optax
 
 from experiments.bench.common import have, meta, write_json
-from experiments.bench.vs_rejax import EVAL_EPISODES, STEPS, ours, peer, ppo_variants
+from experiments.bench.vs_rejax import EVAL_EPISODES, STEPS, ours, peer
 
 
-def evaluate_variant(fn, seeds: int) -> dict:
+@contextlib.contextmanager
+def swapped(module, name: str, value) -> Iterator[None]:
+    old = getattr(module, name)
+    setattr(module, name, value)
+    try:
+        yield
+    finally:
+        setattr(module, name, old)
+
+
+def lecun_init() -> contextlib.AbstractContextManager:
+    from jaxrl import nets
+
+    return swapped(nets, "_orthogonal", lambda scale=1.0: nn.initializers.lecun_normal())
+
+
+def per_network_clip() -> contextlib.AbstractContextManager:
+    """PPO's optimiser (global-norm clip + Adam) applied to each network on its own."""
+    from jaxrl.agents import ppo
+
+    build = ppo.actor_critic_optimizer
+
+    def labels(params):
+        def label(path, _):
+            return "value" if "'value'" in jax.tree_util.keystr(path) else "policy"
+
+        return jax.tree_util.tree_map_with_path(label, params)
+
+    def optimizer(config, steps_per_update):
+        one = build(config, steps_per_update)
+        return optax.multi_transform({"policy": one, "value": one}, labels)
+
+    return swapped(ppo, "actor_critic_optimizer", optimizer)
+
+
+VARIANTS: dict[str, tuple[dict, Callable[[], contextlib.AbstractContextManager]]] = {
+    "default": ({}, contextlib.nullcontext),
+    "clip_value_loss=True": ({"clip_value_loss": True}, contextlib.nullcontext),
+    "lecun_init": ({}, lecun_init),
+    "per_network_clip": ({}, per_network_clip),
+}
+
+
+def evaluate_variant(fn, seeds: int, context) -> dict:
     keys = jax.random.split(jax.random.key(1), seeds)
     t0 = time.perf_counter()
-    out = jax.block_until_ready(jax.jit(jax.vmap(fn))(keys))
+    with context():
+        compiled = jax.jit(jax.vmap(fn)).lower(keys).compile()
+    out = jax.block_until_ready(compiled(keys))
     row = {"seeds": seeds, "wall_s": time.perf_counter() - t0}
     for k, v in out.items():
         v = np.asarray(v, np.float64)
         row[f"{k}_mean"] = float(v.mean())
         row[f"{k}_stderr"] = float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else None
+        row[f"{k}_min"] = float(v.min())
         row[k] = v.round(1).tolist()
     return row
 
@@ -42,20 +102,21 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--seeds", type=int, default=8)
     p.add_argument("--steps", type=int, default=STEPS["ppo"])
     p.add_argument("--episodes", type=int, default=EVAL_EPISODES)
+    p.add_argument("--variants", default=",".join(VARIANTS))
     args = p.parse_args(argv)
     t0 = time.perf_counter()
-    variants = [("default", {})] + [
-        (",".join(f"{k}={v}" for k, v in o.items()), o) for o in ppo_variants()
-    ]
     rows = []
-    for name, overrides in variants:
+    for name in args.variants.split(","):
+        overrides, context = VARIANTS[name]
+        with context():  # the network and optimiser are built inside ``ours``
+            fn = ours("ppo", args.steps, args.episodes, **overrides)
         rows.append({"lib": "jaxrl", "variant": name,
-                     **evaluate_variant(ours("ppo", args.steps, args.episodes, **overrides),
-                                        args.seeds)})  # fmt: skip
+                     **evaluate_variant(fn, args.seeds, context)})  # fmt: skip
         print(name, rows[-1]["greedy_mean"], flush=True)
     if have("rejax"):
-        rows.append({"lib": "rejax", "variant": "rejax",
-                     **evaluate_variant(peer("ppo", args.steps, args.episodes), args.seeds)})  # fmt: skip
+        row = evaluate_variant(peer("ppo", args.steps, args.episodes), args.seeds,
+                               contextlib.nullcontext)  # fmt: skip
+        rows.append({"lib": "rejax", "variant": "rejax", **row})
     result = {**meta("ppo_schemes", False, time.perf_counter() - t0), "steps": args.steps,
               "eval_episodes": args.episodes, "rows": rows}  # fmt: skip
     result["command"] = f"python -m experiments.bench.ppo_schemes --seeds {args.seeds}"

@@ -7,14 +7,13 @@ and the same step budget, then evaluate the final policies *with the same evalua
 (:func:`jaxrl.evaluate.evaluate` on jaxrl's CartPole-v1, 128 episodes, inside the program):
 greedy (argmax) and, for PPO, sampled from the policy. rejax's own evaluation (sampled PPO
 actions; epsilon 0.005 for DQN; on gymnax's CartPole) is reported as well. Compile time
-(``lower().compile()``) is apart from the run time (median of repeats of the compiled
-program); throughput ratio = rejax run time / jaxrl run time.
+(``lower().compile()``) is apart from the run time (up to 16 seeds: a warm-up call, then
+the median of 2 calls; 256 and 1,024 seeds: one call of the compiled program); throughput
+ratio = rejax run time / jaxrl run time.
 
 Variants of jaxrl's PPO run at 256 seeds (:data:`PPO_VARIANTS`, where the installed
-``PPOConfig`` has the fields): the default is one Adam (eps 1e-5) over the joint actor-critic
-loss under one global-norm clip; the variants clip each network's gradient separately
-(``grad_clip="per_network"``), use Adam's eps 1e-8, or both of rejax's choices (element-wise
-clipping, eps 1e-8).
+``PPOConfig`` has the fields): ``clip_value_loss=True`` clips the value loss as rejax (and
+CleanRL's ``clip_vloss``) do.
 
 Kernel counts (:mod:`experiments.bench.hlo`) come from the compiled one-seed programs of both
 libraries: kernels per environment step (the rollout loop, ``num_steps`` iterations) and per
@@ -78,13 +77,9 @@ def dqn_config(total_steps: int) -> dqn.DQNConfig:
 
 
 # jaxrl PPO variants at rejax's settings (PPOConfig fields; run where the installed jaxrl
-# has them): the gradient-clipping scheme and Adam's epsilon (rejax: element-wise clipping per
-# network, eps 1e-8; jaxrl's default: one global norm over both networks, eps 1e-5).
-PPO_VARIANTS = (
-    {"grad_clip": "per_network"},
-    {"adam_eps": 1e-8},
-    {"grad_clip": "elementwise", "adam_eps": 1e-8},
-)
+# has them): value-loss clipping, one of the two differences that close the return gap
+# (docs/benchmarks.md; the other, the initialisation, has no option).
+PPO_VARIANTS = ({"clip_value_loss": True},)
 
 
 def ppo_variants() -> list[dict]:
@@ -160,7 +155,8 @@ def time_program(fn: Callable, seeds: int, repeats: int) -> tuple[dict, object]:
     """Compile and time ``jit(vmap(fn))`` over ``seeds`` keys; returns (row, compiled)."""
     keys = jax.random.split(jax.random.key(0), seeds)
     compiled, compile_s = compile_timed(jax.vmap(fn), keys)
-    jax.block_until_ready(compiled(keys))  # warm-up (first-call allocations)
+    if repeats > 1:
+        jax.block_until_ready(compiled(keys))  # warm-up (first-call allocations)
     run_s, out = median_time(lambda: compiled(keys), repeats)
     row = {"seeds": seeds, "compile_s": compile_s, "run_s": run_s, "repeats": repeats}
     for k, v in out.items():
@@ -198,7 +194,8 @@ def compare(algo: str, args: SectionArgs) -> dict:
     rows, kernels = [], {}
     for n in seeds:
         for lib, build in libs.items():
-            row, compiled = time_program(build(), n, 1 if args.quick or n >= 1024 else 2)
+            # big batches: one timed call (a run of several seconds; no warm-up)
+            row, compiled = time_program(build(), n, 1 if args.quick or n >= 256 else 2)
             row.update(algo=algo, lib=lib, variant="default", steps_per_seed=steps)
             row["env_steps_per_s"] = n * steps / row["run_s"]
             rows.append(row)
