@@ -86,7 +86,7 @@ def test_ppo_with_a_diverging_learning_rate(tmp_path, capsys):
 
 def test_all_seeds_are_counted_and_finished_is_its_own_column():
     """Seeds that finish no episode in the final window are counted, and listed apart."""
-    from jaxrl.summary import summarize, tidy_metrics
+    from jaxrl.runs import summarize, tidy_metrics
 
     ret = np.array([[np.nan] * 10, [1.0] * 10, [np.nan] * 9 + [2.0]])
     cols = tidy_metrics({}, 3, {"episode_return": ret, "env_steps": np.ones((3, 10))})
