@@ -3,7 +3,7 @@
     python -m experiments.bench.dp_solvers --out DIR [--quick]
 
 Writes ``DIR/dp_solvers.json`` after every part (``"complete": false`` until the end), so a run
-cut short keeps what it measured. Parts:
+cut short keeps what it measured. Parts, in the order they run (3, 2, 1):
 
 1. ``eps_optimal`` (float64): VI, PI, MPI (m=32), inexact PI (GMRES), anchored VI and Anderson
    VI with ``stop="span"`` and ``tol = eps = 1e-3 / (1 - gamma)`` (0.1 % of the value scale;
@@ -22,7 +22,9 @@ cut short keeps what it measured. Parts:
    check, solved to an epsilon-optimal policy in float32 (gamma 0.99); the largest ``S`` the
    memory estimate lets fit.
 3. ``sparse_vs_dense``: one Garnet(4096, 4, 8), dense vs sparse, library value iteration
-   ``stop="none"`` ms per sweep for ``unroll`` in 1, 8, 32.
+   ``stop="none"`` ms per sweep for ``unroll`` in 1, 8, 32, and a bare fused ``fori_loop``
+   sweep (``unroll=8``, no stop statistics) as the floor. ``ratio_best`` compares the best
+   library rows (``ratio_fused`` the bare sweeps).
 
 ``render_dp_solvers(json) -> str`` renders the Markdown tables (``benchmarks/make_tables.py``).
 """
@@ -47,15 +49,17 @@ from experiments.bench.common import (
     write_json,
 )
 from jaxrl import dp
+from jaxrl.dp.backup import q_from
 
 NAME = "dp_solvers"
 GAMMAS = (0.99, 0.999, 0.9999)
-FULL = dict(problems=(("grid", 48), ("grid", 1024), ("garnet", 2048)), run_budget_s=6.0,
-            total_budget_s=200.0, exact_max_S=2304, toolbox_max_S=2304, toolbox_budget_s=8.0,
+FULL = dict(problems=(("grid", 1024), ("grid", 48), ("garnet", 2048)), run_budget_s=3.0,
+            vi_ref_budget_s=12.0, total_budget_s=90.0, exact_max_S=2304, toolbox_max_S=2304,
+            toolbox_budget_s=3.0,
             big_S=2**24, big_grid=4096, big_budget_s=60.0, svd_S=4096, svd_sweeps=200,
             unrolls=(1, 8, 32), best_grid=1024)  # fmt: skip
-QUICK = dict(problems=(("grid", 8), ("grid", 16), ("garnet", 64)), run_budget_s=0.5,
-             total_budget_s=600.0, exact_max_S=256, toolbox_max_S=256, toolbox_budget_s=0.5,
+QUICK = dict(problems=(("grid", 16), ("grid", 8), ("garnet", 64)), run_budget_s=0.5,
+             vi_ref_budget_s=1.0, total_budget_s=600.0, exact_max_S=256, toolbox_max_S=256, toolbox_budget_s=0.5,
              big_S=2**12, big_grid=64, big_budget_s=5.0, svd_S=256, svd_sweeps=20,
              unrolls=(1, 8), best_grid=16)  # fmt: skip
 MPI_M = 32
@@ -77,7 +81,7 @@ def problem_name(kind: str, size: int) -> str:
 
 
 CAP_KEY = {"VI": "VI", "PI": "PI", f"MPI(m={MPI_M})": "MPI", "iPI-GMRES": "iPI",
-           "anchored VI": "VI", "Anderson VI": "VI"}  # fmt: skip
+           "anchored VI": "acc", "Anderson VI": "acc"}  # fmt: skip
 
 
 def solvers(max_iters: dict, eps_tol) -> dict:
@@ -94,15 +98,17 @@ def solvers(max_iters: dict, eps_tol) -> dict:
         "iPI-GMRES": lambda m: dp.inexact_policy_iteration(
             m, max_iters=max_iters["iPI"], inner_max_iters=INNER, **span
         ),
-        "anchored VI": lambda m: dp.anchored_value_iteration(m, max_iters=max_iters["VI"], **span),
-        "Anderson VI": lambda m: dp.anderson_value_iteration(m, max_iters=max_iters["VI"], **span),
+        "anchored VI": lambda m: dp.anchored_value_iteration(m, max_iters=max_iters["acc"], **span),
+        "Anderson VI": lambda m: dp.anderson_value_iteration(m, max_iters=max_iters["acc"], **span),
     }
 
 
-def caps(t_backup: float, budget_s: float, A: int) -> dict:
-    """Iteration caps so that each run's worst case is about ``budget_s``."""
+def caps(t_backup: float, budget_s: float, A: int, vi_budget_s: float) -> dict:
+    """Iteration caps so that each run's worst case is about ``budget_s`` (plain VI, the
+    reference of the speed-up targets: ``vi_budget_s``)."""
     n = max(10, int(budget_s / max(t_backup, 1e-7)))
-    return dict(VI=n, MPI=max(5, int(n / (1 + (MPI_M - 1) / A))),
+    return dict(VI=max(10, int(vi_budget_s / max(t_backup, 1e-7))), acc=n,
+                MPI=max(5, int(n / (1 + (MPI_M - 1) / A))),
                 iPI=max(5, int(n / (1 + INNER / A))), PI=max(5, int(n / (1 + PI_EVAL / A))))  # fmt: skip
 
 
@@ -148,8 +154,8 @@ def toolbox_run(dense, gamma: float, eps: float, budget_s: float, vi_backups: in
     return row
 
 
-def eps_optimal(cfg: dict, clock, notes: list) -> list[dict]:
-    rows = []
+def eps_optimal(cfg: dict, clock, notes: list, rows: list, save) -> list[dict]:
+    """Appends to ``rows`` and calls ``save()`` after every (problem, gamma) group."""
     toolbox = have("mdptoolbox")
     if not toolbox:
         notes.append("pymdptoolbox is not installed here: its rows are skipped")
@@ -158,7 +164,9 @@ def eps_optimal(cfg: dict, clock, notes: list) -> list[dict]:
             base = jax.block_until_ready(make_problem(kind, size, GAMMAS[0]))
             S, A = base.num_states, base.num_actions
             t_backup = backup_seconds(base)
-            mx = caps(t_backup, cfg["run_budget_s"], A)
+            ref = (kind, size) == ("grid", cfg["best_grid"])
+            mx = caps(t_backup, cfg["run_budget_s"], A,
+                      cfg["vi_ref_budget_s"] if ref else cfg["run_budget_s"])  # fmt: skip
             compiled = {}
             for gamma in GAMMAS:
                 mdp = base.replace(gamma=jnp.asarray(gamma, base.gamma.dtype))
@@ -201,6 +209,7 @@ def eps_optimal(cfg: dict, clock, notes: list) -> list[dict]:
                         gap = float(jnp.max(v_star - exact_values(dense, jnp.asarray(pol))))
                         tb.update(true_gap=gap, certified=gap <= eps)
                     rows.append(dict(common, **tb))
+                save()
     return rows
 
 
@@ -238,7 +247,7 @@ def big(cfg: dict, clock) -> dict:
             mdp = jax.block_until_ready(T.open_grid_sparse(size, gamma=gamma))
         build_s = time.perf_counter() - t0
         names = ("VI", "Anderson VI", "iPI-GMRES") if kind == "garnet" else ("Anderson VI",)
-        fns = solvers(dict(VI=20_000, MPI=1000, iPI=500, PI=50), eps)
+        fns = solvers(dict(VI=20_000, acc=20_000, MPI=1000, iPI=500, PI=50), eps)
         for name in names:
             t0 = time.perf_counter()
             c = jax.jit(fns[name]).lower(mdp).compile()
@@ -269,17 +278,35 @@ def sweep_ms(model, sweeps: int, unroll: int) -> float:
     return 1e3 * t / sweeps
 
 
+def fused_sweep_ms(model, sweeps: int, unroll: int = 8) -> float:
+    """Bare sweeps ``v <- max_a q(v)`` in one ``fori_loop`` (no stop statistics): the floor."""
+
+    @jax.jit
+    def f(m):
+        r = m.expected_reward()
+        body = lambda _, v: jnp.max(q_from(m, r, v), axis=-1)  # noqa: E731
+        return jax.lax.fori_loop(0, sweeps, body, jnp.zeros(m.num_states, r.dtype), unroll=unroll)
+
+    jax.block_until_ready(f(model))
+    t, _ = median_time(lambda: f(model), 3)
+    return 1e3 * t / sweeps
+
+
 def sparse_vs_dense(cfg: dict) -> dict:
     S, A, b = cfg["svd_S"], 4, 8
     sp = jax.block_until_ready(T.garnet_sparse(jax.random.key(1), S, A, b, 0.99))
     dense = jax.block_until_ready(T.garnet(jax.random.key(1), S, A, b, 0.99))
     rows = [dict(unroll=u, dense_ms=sweep_ms(dense, cfg["svd_sweeps"], u),
                  sparse_ms=sweep_ms(sp, cfg["svd_sweeps"], u)) for u in cfg["unrolls"]]  # fmt: skip
-    best_dense = min(r["dense_ms"] for r in rows)
-    best_sparse = min(r["sparse_ms"] for r in rows)
+    n = cfg["svd_sweeps"]
+    rows.append(dict(unroll="fused 8", dense_ms=fused_sweep_ms(dense, n),
+                     sparse_ms=fused_sweep_ms(sp, n)))  # fmt: skip
+    best_dense = min(r["dense_ms"] for r in rows[:-1])
+    best_sparse = min(r["sparse_ms"] for r in rows[:-1])
     return dict(S=S, A=A, b=b, sweeps=cfg["svd_sweeps"], rows=rows,
                 ratio_at_unroll1=rows[0]["dense_ms"] / rows[0]["sparse_ms"],
-                ratio_best=best_dense / best_sparse)  # fmt: skip
+                ratio_best=best_dense / best_sparse,
+                ratio_fused=rows[-1]["dense_ms"] / rows[-1]["sparse_ms"])  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- targets
@@ -361,13 +388,14 @@ def run(args: SectionArgs) -> dict:
 
     result["sparse_vs_dense"] = sparse_vs_dense(cfg)
     save("sparse_vs_dense")
-    result["eps_optimal"] = eps_optimal(cfg, clock, notes)
-    save("eps_optimal")
-    try:
+    try:  # before the long part, so that the time guard cannot skip the headline problem
         result["big"] = big(cfg, clock)
     except ValueError as err:  # the memory check refused: record it
         result["big"] = dict(error=str(err))
     save("big")
+    result["eps_optimal"] = []
+    eps_optimal(cfg, clock, notes, result["eps_optimal"], lambda: write_json(path, result))
+    save("eps_optimal")
     result["complete"] = True
     result["targets"] = targets(result, cfg, args.quick)
     return result
