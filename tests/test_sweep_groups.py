@@ -65,7 +65,7 @@ def test_field_rule_float_numeric_everything_else_structural():
     for name, values in [("width", [1]), ("num_updates", [2]), ("mode", ["add"])]:
         assert not is_numeric_field(c, name, values)
     assert not is_numeric_field(c, "sizes", [(4,)])
-    plan = plan_sweep(FN, {"rate": [0.1], "width": [1, 2], "mode": ["add", "sub"]}, 1)
+    plan = plan_sweep(FN, {"rate": [0.1], "width": [1, 2], "mode": ["add", "sub"]}, 1, chunk_size=1)
     assert plan.structural == ("width", "mode") and plan.numeric == ("rate",)
     assert plan.groups == [
         {"width": 1, "mode": "add"},
