@@ -38,7 +38,7 @@ from envs.core import Environment
 from envs.spaces import Box, Discrete, Space
 from envs.wrappers import AutoReset, EpisodeStatistics, RescaleAction, VecEnv
 from jaxrl.agents.optim import make_optimizer
-from jaxrl.agents.spaces import encode_obs, encoded_obs_shape
+from jaxrl.agents.spaces import encode_obs, network_obs_shape
 from jaxrl.config import (
     check_choice,
     check_finite_fields,
@@ -206,13 +206,7 @@ def bootstrap_target(
 def obs_shape(env: Environment, env_params: Any) -> tuple[int, ...]:
     """Shape of one encoded observation of ``env``: what the agents' networks are built for.
     ``ValueError`` unless it is a vector (rank 1) or an image (rank 3)."""
-    space = env.observation_space(env_params)
-    shape = encoded_obs_shape(space)
-    if len(shape) not in (1, 3):
-        raise ValueError(
-            f"off-policy agents need vector (rank 1) or image (rank 3) observations, got {space!r}"
-        )
-    return shape
+    return network_obs_shape(env.observation_space(env_params), "off-policy agents")
 
 
 def check_action_space(env: Environment, env_params: Any, agent: str, kind: type) -> Any:

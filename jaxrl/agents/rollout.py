@@ -32,7 +32,7 @@ from envs.core import Environment
 from envs.spaces import Box, Discrete, Space
 from envs.wrappers import AutoReset, EpisodeStatistics, VecEnv
 from jaxrl.agents.optim import make_optimizer
-from jaxrl.agents.spaces import encode_obs, encoded_obs_shape, env_action
+from jaxrl.agents.spaces import encode_obs, encoded_obs_shape, env_action, network_obs_shape
 from jaxrl.config import (
     check_choice,
     check_finite_fields,
@@ -57,10 +57,7 @@ def check_spaces(env: Environment, env_params: Any, agent: str) -> tuple[Space, 
         isinstance(act_space, Box) and len(act_space.shape) != 1
     ):
         raise ValueError(f"{agent} needs a Discrete or 1-D Box action space, got {act_space!r}")
-    if len(encoded_obs_shape(obs_space)) not in (1, 3):
-        raise ValueError(
-            f"{agent} needs vector (rank 1) or image (rank 3) observations, got {obs_space!r}"
-        )
+    network_obs_shape(obs_space, agent)
     return obs_space, act_space
 
 

@@ -20,6 +20,17 @@ def encoded_obs_shape(space: Space) -> tuple[int, ...]:
     return (int(space.n),) if isinstance(space, Discrete) else tuple(space.shape)
 
 
+def network_obs_shape(space: Space, agent: str) -> tuple[int, ...]:
+    """:func:`encoded_obs_shape`, which networks are built for; ``ValueError`` naming ``agent``
+    unless it is a vector (rank 1) or an image (rank 3, ``[H, W, C]``)."""
+    shape = encoded_obs_shape(space)
+    if len(shape) not in (1, 3):
+        raise ValueError(
+            f"{agent} needs vector (rank 1) or image (rank 3) observations, got {space!r}"
+        )
+    return shape
+
+
 def encode_obs(space: Space, obs: jax.Array) -> jax.Array:
     """One-hot for ``Discrete`` observations, float32 otherwise (any leading batch axes):
     ``[..., *space.shape] -> [..., *encoded_obs_shape(space)]``."""
@@ -35,4 +46,4 @@ def env_action(space: Space, action: jax.Array) -> jax.Array:
     return action
 
 
-__all__ = ["encode_obs", "encoded_obs_shape", "env_action"]
+__all__ = ["encode_obs", "encoded_obs_shape", "env_action", "network_obs_shape"]
