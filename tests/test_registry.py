@@ -60,7 +60,7 @@ def test_policy_acts_with_carry_or_trainer_params(name):
     trained = trainer.params(carry)
     leaves = [x for x in jax.tree.leaves(trained) if jnp.issubdtype(x.dtype, jnp.floating)]
     assert leaves and all(bool(jnp.all(jnp.isfinite(x))) for x in leaves)
-    act = jax.jit(alg.make_policy(config, env, params))
+    act = alg.make_policy(config, env, params)  # eager: four call signatures below
     obs = jax.vmap(lambda k: env.reset(k, params)[0])(jax.random.split(jax.random.key(1), 5))
     greedy = act(carry, obs)
     np.testing.assert_array_equal(greedy, act(trained, obs))  # params in place of the carry
