@@ -27,7 +27,7 @@ out unless ``include_diverged=True`` and reports how many in ``Aggregate.num_div
 
 Typical use with a learner's config::
 
-    fn = config_fn(lambda cfg: make_train(env, params, cfg), base_config)
+    fn = config_fn(lambda cfg: make_train(cfg, env, params), base_config)
     result = run_sweep(fn, grid={"alpha": [0.1, 0.5], "epsilon": [0.05, 0.1]}, num_seeds=100)
     result.values["episode_returns"]  # [2, 2, 100, E]  axes ("alpha", "epsilon", "seed", ...)
     summary = result.aggregate(lambda out: out.episode_returns[..., -100:].mean(-1))
