@@ -14,8 +14,10 @@ from jaxrl import tabular
 from jaxrl.algorithms import algorithm_names, get_algorithm
 
 # The learners of jaxrl.agents / jaxrl.tabular checked here, each on a small env:
-# FrozenLake (Discrete observations, one-hot encoded for the deep learners) or Pendulum.
+# FrozenLake (Discrete observations, one-hot encoded for the deep learners), CartPole or
+# Pendulum.
 LAKE = ("FrozenLake-v1", {"is_slippery": False})
+CARTPOLE = ("CartPole-v1", {})
 PENDULUM = ("Pendulum-v1", {})
 LEARNERS = {
     "tabular": LAKE,
@@ -23,6 +25,7 @@ LEARNERS = {
     "a2c": LAKE,
     "ppo": LAKE,
     "dqn": LAKE,
+    "pqn": CARTPOLE,
     "ddpg": PENDULUM,
     "td3": PENDULUM,
     "sac": PENDULUM,
