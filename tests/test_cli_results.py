@@ -71,7 +71,7 @@ def test_ppo_with_a_diverging_learning_rate(tmp_path, capsys):
     ppo = ["--algo", "ppo", "--env", "CartPole-v1", "--no-compile-cache", "--no-progress",
            "--no-plots", "--total-timesteps", "256", "--unroll-length", "16",
            "--num-minibatches", "1", "--update-epochs", "1", "--hidden-sizes", "8",
-           "--num-seeds", "2"]  # fmt: skip
+           "--num-seeds", "2", "--fused"]  # fmt: skip
     assert main(["train", *ppo, "--learning-rate", "inf", "--run-dir", str(tmp_path / "i")]) == 2
     assert "learning_rate" in capsys.readouterr().err
     assert not (tmp_path / "i").exists()
@@ -104,7 +104,7 @@ def test_ppo_on_cliff_walking_reports_every_seed(tmp_path, capsys):
     args = ["--algo", "ppo", "--env", "cliff_walking", "--no-compile-cache", "--no-progress",
             "--no-plots", "--total-timesteps", "128", "--unroll-length", "16", "--num-envs", "2",
             "--num-minibatches", "1", "--update-epochs", "1", "--hidden-sizes", "8",
-            "--num-seeds", "3", "--run-dir", str(tmp_path / "r")]  # fmt: skip
+            "--num-seeds", "3", "--fused", "--run-dir", str(tmp_path / "r")]  # fmt: skip
     assert main(["train", *args]) == 0
     (row,) = json.loads((tmp_path / "r" / "summary.json").read_text())["configs"]
     assert row["num_seeds"] == 3 and row["finished"] < 3

@@ -87,9 +87,24 @@ def test_tuple_fields_in_the_grid():
 def test_a2c_structural_and_numeric_grid_equals_points_alone(tmp_path):
     """num_envs=4,8 x learning_rate=1e-3,3e-4, 2 seeds: each point's metrics equal the point
     run alone to 1e-5 (vmapped matmuls: about 1e-6 apart)."""
-    a2c = ["--algo", "a2c", "--env", "CartPole-v1", "--no-compile-cache", "--no-progress",
-           "--no-plots", "--total-timesteps", "256", "--unroll-length", "8",
-           "--hidden-sizes", "8", "--num-seeds", "2"]  # fmt: skip
+    a2c = [
+        "--algo",
+        "a2c",
+        "--env",
+        "CartPole-v1",
+        "--no-compile-cache",
+        "--no-progress",
+        "--no-plots",
+        "--total-timesteps",
+        "256",
+        "--unroll-length",
+        "8",
+        "--hidden-sizes",
+        "8",
+        "--num-seeds",
+        "2",
+        "--fused",
+    ]  # fmt: skip (one program each)
     d = tmp_path / "sweep"
     grid = ["--grid", "num_envs=4,8", "--grid", "learning_rate=1e-3,3e-4"]
     assert main(["sweep", *a2c, *grid, "--run-dir", str(d)]) == 0
