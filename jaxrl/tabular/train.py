@@ -329,18 +329,10 @@ def make_train(config: TabularConfig, env: Environment, env_params: Any = None) 
     )
 
 
-def _policy_probs(spec: Spec, tables_or_q: Any, obs: jax.Array, greedy: bool) -> jax.Array:
-    """Action probabilities ``[..., A]`` at the states ``obs [...]``."""
-    if spec.config.is_prediction:
-        probs = spec.policy[obs]  # td0 / mc follow the evaluated policy
-        return jax.nn.one_hot(jnp.argmax(probs, -1), spec.num_actions) if greedy else probs
+def _q_rows(spec: Spec, tables_or_q: Any, obs: jax.Array) -> jax.Array:
+    """``q [..., A]`` at the states ``obs [...]`` (``-inf`` at illegal actions)."""
     q = action_values(spec, tables_or_q) if isinstance(tables_or_q, Tables) else tables_or_q
-    q = jnp.asarray(q)[obs]
-    if greedy:
-        return jax.nn.one_hot(jnp.argmax(q, -1), spec.num_actions, dtype=q.dtype)
-    cfg = spec.config
-    legal = None if spec.legal is None else spec.legal[obs]
-    return behaviour_probs(jnp.where(jnp.isneginf(q), 0.0, q), cfg.epsilon, cfg.temperature, legal)
+    return jnp.asarray(q)[obs]
 
 
 def make_policy(config: TabularConfig, env: Environment, env_params: Any = None):
@@ -354,6 +346,7 @@ def make_policy(config: TabularConfig, env: Environment, env_params: Any = None)
     evaluated ``policy`` (greedy: its most probable action).
     """
     spec = make_spec(env, env_params, config)
+    sample = jnp.vectorize(sample_action, signature="(a),()->()")
 
     def act(carry_or_params: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
         source = carry_or_params
@@ -362,11 +355,18 @@ def make_policy(config: TabularConfig, env: Environment, env_params: Any = None)
         elif isinstance(source, TabularResult):
             source = source.q
         obs = jnp.asarray(obs, jnp.int32)
-        probs = _policy_probs(spec, source, obs, key is None)
-        if key is None:
-            return jnp.argmax(probs, -1).astype(jnp.int32)
-        u = jax.random.uniform(key, obs.shape, probs.dtype)
-        return jnp.vectorize(sample_action, signature="(a),()->()")(probs, u)
+        if spec.config.is_prediction:
+            probs = spec.policy[obs]  # [..., A]
+            if key is None:
+                return jnp.argmax(probs, -1).astype(jnp.int32)
+        else:
+            q = _q_rows(spec, source, obs)  # [..., A]
+            if key is None:
+                return jnp.argmax(q, -1).astype(jnp.int32)
+            legal = None if spec.legal is None else spec.legal[obs]
+            q = jnp.where(jnp.isneginf(q), 0.0, q)  # illegal entries: masked by ``legal``
+            probs = behaviour_probs(q, config.epsilon, config.temperature, legal)
+        return sample(probs, jax.random.uniform(key, obs.shape, probs.dtype))
 
     return act
 
