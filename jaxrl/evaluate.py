@@ -83,17 +83,6 @@ def _rollouts(
     return EvalResult(returns, lengths)
 
 
-def _check_sizes(num_episodes: int, max_steps: int) -> None:
-    if not (isinstance(num_episodes, int) and isinstance(max_steps, int)):
-        raise ValueError(
-            f"num_episodes and max_steps must be ints, got {num_episodes!r}, {max_steps!r}"
-        )
-    if num_episodes < 1 or max_steps < 1:
-        raise ValueError(
-            f"num_episodes and max_steps must be >= 1, got {num_episodes}, {max_steps}"
-        )
-
-
 def evaluate(
     act: Callable[[jax.Array, jax.Array], jax.Array],
     env: Environment,
@@ -103,7 +92,8 @@ def evaluate(
     max_steps: int = 1000,
 ) -> EvalResult:
     """Roll out ``num_episodes`` episodes of ``act`` on ``env`` (pure; jit/vmap-able)."""
-    _check_sizes(num_episodes, max_steps)
+    check_positive_int("num_episodes", num_episodes)
+    check_positive_int("max_steps", max_steps)
     return _rollouts(act, env, env_params, key, num_episodes, max_steps, max_steps)
 
 
