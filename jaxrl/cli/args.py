@@ -67,7 +67,8 @@ class RunOptions:
     coordinator_address: str | None = None  # multi-host: HOST:PORT of process 0
     num_processes: int | None = None  # multi-host: number of processes
     process_id: int | None = None  # multi-host: this process's index
-    multihost_timeout: int = 300  # multi-host: seconds without progress before giving up
+    multihost_timeout: int = 600  # multi-host: seconds without a finished segment before a
+    # process gives up on its peers (must exceed the longest segment)
 
 
 # RunOptions fields that are part of the RunSpec (config.yaml) rather than runtime choices.

@@ -348,7 +348,8 @@ class Driver:
         if self.spec.fused:
             if self.progress:
                 self.progress.start_chunk(c)
-            self.log.truncate(self.committed)
+            if self.main:  # (process 0 owns metrics.csv)
+                self.log.truncate(self.committed)
             carry, metrics = seg.run_fused(inputs)
             self._mark_train_start()
             history = {k: to_host(v)[:n] for k, v in metrics.items()}
@@ -363,7 +364,8 @@ class Driver:
                 start = int(meta["updates_done"])
                 prior = float(meta.get("train_s", 0.0))
                 self.committed = int(meta.get("metrics_bytes", self.committed))
-            self.log.truncate(self.committed)
+            if self.main:  # (process 0 owns metrics.csv)
+                self.log.truncate(self.committed)
             if carry is None:
                 carry = seg.init(inputs)
             if self.progress:
