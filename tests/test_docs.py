@@ -110,14 +110,14 @@ def links(path: Path) -> list[tuple[int, str]]:
     return [(prose.count("\n", 0, start) + 1, target) for start, target in sorted(found)]
 
 
-def _ignored(paths: list[Path]) -> set[Path]:
+def _ignored(paths: list[Path], root: Path) -> set[Path]:
     """The paths git ignores (empty when git or the repository is unavailable)."""
-    if not paths or not (ROOT / ".git").exists():
+    if not paths or not (root / ".git").exists():
         return set()
     try:
         out = subprocess.run(
             ["git", "check-ignore", "--stdin", "-z"],
-            cwd=ROOT,
+            cwd=root,
             input="\0".join(str(p) for p in paths),
             capture_output=True,
             text=True,
@@ -126,6 +126,25 @@ def _ignored(paths: list[Path]) -> set[Path]:
     except OSError:
         return set()
     return {Path(p) for p in out.stdout.split("\0") if p}
+
+
+def broken_links(path: Path, root: Path = ROOT) -> list[str]:
+    """``"FILE:LINE: target (why)"`` for every relative link of ``path`` that does not resolve
+    to a file or folder under ``root`` that git keeps."""
+    resolved = [(line, t, (path.parent / t.split("#")[0]).resolve()) for line, t in links(path)]
+    ignored = _ignored([p for _, _, p in resolved if p.is_relative_to(root) and p.exists()], root)
+    broken = []
+    for line, target, full in resolved:
+        where = f"{path.relative_to(root).as_posix()}:{line}: {target}"
+        if not target.split("#")[0]:
+            continue  # an anchor in this page
+        if not full.is_relative_to(root):
+            broken.append(f"{where} (outside the repository)")
+        elif not full.exists():
+            broken.append(f"{where} (no such file)")
+        elif full in ignored:
+            broken.append(f"{where} (ignored by git: not in a clone)")
+    return broken
 
 
 ALL_BLOCKS = [b for f in doc_files() for b in python_blocks(f)]
@@ -152,20 +171,26 @@ def test_python_block(block: Block, tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("path", doc_files(), ids=_rel)
 def test_links(path: Path):
-    found = links(path)
-    resolved = [(line, t, (path.parent / t.split("#")[0]).resolve()) for line, t in found]
-    ignored = _ignored([p for _, t, p in resolved if t.split("#")[0]])
-    broken = []
-    for line, target, full in resolved:
-        if not target.split("#")[0]:
-            continue  # an anchor in this page
-        if not full.is_relative_to(ROOT):
-            broken.append(f"{_rel(path)}:{line}: {target} (outside the repository)")
-        elif not full.exists():
-            broken.append(f"{_rel(path)}:{line}: {target} (no such file)")
-        elif full in ignored:
-            broken.append(f"{_rel(path)}:{line}: {target} (ignored by git: not in a clone)")
+    broken = broken_links(path)
     assert not broken, "broken links:\n" + "\n".join(broken)
+
+
+def test_broken_links_found(tmp_path):
+    """Missing targets and targets outside the repository are reported; anchors, folders and
+    existing files are not."""
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "ok.md").write_text("x", encoding="utf-8")
+    page = tmp_path / "docs" / "page.md"
+    page.write_text(
+        "[a](ok.md#part) [b](missing.md) [c](../../outside.md) [d](#here) [e](../docs)\n"
+        "![f](figures/none.png)\n",
+        encoding="utf-8",
+    )
+    assert broken_links(page, root=tmp_path) == [
+        "docs/page.md:1: missing.md (no such file)",
+        "docs/page.md:1: ../../outside.md (outside the repository)",
+        "docs/page.md:2: figures/none.png (no such file)",
+    ]
 
 
 def test_extraction(tmp_path):
