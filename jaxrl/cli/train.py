@@ -373,8 +373,9 @@ class Driver:
                 self.progress.start_chunk(c, start, float(steps))
             self._chunk_clock = (t0, c0, prior)
             carry = self._segments(c, inputs, carry, history, start)
-        self.timing["train_s"] += self._chunk_elapsed((t0, c0, 0.0))
-        self.chunk_train_s[c] = prior + self._chunk_elapsed((t0, c0, 0.0))
+        elapsed = self._chunk_elapsed((t0, c0, 0.0))  # this launch's time on the chunk
+        self.timing["train_s"] += elapsed
+        self.chunk_train_s[c] = prior + elapsed
         if self.progress:
             self.progress.finish_chunk()
         if self.opts.save_final:  # the real runs only (no padding)
@@ -402,12 +403,10 @@ class Driver:
 
         columns = block(self, self.runs, history, start, stop)
         text = (to_csv(columns) if self.committed == 0 else csv_rows(columns)).encode()
-        if self.main:
-            size = self.log.append(columns)
-            if size != self.committed + len(text):
-                raise RuntimeError(f"{self.log.path} has {size} bytes, expected "
-                                   f"{self.committed + len(text)}")  # fmt: skip
-        return self.committed + len(text)
+        committed = self.committed + len(text)
+        if self.main and self.log.append(columns) != committed:
+            raise RuntimeError(f"{self.log.path} does not hold the {committed} bytes expected")
+        return committed
 
     def _segments(self, c, inputs, carry, history, start):
         seg, k, u = self.seg, self.spec.segment_updates, self.seg.chunk_num_updates(c)
