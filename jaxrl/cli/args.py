@@ -67,8 +67,7 @@ class RunOptions:
     coordinator_address: str | None = None  # multi-host: HOST:PORT of process 0
     num_processes: int | None = None  # multi-host: number of processes
     process_id: int | None = None  # multi-host: this process's index
-    multihost_timeout: int = 600  # multi-host: seconds without a finished segment before a
-    # process gives up on its peers (must exceed the longest segment)
+    multihost_timeout: int = 600  # multi-host: seconds to wait for peers (> longest segment)
 
 
 # RunOptions fields that are part of the RunSpec (config.yaml) rather than runtime choices.
