@@ -187,18 +187,18 @@ _DQN_MOUNTAINCAR = DQNConfig(
 )
 
 # PQN (Gallici et al. 2024). CartPole: 16 envs x 32 steps, 4 epochs x 4 minibatches, 2 x 64
-# LayerNorm MLP, RAdam 3e-3 annealed, rewards x 0.1, lambda 0.95, epsilon 1 -> 0.05 over the
-# first 10%, 200k steps (CPU tuning, 4 seeds: 500 x 4; epsilon over 20%: one seed of 4 at
-# 157). purejaxql's settings (PQNConfig's defaults: 32 x 64 steps, 2 x 256, lr 1e-4) gave
-# 500, 500, 500, 135 after 500k steps.
+# LayerNorm MLP, RAdam 1.5e-3 annealed, rewards x 0.1, lambda 0.95, epsilon 1 -> 0.05 over
+# the first 10%, 300k steps (CPU tuning, 8 seeds: 500 x 8; lr 3e-3: one seed of 8 at 198
+# after 300k, one at 316 after 200k). purejaxql's settings (PQNConfig's defaults: 32 x 64
+# steps, 2 x 256, lr 1e-4) gave 500, 500, 500, 135 after 500k steps.
 _PQN_CARTPOLE = PQNConfig(
     num_envs=16,
     rollout_len=32,
     num_minibatches=4,
     update_epochs=4,
-    total_timesteps=200_000,
+    total_timesteps=300_000,
     hidden_sizes=(64, 64),
-    learning_rate=3e-3,
+    learning_rate=1.5e-3,
     exploration_fraction=0.1,
 )
 # rejax's gymnax PQN settings for Acrobot and MountainCar (16 envs x 128 steps, 5 epochs x 16
