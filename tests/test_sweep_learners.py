@@ -74,6 +74,8 @@ def test_run_sweep_returns_every_learners_full_result(name):
     value = getattr(config, field)
     grid = {field: [value, value / 2]}
     res = run_sweep(config_fn(make, config), grid, num_seeds=2, chunk_size=4)  # no memory probe
+    # The divergence flag reduces over Trainer.params (not the whole carry: replay buffers).
+    assert callable(make(config).params), f"{name}'s Trainer does not expose params"
     expected = jax.eval_shape(make(config), jax.random.key(0))
     assert jax.tree.structure(res.values) == jax.tree.structure(expected)
     got = [(x.shape, x.dtype) for x in jax.tree.leaves(res.values)]
