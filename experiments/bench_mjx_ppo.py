@@ -138,8 +138,8 @@ def run_jaxrl(
     }
 
 
-def run_brax(train_fn, epochs: int, **kwargs: Any) -> dict:
-    """brax: ``train_fn(num_evals=epochs + 1, ...)``, timed through ``progress_fn``."""
+def run_brax(train_fn, epochs: int, seed: int = 0, **kwargs: Any) -> dict:
+    """brax: ``train_fn(num_evals=epochs + 1, seed=seed, ...)``, timed through ``progress_fn``."""
     events = []
     t_start = time.perf_counter()
 
@@ -148,7 +148,7 @@ def run_brax(train_fn, epochs: int, **kwargs: Any) -> dict:
             (time.perf_counter() - t_start, int(step), {k: float(v) for k, v in metrics.items()})
         )
 
-    train_fn(num_evals=epochs + 1, progress_fn=progress, seed=0, **kwargs)
+    train_fn(num_evals=epochs + 1, progress_fn=progress, seed=seed, **kwargs)
     wall = time.perf_counter() - t_start
     epochs_m = [m for _, step, m in events if step > 0]
     # training/walltime is cumulative over epochs (evaluations excluded).
@@ -172,7 +172,7 @@ def run_brax(train_fn, epochs: int, **kwargs: Any) -> dict:
 
 
 def bench_ppo(
-    name: str, settings: BraxPPO, epochs: int, eval_episodes: int, brax: bool
+    name: str, settings: BraxPPO, epochs: int, eval_episodes: int, brax: bool, seed: int = 0
 ) -> list[dict]:
     k = _epoch_updates(settings.num_timesteps, epochs, settings.steps_per_update)
     config = settings.ppo_config(total_timesteps=k * epochs * settings.steps_per_update)
@@ -180,9 +180,9 @@ def bench_ppo(
     trainer = ppo.make_train(config, env, params)
     policy = ppo.make_policy(config, env, params)
     ours = run_jaxrl(
-        trainer, policy, env, params, k, epochs, settings.steps_per_update, eval_episodes, 0
+        trainer, policy, env, params, k, epochs, settings.steps_per_update, eval_episodes, seed
     )
-    rows = [dict(algo="ppo", env=name, impl="jaxrl", **ours)]
+    rows = [dict(algo="ppo", env=name, impl="jaxrl", seed=seed, **ours)]
     if not brax:
         return rows
 
@@ -199,17 +199,18 @@ def bench_ppo(
     theirs = run_brax(
         brax_ppo.train,
         epochs,
+        seed,
         environment=_brax_env(name),
         network_factory=network,
         num_eval_envs=eval_episodes,
         deterministic_eval=True,
         **settings.brax_kwargs(num_timesteps=k * epochs * settings.steps_per_update),
     )
-    return rows + [dict(algo="ppo", env=name, impl="brax", **theirs)]
+    return rows + [dict(algo="ppo", env=name, impl="brax", seed=seed, **theirs)]
 
 
 def bench_sac(
-    name: str, settings: BraxSAC, epochs: int, eval_episodes: int, brax: bool
+    name: str, settings: BraxSAC, epochs: int, eval_episodes: int, brax: bool, seed: int = 0
 ) -> list[dict]:
     # brax: prefill min_replay_size steps, then epochs of num_envs-step actor steps.
     prefill = math.ceil(settings.min_replay_size / settings.num_envs) * settings.num_envs
@@ -222,9 +223,9 @@ def bench_sac(
     # jaxrl: one update = one vectorised env step; the first epoch also fills the buffer.
     k_ours = config.num_updates // epochs
     ours = run_jaxrl(
-        trainer, policy, env, params, k_ours, epochs, settings.num_envs, eval_episodes, 0
+        trainer, policy, env, params, k_ours, epochs, settings.num_envs, eval_episodes, seed
     )
-    rows = [dict(algo="sac", env=name, impl="jaxrl", **ours)]
+    rows = [dict(algo="sac", env=name, impl="jaxrl", seed=seed, **ours)]
     if not brax:
         return rows
 
@@ -237,13 +238,14 @@ def bench_sac(
     theirs = run_brax(
         brax_sac.train,
         epochs,
+        seed,
         environment=_brax_env(name),
         network_factory=network,
         num_eval_envs=eval_episodes,
         deterministic_eval=True,
         **settings.brax_kwargs(num_timesteps=total),
     )
-    return rows + [dict(algo="sac", env=name, impl="brax", **theirs)]
+    return rows + [dict(algo="sac", env=name, impl="brax", seed=seed, **theirs)]
 
 
 def _plot(rows: list[dict], path: str) -> None:
