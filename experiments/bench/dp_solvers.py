@@ -65,6 +65,7 @@ QUICK = dict(problems=(("grid", 16), ("grid", 8), ("garnet", 64)), run_budget_s=
 MPI_M = 32
 INNER = 200  # Krylov matvecs per inner solve (cap)
 PI_EVAL = 500  # sweeps per iterative PI evaluation (cap)
+PI_TOL = 1e-3  # PI's tolerance, relative to the span threshold eps (1 - gamma)
 
 
 # ----------------------------------------------------------------------------- problems
@@ -84,22 +85,27 @@ CAP_KEY = {"VI": "VI", "PI": "PI", f"MPI(m={MPI_M})": "MPI", "iPI-GMRES": "iPI",
            "anchored VI": "acc", "Anderson VI": "acc"}  # fmt: skip
 
 
-def solvers(max_iters: dict, eps_tol) -> dict:
-    """``{name: fn(mdp) -> DPResult}`` with per-solver iteration caps (keys of :data:`CAP_KEY`)."""
-    span = dict(tol=eps_tol, stop="span")
+def solvers(max_iters: dict) -> dict:
+    """``{name: fn(mdp, tol) -> DPResult}`` with per-solver iteration caps (keys of
+    :data:`CAP_KEY`); ``tol`` is an argument, so one compiled program serves every gamma."""
+    mi = max_iters
     return {
-        "VI": lambda m: dp.value_iteration(m, max_iters=max_iters["VI"], **span),
-        "PI": lambda m: dp.policy_iteration(
-            m, tol=eps_tol, max_iters=max_iters["PI"], eval_max_iters=PI_EVAL
+        "VI": lambda m, tol: dp.value_iteration(m, tol, mi["VI"], "span"),
+        # PI stops on a stable policy; its tol also ends each iterative evaluation, which must
+        # be far tighter than eps for the policy to be eps-optimal
+        "PI": lambda m, tol: dp.policy_iteration(
+            m, tol * (1 - m.gamma) * PI_TOL, mi["PI"], eval_max_iters=PI_EVAL
         ),
-        f"MPI(m={MPI_M})": lambda m: dp.modified_policy_iteration(
-            m, m=MPI_M, max_iters=max_iters["MPI"], **span
+        f"MPI(m={MPI_M})": lambda m, tol: dp.modified_policy_iteration(
+            m, MPI_M, tol, mi["MPI"], "span"
         ),
-        "iPI-GMRES": lambda m: dp.inexact_policy_iteration(
-            m, max_iters=max_iters["iPI"], inner_max_iters=INNER, **span
+        "iPI-GMRES": lambda m, tol: dp.inexact_policy_iteration(
+            m, tol, mi["iPI"], "span", inner_max_iters=INNER
         ),
-        "anchored VI": lambda m: dp.anchored_value_iteration(m, max_iters=max_iters["acc"], **span),
-        "Anderson VI": lambda m: dp.anderson_value_iteration(m, max_iters=max_iters["acc"], **span),
+        "anchored VI": lambda m, tol: dp.anchored_value_iteration(m, tol, mi["acc"], "span"),
+        "Anderson VI": lambda m, tol: dp.anderson_value_iteration(
+            m, tol=tol, max_iters=mi["acc"], stop="span"
+        ),
     }
 
 
@@ -179,18 +185,19 @@ def eps_optimal(cfg: dict, clock, notes: list, rows: list, save) -> list[dict]:
                 exact = cfg["exact_max_S"] >= S
                 dense = T.to_dense(mdp) if exact and isinstance(mdp, T.SparseMDP) else mdp
                 v_star = dp.policy_iteration(dense).values if exact else None
-                for name, fn in solvers(mx, eps).items():
+                tol = jnp.asarray(eps, base.gamma.dtype)
+                for name, fn in solvers(mx).items():
                     if name not in compiled:
                         t0 = time.perf_counter()
-                        compiled[name] = jax.jit(fn).lower(mdp).compile()
+                        compiled[name] = jax.jit(fn).lower(mdp, tol).compile()
                         compile_s = time.perf_counter() - t0
                     else:
                         compile_s = 0.0
                     t0 = time.perf_counter()
-                    res = jax.block_until_ready(compiled[name](mdp))
+                    res = jax.block_until_ready(compiled[name](mdp, tol))
                     seconds = time.perf_counter() - t0
                     if seconds < 0.2:  # cheap: median of 3 more
-                        seconds, res = median_time(lambda c=compiled[name]: c(mdp), 3)
+                        seconds, res = median_time(lambda c=compiled[name]: c(mdp, tol), 3)
                     row = dict(common, solver=name, seconds=seconds, compile_s=compile_s,
                                iterations=int(res.iterations),
                                evaluation_sweeps=int(res.evaluation_sweeps),
@@ -247,13 +254,14 @@ def big(cfg: dict, clock) -> dict:
             mdp = jax.block_until_ready(T.open_grid_sparse(size, gamma=gamma))
         build_s = time.perf_counter() - t0
         names = ("VI", "Anderson VI", "iPI-GMRES") if kind == "garnet" else ("Anderson VI",)
-        fns = solvers(dict(VI=20_000, acc=20_000, MPI=1000, iPI=500, PI=50), eps)
+        fns = solvers(dict(VI=20_000, acc=20_000, MPI=1000, iPI=500, PI=50))
+        tol = jnp.asarray(eps, mdp.gamma.dtype)
         for name in names:
             t0 = time.perf_counter()
-            c = jax.jit(fns[name]).lower(mdp).compile()
+            c = jax.jit(fns[name]).lower(mdp, tol).compile()
             compile_s = time.perf_counter() - t0
             t0 = time.perf_counter()
-            res = jax.block_until_ready(c(mdp))
+            res = jax.block_until_ready(c(mdp, tol))
             out["runs"].append(dict(problem=problem_name(kind, size), S=mdp.num_states,
                                     solver=name, build_s=build_s, compile_s=compile_s,
                                     seconds=time.perf_counter() - t0,

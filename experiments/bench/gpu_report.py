@@ -84,7 +84,7 @@ SECTIONS: tuple[Section, ...] = (
             "classic-control suite, every agent, 16 seeds"),
 )  # fmt: skip
 BY_NAME = {s.name: s for s in SECTIONS}
-QUICK_CAP_S = 600  # per section in --quick mode (CPU compile times dominate)
+QUICK_CAP_S = 1200  # per section in --quick mode (CPU compile times dominate)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

@@ -18,7 +18,6 @@ section, shared by both libraries): "cold" figures are seed 0's, "warm" ones see
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import math
 import statistics
 import tempfile
@@ -58,15 +57,6 @@ QUICK = dict(ppo_envs={"hopper": 160}, sac_envs=("hopper",), seeds=2, eval_episo
 def _ppo_settings(name: str, steps: int, quick: bool):
     return sized(ppo_settings(name), types.SimpleNamespace(**(QUICK_PPO if quick else _NO_SIZES)),
                  steps)  # fmt: skip
-
-
-def _seeded(fn, seed: int, **kwargs) -> list[dict]:
-    """Call ``bench_ppo``/``bench_sac`` with ``seed`` where the installed version takes one."""
-    if "seed" in inspect.signature(fn).parameters:
-        return fn(**kwargs, seed=seed)
-    if seed:
-        return []
-    return fn(**kwargs)
 
 
 def _summary(rows: list[dict]) -> dict:
@@ -133,16 +123,14 @@ def _trainers(args: SectionArgs, algo: str) -> dict:
             for name, steps in (QUICK["ppo_envs"] if args.quick else PPO_STEPS).items():
                 settings = _ppo_settings(name, steps, args.quick)
                 for seed in range(seeds):
-                    rows += _seeded(bmp.bench_ppo, seed, name=name, settings=settings,
-                                    epochs=EPOCHS, eval_episodes=episodes, brax=with_brax)  # fmt: skip
+                    rows += bmp.bench_ppo(name, settings, EPOCHS, episodes, with_brax, seed)
                     print(*rows[-2:], sep="\n", flush=True)
         else:
             for name in QUICK["sac_envs"] if args.quick else SAC_STEPS:
                 changes = QUICK_SAC if args.quick else {"num_timesteps": SAC_STEPS[name]}
                 settings = dataclasses.replace(sac_settings(name), **changes)
                 for seed in range(seeds):
-                    rows += _seeded(bmp.bench_sac, seed, name=name, settings=settings,
-                                    epochs=EPOCHS, eval_episodes=episodes, brax=with_brax)  # fmt: skip
+                    rows += bmp.bench_sac(name, settings, EPOCHS, episodes, with_brax, seed)
                     print(*rows[-2:], sep="\n", flush=True)
     summary = _summary(rows)
     targets = {}

@@ -11,6 +11,7 @@ episodes, greedy and sampled). Variants, each changing one thing that differs fr
 * ``clip_value_loss=True``: the ``PPOConfig`` option (rejax's and CleanRL's value clipping);
 * ``lecun_init`` (study only, no option): every kernel initialised with flax's default
   (LeCun normal) instead, by swapping ``jaxrl.nets``' initialiser while the program is built;
+  ``lecun_hidden``: the same for the hidden layers only (heads: orthogonal 0.01 / 1);
 * ``per_network_clip`` (study only): the gradient clipped on each network's own global norm
   (as separate actor and critic optimisers would), by swapping PPO's optimiser builder.
 
@@ -53,6 +54,18 @@ def lecun_init() -> contextlib.AbstractContextManager:
     return swapped(nets, "_orthogonal", lambda scale=1.0: nn.initializers.lecun_normal())
 
 
+def lecun_hidden() -> contextlib.AbstractContextManager:
+    """LeCun normal in the hidden (torso) layers only; the heads keep their orthogonal init."""
+    from jaxrl import nets
+
+    orthogonal, torso_gain = nets.orthogonal, float(np.sqrt(2.0))
+
+    def init(scale: float = torso_gain):
+        return nn.initializers.lecun_normal() if scale == torso_gain else orthogonal(scale)
+
+    return swapped(nets, "_orthogonal", init)
+
+
 def per_network_clip() -> contextlib.AbstractContextManager:
     """PPO's optimiser (global-norm clip + Adam) applied to each network on its own."""
     from jaxrl.agents import ppo
@@ -76,6 +89,7 @@ VARIANTS: dict[str, tuple[dict, Callable[[], contextlib.AbstractContextManager]]
     "default": ({}, contextlib.nullcontext),
     "clip_value_loss=True": ({"clip_value_loss": True}, contextlib.nullcontext),
     "lecun_init": ({}, lecun_init),
+    "lecun_hidden": ({}, lecun_hidden),
     "per_network_clip": ({}, per_network_clip),
 }
 
