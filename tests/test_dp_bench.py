@@ -36,6 +36,8 @@ def test_quick_run_writes_json(tmp_path):
                 assert r["true_gap"] <= r["eps"], r
             if r["converged"] and r["solver"] != "PI":
                 assert r["true_gap"] <= r["error_bound"] + 1e-9, r
+        if r["solver"] == "VI" and r["converged"]:  # stopped at the first bound below its eps
+            assert r["eps"] / 2 < r["error_bound"] < r["eps"], r
     big = js["big"]
     assert big["runs"] and all(r["converged"] for r in big["runs"]), big
     assert big["estimate"]["total_bytes"] > 0 and big["largest_S_vi"] > big["S"]
