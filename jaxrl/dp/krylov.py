@@ -46,56 +46,68 @@ class KrylovResult(NamedTuple):
     matvecs: jax.Array  # [] int32 products with A
 
 
+class _BiCGState(NamedTuple):
+    x: jax.Array  # [S] iterate
+    r: jax.Array  # [S] residual b - A x
+    p: jax.Array  # [S] search direction
+    v: jax.Array  # [S] A p
+    rho: jax.Array  # [] <r_hat, r> of the previous iteration
+    alpha: jax.Array  # []
+    omega: jax.Array  # []
+    k: jax.Array  # [] int32 iterations done
+    res: jax.Array  # [] ||r||_inf
+    broken: jax.Array  # [] bool a breakdown stopped the loop
+
+
 def bicgstab(matvec, b: jax.Array, x0: jax.Array, atol, max_iters: int) -> KrylovResult:
     """BiCGSTAB (van der Vorst 1992) for ``A x = b`` until ``||b - A x||_inf <= atol``.
 
     Two matvecs per iteration, at most ``max_iters`` iterations; stops early on a breakdown
-    (a zero denominator or a non-finite residual), returning the iterate before it. Jittable and vmappable.
+    (a zero denominator or a non-finite residual), returning the iterate before it. Jittable
+    and vmappable.
     """
     dtype = b.dtype
-    zero = jnp.zeros((), dtype)
+    zero, one = jnp.zeros((), dtype), jnp.ones((), dtype)
 
     def safe_div(a, c):
         ok = c != 0
         return jnp.where(ok, a / jnp.where(ok, c, 1.0), zero), ok
 
     r0 = b - matvec(x0)
-    init = dict(x=x0, r=r0, p=jnp.zeros_like(b), v=jnp.zeros_like(b), rho=jnp.ones((), dtype),
-                alpha=jnp.ones((), dtype), omega=jnp.ones((), dtype), k=jnp.zeros((), jnp.int32),
-                res=_norm(r0), broken=jnp.zeros((), bool))  # fmt: skip
     r_hat = r0
+    init = _BiCGState(x0, r0, jnp.zeros_like(b), jnp.zeros_like(b), one, one, one,
+                      jnp.zeros((), jnp.int32), _norm(r0), jnp.zeros((), bool))  # fmt: skip
 
-    def cond(c):
-        return (c["k"] < max_iters) & (c["res"] > atol) & ~c["broken"]
+    def cond(c: _BiCGState):
+        return (c.k < max_iters) & (c.res > atol) & ~c.broken
 
-    def body(c):
-        rho = jnp.vdot(r_hat, c["r"])
-        t1, ok1 = safe_div(rho, c["rho"])
-        t2, ok2 = safe_div(c["alpha"], c["omega"])
-        p = c["r"] + t1 * t2 * (c["p"] - c["omega"] * c["v"])
+    def body(c: _BiCGState) -> _BiCGState:
+        rho = jnp.vdot(r_hat, c.r)
+        t1, ok1 = safe_div(rho, c.rho)
+        t2, ok2 = safe_div(c.alpha, c.omega)
+        p = c.r + t1 * t2 * (c.p - c.omega * c.v)
         v = matvec(p)
         alpha, ok3 = safe_div(rho, jnp.vdot(r_hat, v))
-        s = c["r"] - alpha * v
+        s = c.r - alpha * v
         t = matvec(s)
         omega, ok4 = safe_div(jnp.vdot(t, s), jnp.vdot(t, t))
-        x = c["x"] + alpha * p + omega * s
         r = s - omega * t
         res = _norm(r)
         broken = ~(ok1 & ok2 & ok3 & ok4) | ~jnp.isfinite(res)
-        new = dict(x=x, r=r, p=p, v=v, rho=rho, alpha=alpha, omega=omega, k=c["k"] + 1, res=res,
-                   broken=broken)  # fmt: skip
-        keep = dict(c, k=c["k"] + 1, broken=broken)
+        new = _BiCGState(c.x + alpha * p + omega * s, r, p, v, rho, alpha, omega, c.k + 1, res,
+                         broken)  # fmt: skip
+        keep = c._replace(k=c.k + 1, broken=broken)
         return jax.tree.map(lambda a, o: jnp.where(broken, o, a), new, keep)
 
     c = jax.lax.while_loop(cond, body, init)
-    return KrylovResult(c["x"], c["res"], 1 + 2 * c["k"])
+    return KrylovResult(c.x, c.res, 1 + 2 * c.k)
 
 
 def gmres(matvec, b: jax.Array, x0: jax.Array, atol, max_iters: int, restart: int) -> KrylovResult:
     """Restarted GMRES(``restart``) (Saad & Schultz 1986) until ``||b - A x||_inf <= atol``.
 
     Arnoldi with twice-applied classical Gram-Schmidt, the small least-squares problem solved by
-    ``lstsq``; the residual is recomputed from ``x`` after every cycle (``restart + 1`` matvecs
+    ``lstsq``; the residual is recomputed from ``x`` after every cycle (``restart + 2`` matvecs
     per cycle, at most ``max(1, max_iters // restart)`` cycles). Jittable and vmappable.
     """
     m = restart
