@@ -255,3 +255,23 @@ def test_aggregate_diverged_argument():
     np.testing.assert_allclose(agg.mean, [x[0, 2:].mean(), x[1].mean()])
     assert agg.num_diverged.tolist() == [2, 0] and agg.count.tolist() == [4, 6]
     assert aggregate(x, axis=1).num_diverged == 0
+
+
+def test_groups_of_different_output_structure_fail_before_running():
+    def make(config):
+        t = make_shape_toy(config)
+        layers = lambda c: {f"w{i}": c["x"] for i in range(len(config.sizes))}  # noqa: E731
+        return dataclasses.replace(t, finalize=lambda c, m: layers(c))
+
+    calls = []
+    with pytest.raises(ValueError, match="different structure"):
+        run_sweep(
+            config_fn(make, ShapeConfig()), {"sizes": [(4,), (4, 4)]}, 2, chunk_size=2,
+            on_chunk=lambda c, out: calls.append(c),
+        )  # fmt: skip
+    assert calls == []
+    same = run_sweep(config_fn(make, ShapeConfig()), {"sizes": [(4,), (8,)]}, 2, chunk_size=2)
+    assert list(same.coords["sizes"]) == [(4,), (8,)] and same.select(sizes=[8])["w0"].shape == (
+        2,
+        2,
+    )

@@ -243,6 +243,24 @@ def _run(
     return ChunkOutput(jax.tree.map(trim, values), None if flags is None else trim(flags))
 
 
+def _check_structures(plan: SweepPlan, programs: Sequence[Callable]) -> None:
+    """Before running: every group's outputs must share one tree structure (shapes may differ:
+    they are padded), or they cannot be assembled into one result."""
+    b = plan.chunk_size
+    args = (
+        jax.ShapeDtypeStruct((b,), jnp.int32),
+        {k: jax.ShapeDtypeStruct((b,), jnp.float32) for k in plan.numeric},
+    )
+    trees = [jax.tree.structure(jax.eval_shape(p, *args)) for p in programs]
+    for g, tree in enumerate(trees):
+        if tree != trees[0]:
+            raise ValueError(
+                f"Sweep groups {plan.groups[0]} and {plan.groups[g]} return outputs of different "
+                "structure (e.g. hidden_sizes of different depth), which one SweepResult cannot "
+                "hold; sweep them separately, or return only what they share (e.g. the metrics)"
+            )
+
+
 def run_chunk(
     fn: SweepFn,
     plan: SweepPlan,
@@ -283,15 +301,14 @@ def run_sweep(
     """
     plan = plan_sweep(fn, grid, num_seeds, base_seed, chunk_size, devices)
     sharding = batch_sharding(devices)
-    programs: dict[int, Callable] = {}
+    programs = [_make_batched(fn, base_seed, static) for static in plan.groups]
+    if len(programs) > 1:
+        _check_structures(plan, programs)
     done = dict(completed or {})
     for c in range(plan.num_chunks):
         if c in done:
             continue
-        g = plan.group_of_chunk(c)
-        if g not in programs:
-            programs[g] = _make_batched(fn, base_seed, plan.groups[g])
-        done[c] = _run(fn, programs[g], plan, c, sharding)
+        done[c] = _run(fn, programs[plan.group_of_chunk(c)], plan, c, sharding)
         if on_chunk is not None:
             on_chunk(c, done[c])
     return assemble(plan, done)
