@@ -35,7 +35,7 @@ MARKER = re.compile(
     re.S,
 )
 LEGACY = {"rejax_ppo": "bench_rejax.json", "rejax_dqn": "bench_rejax.json",
-          "tabular": "bench_tabular.json"}  # fmt: skip
+          "tabular": "bench_tabular.json", "mjx_ppo_ant": "mjx_ppo_ant_1seed.json"}  # fmt: skip
 NOT_SECTIONS = {"report"}
 
 # Every target of issue 12 (and the DP / tabular ones it reruns), by section: shown as
@@ -45,23 +45,25 @@ EXPECTED_TARGETS: dict[str, list[tuple[str, str, str]]] = {
         ("ppo_speed_256", "PPO throughput vs rejax, 256 seeds", ">= 1.5x"),
         ("ppo_never_slower", "PPO never slower than rejax (1-1,024 seeds)", ">= 1.0x"),
         ("ppo_return_256", "PPO final greedy return at rejax's settings, 256 seeds", ">= rejax"),
-        ("ppo_return_256_best", "PPO final greedy return, best gradient-clip scheme", ">= rejax"),
+        ("ppo_return_256_best", "PPO final greedy return, best jaxrl variant", ">= rejax"),
     ],
     "rejax_dqn": [
         ("dqn_speed_256", "DQN throughput vs rejax, 256 seeds", ">= 2x"),
         ("dqn_never_slower", "DQN never slower than rejax (1-1,024 seeds)", ">= 1.0x"),
         ("dqn_return_256", "DQN final greedy return at rejax's settings, 256 seeds", ">= rejax"),
     ],
-    "mjx_ppo": [
-        (f"ppo_{env}_{k}", f"PPO {env}: {label}", goal)
+    **{
+        f"mjx_ppo_{env}": [
+            (f"ppo_{env}_{k}", f"PPO {env}: {label}", goal)
+            for k, label, goal in (
+                ("speed", "steady-state env steps/s vs brax", ">= 1.2x"),
+                ("return", "greedy eval return vs brax, same budget (3 seeds)", ">= brax"),
+                ("first_epoch", "time to the first epoch vs brax", "<= 0.5x"),
+                ("first_epoch_cached", "time to the first epoch, warm cache, vs brax", "<= 0.5x"),
+            )
+        ]
         for env in ("ant", "humanoid")
-        for k, label, goal in (
-            ("speed", "steady-state env steps/s vs brax", ">= 1.2x"),
-            ("return", "greedy eval return vs brax, same budget", ">= brax"),
-            ("first_epoch", "time to the first epoch vs brax", "<= 0.5x"),
-            ("first_epoch_cached", "time to the first epoch, warm cache, vs brax", "<= 0.5x"),
-        )
-    ],
+    },
     "mjx_sac": [
         ("sac_hopper_return", "SAC hopper: greedy eval return vs brax", ">= brax"),
         ("sac_hopper_first_epoch", "SAC hopper: time to the first epoch vs brax", "<= 0.5x"),
@@ -77,9 +79,13 @@ EXPECTED_TARGETS: dict[str, list[tuple[str, str, str]]] = {
         ("workflow_overhead", "workflow vs the fused program, steady state", "<= 3%"),
         ("workflow_relaunch", "relaunch with the compilation cache", ">= 5x"),
     ],
-    "vi_unroll": [
-        ("dp_sparse_4096", "single sparse S=4096 VI sweep vs dense", ">= 10x"),
-        ("dp_large_dense_numpy", "single large dense MDP vs NumPy", ">= 50x"),
+    "vi_unroll": [("dp_large_dense_numpy", "single large dense MDP vs NumPy", ">= 50x")],
+    "dp_solvers": [
+        ("sparse_vs_dense", "single sparse S=4096 b=8 sweep vs dense", ">= 10x"),
+        ("best_vs_vi_0.999", "grid, gamma 0.999: VI time / best solver", ">= 10x"),
+        ("best_vs_vi_0.9999", "grid, gamma 0.9999: VI time / best solver", ">= 50x"),
+        ("vs_pymdptoolbox", "pymdptoolbox time / best jaxrl time", ">= 100x"),
+        ("big_under_60s", "S=2^24 to an eps-optimal policy", "< 60 s"),
     ],
 }
 
@@ -106,11 +112,24 @@ def load(bench_dir: Path) -> dict[str, dict[str, dict]]:
             old = sections.get(legacy[:-5])
             if section not in sections and old is not None:
                 algo = section.removeprefix("rejax_")
-                if section == "tabular" or any(r.get("algo") == algo for r in old["rows"]):
-                    sections[section] = {**old, "targets": legacy_targets(section, old)}
+                if section in ("tabular", "mjx_ppo_ant") or any(
+                    r.get("algo") == algo for r in old["rows"]
+                ):
+                    sections[section] = {**old, **legacy_extras(section, old), "_legacy": True}
         if sections:
             out[folder.name] = sections
     return out
+
+
+def legacy_extras(section: str, js: dict) -> dict:
+    """``targets`` (and for MJX the ``summary``) of an older script's JSON, by the rules the
+    sections apply."""
+    if section == "mjx_ppo_ant":
+        from experiments.bench.mjx_ppo import _summary, _targets
+
+        summary = _summary(js["rows"])
+        return {"summary": summary, "targets": _targets(summary, "ppo", "ant")}
+    return {"targets": legacy_targets(section, js)}
 
 
 def legacy_targets(section: str, js: dict) -> dict:
@@ -324,12 +343,10 @@ def render_suite(js: dict) -> str:
 
 
 def render_vi_unroll(js: dict) -> str:
-    text = table(["S", "unroll", "dense ms/sweep", "sparse ms/sweep", "dense / sparse"],
-                 [[r["S"], r["unroll"], r["dense_ms"], r["sparse_ms"],
-                   f"{r['dense_over_sparse']:.1f}x"] for r in js.get("sparse_vs_dense", [])])  # fmt: skip
+    text = ""
     la = js.get("large_dense")
     if la:
-        text += "\n\n" + table(
+        text += table(
             ["S x A", "P bytes", "jaxrl ms/sweep", "NumPy ms/sweep", "x NumPy", "device GB/s",
              "host GB/s"],
             [[f"{la['S']} x {la['A']}", la["P_bytes"], la["jaxrl_ms"], la["numpy_ms"],
@@ -355,7 +372,8 @@ RENDERERS: dict[str, Callable[[dict], str]] = {
     "tabular": render_tabular,
     "workflow": render_workflow,
     "mjx_env": render_mjx_env,
-    "mjx_ppo": render_mjx_trainers,
+    "mjx_ppo_ant": render_mjx_trainers,
+    "mjx_ppo_humanoid": render_mjx_trainers,
     "mjx_sac": render_mjx_trainers,
     "mjx_seeds": render_rows,
     "pqn": render_pqn,
@@ -403,7 +421,10 @@ def render_targets(data: dict, device: str | None = None) -> str:
                              else (t["status"] if t else "pending"))  # fmt: skip
             rows.append([section, label, goal, *cells] if devices else [section, label, goal,
                                                                           "pending"])  # fmt: skip
-    head = ["section", "target", "goal", *(devices or ["(no device measured yet)"])]
+    names = [
+        next((js["device"] for js in data[d].values() if js.get("device")), d) for d in devices
+    ]
+    head = ["section", "target", "goal", *(names or ["(no device measured yet)"])]
     return table(head, rows)
 
 
@@ -418,7 +439,9 @@ def render_status(data: dict, bench_dir: Path) -> str:
         for d in devices:
             folder = Path(bench_dir) / d
             js = data[d].get(s.name)
-            if js is not None:
+            if js is not None and js.get("_legacy"):
+                cells.append("older script (pending)")
+            elif js is not None:
                 cells.append(f"measured in {fmt(js.get('elapsed_s'))} s" if js.get("elapsed_s")
                              else "measured")  # fmt: skip
             elif (folder / f"{s.name}.error.json").exists():
@@ -428,7 +451,10 @@ def render_status(data: dict, bench_dir: Path) -> str:
             else:
                 cells.append("pending")
         rows.append([s.name, s.call, s.cap_s, *cells])
-    return table(["section", "GPU call", "cap s", *devices], rows)
+    names = [
+        next((js["device"] for js in data[d].values() if js.get("device")), d) for d in devices
+    ]
+    return table(["section", "GPU call", "cap s", *names], rows)
 
 
 def render(name: str, device: str | None, data: dict, bench_dir: Path) -> str:

@@ -91,8 +91,7 @@ def test_every_section_module_exists_and_caps_fit_their_gpu_calls():
     from experiments.bench.common import have
 
     for s in gr.SECTIONS:
-        if s.name != "dp_solvers":  # written separately; skipped cleanly while missing
-            assert have(s.module), s.module
+        assert have(s.module), s.module
     for call in {s.call for s in gr.SECTIONS}:  # --time-budget 480 in a 600 s device call
         assert sum(s.cap_s for s in gr.SECTIONS if s.call == call) <= 480
 
@@ -118,8 +117,8 @@ def test_loop_kernel_counts_find_loops_by_trip_count():
     assert kernels_per_iteration(counts, 99) is None
 
 
-LIGHT = "rejax_ppo,rejax_dqn,pqn,tabular,workflow,dp_solvers,vi_unroll,suite"
-MJX = "mjx_env,mjx_ppo,mjx_sac,mjx_seeds"
+LIGHT = "rejax_ppo,rejax_dqn,pqn,tabular,workflow,vi_unroll,dp_solvers,suite"
+MJX = "mjx_ppo_ant,mjx_seeds,mjx_ppo_humanoid,mjx_sac,mjx_env"
 
 
 def _quick(tmp_path, only):

@@ -1,9 +1,11 @@
-"""Sections ``mjx_ppo``, ``mjx_sac`` and ``mjx_seeds``: jaxrl's PPO/SAC vs brax's trainers
-on MJX with brax's published settings (:mod:`experiments.mjx_configs`), same device.
+"""Sections ``mjx_ppo_ant``, ``mjx_ppo_humanoid``, ``mjx_sac`` and ``mjx_seeds``: jaxrl's
+PPO/SAC vs brax's trainers on MJX with brax's published settings
+(:mod:`experiments.mjx_configs`), same device.
 
-* ``mjx_ppo``: PPO on Ant (2M env steps) and Humanoid (1M), 3 seeds per library, through
-  :func:`experiments.bench_mjx_ppo.bench_ppo` (3 equal epochs; steady state = last epoch).
-* ``mjx_sac``: SAC on Hopper (65,536 env steps after the 8,192-step prefill), 3 seeds.
+* ``mjx_ppo_ant`` / ``mjx_ppo_humanoid``: PPO on Ant (5M env steps) / Humanoid (3M), 3 seeds
+  per library, through :func:`experiments.bench_mjx_ppo.bench_ppo` (3 equal epochs; steady
+  state = last epoch).
+* ``mjx_sac``: SAC on Hopper (32,768 env steps after the 8,192-step prefill), 2 seeds.
 * ``mjx_seeds``: 8 seeds of Ant PPO as one ``jit(vmap(train))`` program vs 1 seed
   (4 updates = 1.3M env steps per seed), wall-clock of the compiled program.
 
@@ -40,9 +42,9 @@ from experiments.mjx_configs import ppo_settings, sac_settings
 from experiments.mjx_train import sized
 from jaxrl.agents import ppo
 
-PPO_STEPS = {"ant": 2_000_000, "humanoid": 1_000_000}
-SAC_STEPS = {"hopper": 8_192 + 65_536}
-SEEDS, EPOCHS, EVAL_EPISODES = 3, 3, 128
+PPO_STEPS = {"ant": 5_000_000, "humanoid": 3_000_000}
+SAC_STEPS = {"hopper": 8_192 + 32_768}
+SEEDS, SAC_SEEDS, EPOCHS, EVAL_EPISODES = 3, 2, 3, 128
 SEEDS_SCALING = (1, 8)
 SCALING_UPDATES = 4
 _NO_SIZES = dict(num_envs=None, batch_size=None, unroll_length=None, num_minibatches=None,
@@ -51,7 +53,7 @@ QUICK_PPO = dict(num_envs=8, batch_size=8, num_minibatches=2, unroll_length=5,
                  episode_length=20, updates_per_batch=None, hidden=[16])  # fmt: skip
 QUICK_SAC = dict(num_timesteps=512, num_envs=8, min_replay_size=64, batch_size=16,
                  grad_updates_per_step=2, hidden_sizes=(16,), episode_length=20)  # fmt: skip
-QUICK = dict(ppo_envs={"hopper": 160}, sac_envs=("hopper",), seeds=2, eval_episodes=2)
+QUICK = dict(steps=160, env="hopper", seeds=2, eval_episodes=2)
 
 
 def _ppo_settings(name: str, steps: int, quick: bool):
@@ -111,44 +113,44 @@ def _targets(summary: dict, algo: str, env: str) -> dict:
     return out
 
 
-def _trainers(args: SectionArgs, algo: str) -> dict:
+def _trainers(args: SectionArgs, algo: str, env: str) -> dict:
+    """``seeds`` runs of each library on ``env`` (``--quick``: Hopper, tiny sizes)."""
     bmp.patch_jax_for_brax()
     with_brax = have("brax")
-    seeds = QUICK["seeds"] if args.quick else SEEDS
+    name = QUICK["env"] if args.quick else env
+    seeds = QUICK["seeds"] if args.quick else SEEDS if algo == "ppo" else SAC_SEEDS
     episodes = QUICK["eval_episodes"] if args.quick else EVAL_EPISODES
+    if algo == "ppo":
+        settings = _ppo_settings(name, QUICK["steps"] if args.quick else PPO_STEPS[env], args.quick)
+        bench = bmp.bench_ppo
+    else:
+        changes = QUICK_SAC if args.quick else {"num_timesteps": SAC_STEPS[env]}
+        settings = dataclasses.replace(sac_settings(name), **changes)
+        bench = bmp.bench_sac
     rows: list[dict] = []
     with tempfile.TemporaryDirectory() as cache:
         enable_compile_cache(cache)
-        if algo == "ppo":
-            for name, steps in (QUICK["ppo_envs"] if args.quick else PPO_STEPS).items():
-                settings = _ppo_settings(name, steps, args.quick)
-                for seed in range(seeds):
-                    rows += bmp.bench_ppo(name, settings, EPOCHS, episodes, with_brax, seed)
-                    print(*rows[-2:], sep="\n", flush=True)
-        else:
-            for name in QUICK["sac_envs"] if args.quick else SAC_STEPS:
-                changes = QUICK_SAC if args.quick else {"num_timesteps": SAC_STEPS[name]}
-                settings = dataclasses.replace(sac_settings(name), **changes)
-                for seed in range(seeds):
-                    rows += bmp.bench_sac(name, settings, EPOCHS, episodes, with_brax, seed)
-                    print(*rows[-2:], sep="\n", flush=True)
+        for seed in range(seeds):
+            rows += bench(name, settings, EPOCHS, episodes, with_brax, seed)
+            print(*rows[-2:], sep="\n", flush=True)
     summary = _summary(rows)
-    targets = {}
-    for env in sorted({r["env"] for r in rows}):
-        targets.update(_targets(summary, algo, env))
-    result = {"rows": rows, "summary": summary, "targets": targets, "complete": with_brax,
-              "matmul_precision": "highest"}  # fmt: skip
+    result = {"rows": rows, "summary": summary, "targets": _targets(summary, algo, name),
+              "complete": with_brax, "matmul_precision": "highest"}  # fmt: skip
     if not with_brax:
         result["note"] = "skipped: no brax (jaxrl only)"
     return result
 
 
-def run_ppo(args: SectionArgs) -> dict:
-    return _trainers(args, "ppo")
+def run_ppo_ant(args: SectionArgs) -> dict:
+    return _trainers(args, "ppo", "ant")
+
+
+def run_ppo_humanoid(args: SectionArgs) -> dict:
+    return _trainers(args, "ppo", "humanoid")
 
 
 def run_sac(args: SectionArgs) -> dict:
-    return _trainers(args, "sac")
+    return _trainers(args, "sac", "hopper")
 
 
 def run_seeds(args: SectionArgs) -> dict:
@@ -192,10 +194,4 @@ def run_seeds(args: SectionArgs) -> dict:
     }
 
 
-__all__ = ["run_ppo", "run_sac", "run_seeds"]
-
-
-if __name__ == "__main__":
-    from experiments.bench.common import section_main
-
-    section_main("mjx_ppo", run_ppo)
+__all__ = ["run_ppo_ant", "run_ppo_humanoid", "run_sac", "run_seeds"]

@@ -1,12 +1,12 @@
-"""Section ``vi_unroll``: the two missed DP targets, rerun with ``unroll``.
+"""Section ``vi_unroll``: one large dense MDP against NumPy, rerun with ``unroll``.
 
-1. One sparse Garnet (S = 4,096, A = 4, b = 8) vs the same MDP dense: milliseconds per sweep
-   of ``jaxrl.dp.value_iteration(stop="none")`` for ``unroll`` in 1, 4, 16, 64 (backups per
-   loop-condition check); target >= 10x (dense / sparse at the best ``unroll``).
-2. One large dense Garnet (S = 8,192, A = 4: P is 1 GiB in float32) vs NumPy (float32
-   ``P @ v`` on the host, the vectorised way): target >= 50x. Both are memory-bound, so the
-   measured bandwidths (bytes of ``P`` read per second) are reported next to the ratio: the
-   ratio cannot exceed device / host memory bandwidth.
+One large dense Garnet (S = 8,192, A = 4, b = 8: P is 1 GiB in float32): milliseconds per
+sweep of ``jaxrl.dp.value_iteration(stop="none")`` with ``unroll`` 1 and 16, vs NumPy
+(float32 ``P @ v`` on the host, the vectorised way); target >= 50x. Both are memory-bound,
+so the measured bandwidths (bytes of ``P`` read per second) are reported next to the ratio:
+the ratio cannot exceed device / host memory bandwidth. (The other DP target rerun with
+``unroll``, one sparse S = 4,096 MDP against its dense form, is part of
+:mod:`experiments.bench.dp_solvers`.)
 
 Sweeps are timed as ``sweeps`` backups in one call (median of 3, compile excluded).
 """
@@ -16,16 +16,14 @@ from __future__ import annotations
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from envs.tabular import garnet, garnet_sparse
+from envs.tabular import garnet
 from experiments.bench.common import SectionArgs, median_time, section_main, target
 from jaxrl import dp
 
-FULL = dict(sparse_S=4096, dense_S=8192, A=4, b=8, sweeps=200, unrolls=(1, 4, 16, 64),
-            numpy_sweeps=5)  # fmt: skip
-QUICK = dict(sparse_S=64, dense_S=128, A=2, b=4, sweeps=8, unrolls=(1, 4), numpy_sweeps=2)
+FULL = dict(dense_S=8192, A=4, b=8, sweeps=200, unrolls=(1, 16), numpy_sweeps=5)
+QUICK = dict(dense_S=128, A=2, b=4, sweeps=8, unrolls=(1, 4), numpy_sweeps=2)
 
 
 def per_sweep_ms(model, sweeps: int, unroll: int) -> float:
@@ -53,22 +51,11 @@ def numpy_per_sweep_ms(P: np.ndarray, R: np.ndarray, gamma: float, sweeps: int) 
 def run(args: SectionArgs) -> dict:
     c = QUICK if args.quick else FULL
     key = jax.random.key(0)
-    sparse = garnet_sparse(key, c["sparse_S"], c["A"], c["b"])
-    dense = garnet(key, c["sparse_S"], c["A"], c["b"])
-    rows = []
-    for unroll in c["unrolls"]:
-        rows.append({"S": c["sparse_S"], "unroll": unroll,
-                     "dense_ms": per_sweep_ms(dense, c["sweeps"], unroll),
-                     "sparse_ms": per_sweep_ms(sparse, c["sweeps"], unroll)})  # fmt: skip
-        rows[-1]["dense_over_sparse"] = rows[-1]["dense_ms"] / rows[-1]["sparse_ms"]
-        print(rows[-1], flush=True)
-    best = max(rows, key=lambda r: r["dense_over_sparse"])
-    del dense, sparse
-
     big = garnet(key, c["dense_S"], c["A"], c["b"])
     p_bytes = 4 * c["A"] * c["dense_S"] ** 2
     large = {"S": c["dense_S"], "A": c["A"], "P_bytes": p_bytes}
-    large["jaxrl_ms"] = min(per_sweep_ms(big, c["sweeps"], u) for u in c["unrolls"][-2:])
+    large["jaxrl_ms_by_unroll"] = {u: per_sweep_ms(big, c["sweeps"], u) for u in c["unrolls"]}
+    large["jaxrl_ms"] = min(large["jaxrl_ms_by_unroll"].values())
     P, R = np.asarray(big.P, np.float32), np.asarray(big.R, np.float32)
     gamma = float(big.gamma)
     del big
@@ -78,18 +65,10 @@ def run(args: SectionArgs) -> dict:
     large["host_GBps"] = p_bytes / large["numpy_ms"] / 1e6
     large["bandwidth_ratio"] = large["device_GBps"] / large["host_GBps"]
     print(large, flush=True)
-    jnp.zeros(()).block_until_ready()
     return {
         "sizes": c,
-        "sparse_vs_dense": rows,
         "large_dense": large,
         "targets": {
-            "dp_sparse_4096": target(
-                f"single sparse S={c['sparse_S']} sweep vs dense (best unroll={best['unroll']})",
-                ">= 10x",
-                best["dense_over_sparse"],
-                best["dense_over_sparse"] >= 10,
-            ),
             "dp_large_dense_numpy": target(
                 f"single dense S={c['dense_S']} MDP vs NumPy (per sweep)",
                 ">= 50x",

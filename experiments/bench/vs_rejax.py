@@ -257,7 +257,7 @@ def targets(algo: str, rows: list[dict], seeds) -> dict:
         ours_n["greedy_return_mean"] >= theirs if theirs else None, peer=theirs)  # fmt: skip
     if best["variant"] != "default" or algo == "ppo":
         out[f"{algo}_return_{n}_best"] = target(
-            f"{algo.upper()} final greedy return, best jaxrl scheme ({best['variant']})",
+            f"{algo.upper()} final greedy return, best jaxrl variant ({best['variant']})",
             ">= rejax", best["greedy_return_mean"] if theirs else None,
             best["greedy_return_mean"] >= theirs if theirs else None, peer=theirs)  # fmt: skip
     return out
