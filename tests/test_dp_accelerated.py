@@ -219,3 +219,19 @@ def test_bad_inputs():
             solve(one, stop="span")
         with pytest.raises(ValueError, match="batch"):
             solve(T.stack([mdp, mdp]))
+
+
+@pytest.mark.parametrize("rows, cols, slip", [(5, 5, 0.2), (4, 7, 0.2), (3, 3, 0.0)])
+def test_open_grid_sparse_equals_text_gridworld(rows, cols, slip):
+    layout = ["." * cols] * rows
+    mid = rows // 2
+    layout[mid] = layout[mid][: cols // 2] + "G" + layout[mid][cols // 2 + 1 :]
+    with jax.enable_x64(True):
+        want = T.gridworld(layout, rewards={"G": 1.0}, slip=slip, gamma=0.9)
+        got = T.to_dense(T.open_grid_sparse(rows, cols, slip=slip, gamma=0.9))
+        for field in ("P", "R", "terminal", "init"):
+            np.testing.assert_array_equal(getattr(got, field), getattr(want, field), field)
+    with pytest.raises(ValueError, match="rows"):
+        T.open_grid_sparse(0)
+    with pytest.raises(ValueError, match="slip"):
+        T.open_grid_sparse(4, slip=1.5)
