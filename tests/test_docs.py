@@ -150,6 +150,13 @@ def broken_links(path: Path, root: Path = ROOT) -> list[str]:
 ALL_BLOCKS = [b for f in doc_files() for b in python_blocks(f)]
 
 
+def run_block(block: Block) -> None:
+    """Execute ``block`` in a fresh namespace. The code is compiled under the Markdown file's
+    path with its own line numbers, so a traceback points at the line of the page."""
+    code = "\n" * block.line + block.code  # line k of the block is line `line + k` of the page
+    exec(compile(code, str(block.path), "exec"), {"__name__": "__docs__"})
+
+
 @pytest.mark.parametrize("block", ALL_BLOCKS, ids=[f"{_rel(b.path)}-{b.index}" for b in ALL_BLOCKS])
 def test_python_block(block: Block, tmp_path, monkeypatch):
     first = block.code.lstrip().splitlines()[0] if block.code.strip() else ""
@@ -162,11 +169,21 @@ def test_python_block(block: Block, tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(ROOT))
     monkeypatch.setenv("MPLBACKEND", "Agg")
     x64 = jax.config.jax_enable_x64
-    name = f"{_rel(block.path)}:{block.line}"
     try:
-        exec(compile(block.code, name, "exec"), {"__name__": "__docs__"})
+        run_block(block)
     finally:
         jax.config.update("jax_enable_x64", x64)  # a block must not change later blocks
+
+
+def test_errors_point_at_the_page_line(tmp_path):
+    """A failing block's traceback names the Markdown file and the line of the page."""
+    page = tmp_path / "page.md"
+    page.write_text("# Title\n\n```python\nx = 1\nraise KeyError(x)\n```\n", encoding="utf-8")
+    (block,) = python_blocks(page)
+    with pytest.raises(KeyError) as info:
+        run_block(block)
+    frame = info.traceback[-1]
+    assert (Path(frame.path), frame.lineno + 1) == (page, 5)  # pytest's lineno is 0-based
 
 
 @pytest.mark.parametrize("path", doc_files(), ids=_rel)
