@@ -115,6 +115,9 @@ def test_loop_kernel_counts_find_loops_by_trip_count():
     assert inner is not None and outer is not None
     assert outer > 1 and inner >= 1  # the outer body holds the inner loop plus its own ops
     assert kernels_per_iteration(counts, 99) is None
+    for loop in counts["loops"]:  # no conditionals here: the opcodes add up to the kernels
+        assert sum(loop["ops"].values()) == loop["kernels"]
+    assert next(lp for lp in counts["loops"] if lp["trip_count"] == 4)["ops"]["while"] == 1
 
 
 LIGHT = "rejax_ppo,rejax_dqn,pqn,tabular,workflow,vi_unroll,dp_solvers,suite"

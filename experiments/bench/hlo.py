@@ -32,6 +32,7 @@ class Loop(NamedTuple):
     trip_count: int | None  # XLA's known_trip_count, if any
     kernels: int  # launches per iteration (a nested loop counts as 1)
     depth: int  # 1 = a loop of the entry computation
+    ops: dict[str, int]  # launches by opcode (fusion, copy, ...; every conditional branch)
 
 
 def _computations(text: str) -> tuple[dict[str, list[str]], str]:
@@ -53,9 +54,11 @@ def _computations(text: str) -> tuple[dict[str, list[str]], str]:
     return comps, entry
 
 
-def _count(name: str, comps: dict[str, list[str]], depth: int, loops: list[Loop]) -> int:
-    """Kernels of computation ``name`` per execution; records the loops inside it."""
+def _count(name: str, comps: dict[str, list[str]], depth: int, loops: list[Loop], ops=None) -> int:
+    """Kernels of computation ``name`` per execution; records the loops inside it (and, in
+    ``ops``, the launches by opcode)."""
     kernels = 0
+    ops = {} if ops is None else ops
     for s in comps.get(name, []):
         m = _INSTR.match(s)
         if not m:
@@ -64,24 +67,26 @@ def _count(name: str, comps: dict[str, list[str]], depth: int, loops: list[Loop]
         if op in _FREE:
             continue
         kernels += 1
+        ops[op] = ops.get(op, 0) + 1
         if op == "while":
             refs = dict(_REF.findall(rest))
-            body = refs.get("body", "")
-            per_iter = _count(body, comps, depth + 1, loops) + _count(
-                refs.get("condition", ""), comps, depth + 1, loops
+            body, body_ops = refs.get("body", ""), {}
+            per_iter = _count(body, comps, depth + 1, loops, body_ops) + _count(
+                refs.get("condition", ""), comps, depth + 1, loops, body_ops
             )
             trip = _TRIP.search(rest)
-            loops.append(Loop(body, int(trip.group(1)) if trip else None, per_iter, depth))
+            trip_count = int(trip.group(1)) if trip else None
+            loops.append(Loop(body, trip_count, per_iter, depth, body_ops))
         elif op == "conditional":
             names = [n for k, n in _REF.findall(rest) if k.endswith("computation")]
             b = _BRANCHES.search(rest)
             if b:
                 names += [x.strip().lstrip("%") for x in b.group(1).split(",")]
-            kernels += max((_count(n, comps, depth, loops) for n in names), default=0)
+            kernels += max((_count(n, comps, depth, loops, ops) for n in names), default=0)
         elif op == "call":
             callee = re.search(r"to_apply=%?([\w.\-]+)", rest)
             if callee:
-                kernels += _count(callee.group(1), comps, depth, loops) - 1
+                kernels += _count(callee.group(1), comps, depth, loops, ops) - 1
     return kernels
 
 
