@@ -17,7 +17,10 @@ cut short keeps what it measured. Parts, in the order they run (3, 2, 1):
    ``true_gap = max(v* - v_pi)`` by exact (dense, float64) evaluation, ``v*`` from policy
    iteration. pymdptoolbox's ``ValueIteration`` (same span rule, float64, host CPU) runs on the
    dense models up to ``toolbox_max_S`` states when installed, extrapolated from a timed
-   few sweeps when its run would exceed its budget.
+   few sweeps when its run would exceed its budget. Problems run in the order listed in the
+   config (the 1024 x 1024 grid of the speed-up targets first); a (problem, gamma) group is
+   not started after ``total_budget_s`` (recorded as skipped), and the JSON is rewritten after
+   every group. Full size: about 2 minutes on an H100 by the caps (estimated, not measured).
 2. ``big``: Garnet(2^24, 4, 8) (and the 4096 x 4096 open grid) built on device after a memory
    check, solved to an epsilon-optimal policy in float32 (gamma 0.99); the largest ``S`` the
    memory estimate lets fit.
