@@ -38,7 +38,7 @@ from envs.core import Environment
 from envs.spaces import Box, Discrete, Space
 from envs.wrappers import AutoReset, EpisodeStatistics, RescaleAction, VecEnv
 from jaxrl.agents.optim import make_optimizer
-from jaxrl.agents.spaces import encode_obs, network_obs_shape
+from jaxrl.agents.spaces import check_action_space, encode_obs, obs_shape
 from jaxrl.config import (
     check_choice,
     check_finite_fields,
@@ -201,23 +201,6 @@ def bootstrap_target(
     bootstrap, true terminals drop it.
     """
     return r_t + gamma * (1.0 - terminated_t.astype(jnp.float32)) * v_t
-
-
-def obs_shape(env: Environment, env_params: Any) -> tuple[int, ...]:
-    """Shape of one encoded observation of ``env``: what the agents' networks are built for.
-    ``ValueError`` unless it is a vector (rank 1) or an image (rank 3)."""
-    return network_obs_shape(env.observation_space(env_params), "off-policy agents")
-
-
-def check_action_space(env: Environment, env_params: Any, agent: str, kind: type) -> Any:
-    """The base env's action space; ``ValueError`` unless it is a ``kind`` space."""
-    space = env.action_space(env_params)
-    if not isinstance(space, kind):
-        need = "discrete (Discrete)" if kind is Discrete else "continuous (Box)"
-        raise ValueError(
-            f"{agent} needs a {need} action space, but {env.name} has {type(space).__name__}"
-        )
-    return space
 
 
 def wrap_env(env: Environment, num_envs: int) -> VecEnv:

@@ -4,14 +4,19 @@
   the off-policy loop alike: ``Discrete`` observations become one-hot ``float32`` vectors
   ``[n]`` (so a tabular env such as ``FrozenLake-v1`` feeds an MLP), everything else is
   cast to ``float32``. :func:`encoded_obs_shape` is the shape networks are built for.
-* :func:`env_action` clips actions to a ``Box``'s bounds before they reach the env.
+* :func:`env_action` clips actions to a ``Box``'s bounds before they reach the env;
+  :func:`check_action_space` and :func:`network_obs_shape` reject spaces a learner cannot
+  handle with a ``ValueError`` naming it.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 
+from envs.core import Environment
 from envs.spaces import Box, Discrete, Space
 
 
@@ -31,6 +36,22 @@ def network_obs_shape(space: Space, agent: str) -> tuple[int, ...]:
     return shape
 
 
+def obs_shape(env: Environment, env_params: Any, agent: str = "this learner") -> tuple[int, ...]:
+    """:func:`network_obs_shape` of ``env``'s observation space."""
+    return network_obs_shape(env.observation_space(env_params), agent)
+
+
+def check_action_space(env: Environment, env_params: Any, agent: str, kind: type) -> Space:
+    """The base env's action space; ``ValueError`` unless it is a ``kind`` space."""
+    space = env.action_space(env_params)
+    if not isinstance(space, kind):
+        need = "discrete (Discrete)" if kind is Discrete else "continuous (Box)"
+        raise ValueError(
+            f"{agent} needs a {need} action space, but {env.name} has {type(space).__name__}"
+        )
+    return space
+
+
 def encode_obs(space: Space, obs: jax.Array) -> jax.Array:
     """One-hot for ``Discrete`` observations, float32 otherwise (any leading batch axes):
     ``[..., *space.shape] -> [..., *encoded_obs_shape(space)]``."""
@@ -46,4 +67,11 @@ def env_action(space: Space, action: jax.Array) -> jax.Array:
     return action
 
 
-__all__ = ["encode_obs", "encoded_obs_shape", "env_action", "network_obs_shape"]
+__all__ = [
+    "check_action_space",
+    "encode_obs",
+    "encoded_obs_shape",
+    "env_action",
+    "network_obs_shape",
+    "obs_shape",
+]
