@@ -160,3 +160,19 @@ def test_quick_report_runs_every_light_section_on_cpu(tmp_path):
 def test_quick_report_runs_every_mjx_section_on_cpu(tmp_path):
     log = _quick(tmp_path, MJX)
     assert [e["section"] for e in log] == MJX.split(",")
+
+
+def test_ppo_value_clipping_option_used_by_the_rejax_comparison():
+    import jax.numpy as jnp
+
+    from experiments.bench.vs_rejax import ppo_variants
+    from jaxrl.agents import ppo
+
+    # by hand: clipped values [0.2, 2.0]; max((V - G)^2, (Vc - G)^2) = [7.84, 0.25]
+    loss = ppo.clipped_value_loss(
+        jnp.array([1.0, 2.0]), jnp.array([0.0, 2.0]), jnp.array([3.0, 2.5]), 0.2
+    )
+    assert float(loss) == pytest.approx(0.5 * (7.84 + 0.25) / 2)
+    with pytest.raises(ValueError, match="clip_value_loss"):
+        ppo.PPOConfig(clip_value_loss="yes")
+    assert {"clip_value_loss": True} in ppo_variants()  # the GPU section runs it

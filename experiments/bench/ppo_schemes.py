@@ -9,9 +9,10 @@ episodes, greedy and sampled). Variants, each changing one thing that differs fr
   orthogonal initialisation (hidden gain sqrt 2, policy head 0.01, value head 1), no value
   clipping;
 * ``clip_value_loss=True``: the ``PPOConfig`` option (rejax's and CleanRL's value clipping);
-* ``lecun_init`` (study only, no option): every kernel initialised with flax's default
-  (LeCun normal) instead, by swapping ``jaxrl.nets``' initialiser while the program is built;
-  ``lecun_hidden``: the same for the hidden layers only (heads: orthogonal 0.01 / 1);
+* ``lecun_hidden`` (study only, no option): the hidden (torso) layers initialised with flax's
+  default (LeCun normal, rejax's) instead, by swapping ``jaxrl.nets``' initialiser while the
+  program is built (heads: orthogonal 0.01 / 1 as before); ``lecun_init`` (not run by
+  default): every layer so;
 * ``per_network_clip`` (study only): the gradient clipped on each network's own global norm
   (as separate actor and critic optimisers would), by swapping PPO's optimiser builder.
 
@@ -94,6 +95,9 @@ VARIANTS: dict[str, tuple[dict, Callable[[], contextlib.AbstractContextManager]]
 }
 
 
+DEFAULT_VARIANTS = ("default", "clip_value_loss=True", "lecun_hidden", "per_network_clip")
+
+
 def evaluate_variant(fn, seeds: int, context) -> dict:
     keys = jax.random.split(jax.random.key(1), seeds)
     t0 = time.perf_counter()
@@ -116,7 +120,7 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--seeds", type=int, default=8)
     p.add_argument("--steps", type=int, default=STEPS["ppo"])
     p.add_argument("--episodes", type=int, default=EVAL_EPISODES)
-    p.add_argument("--variants", default=",".join(VARIANTS))
+    p.add_argument("--variants", default=",".join(DEFAULT_VARIANTS), help=f"of {list(VARIANTS)}")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     rows = []
@@ -133,7 +137,9 @@ def main(argv: list[str] | None = None) -> dict:
         rows.append({"lib": "rejax", "variant": "rejax", **row})
     result = {**meta("ppo_schemes", False, time.perf_counter() - t0), "steps": args.steps,
               "eval_episodes": args.episodes, "rows": rows}  # fmt: skip
-    result["command"] = f"python -m experiments.bench.ppo_schemes --seeds {args.seeds}"
+    result["command"] = f"python -m experiments.bench.ppo_schemes --seeds {args.seeds}" + (
+        f" --variants {args.variants}" if args.variants != ",".join(DEFAULT_VARIANTS) else ""
+    )
     write_json(args.out / "ppo_schemes.json", result)
     return result
 

@@ -64,7 +64,8 @@ class PPOConfig:
 
     Structural: ``num_envs, unroll_length, num_unrolls, num_minibatches, update_epochs,
     total_timesteps, normalize_observations, hidden_sizes, activation, anneal_lr,
-    normalize_advantages, pmean_axis``. Numeric (may be traced for sweeps): the rest.
+    normalize_advantages, clip_value_loss, pmean_axis``. Numeric (may be traced for sweeps):
+    the rest.
     """
 
     num_envs: int = 4
@@ -86,6 +87,7 @@ class PPOConfig:
     activation: str = "tanh"
     anneal_lr: bool = True  # linear decay to 0 over the run
     normalize_advantages: bool = True  # per minibatch
+    clip_value_loss: bool = False  # clip V to clip_eps around the rollout's V (CleanRL clip_vloss)
     init_log_std: float | None = None  # Gaussian policies only (default 0.0)
     pmean_axis: str | None = None  # data-parallel axis name (see module docstring)
 
@@ -100,6 +102,8 @@ class PPOConfig:
             "transitions per update (num_envs * unroll_length * num_unrolls)",
         )
         check_range("clip_eps", self.clip_eps, 0.0, low_open=True)
+        if not isinstance(self.clip_value_loss, bool):
+            raise ValueError(f"clip_value_loss must be a bool, got {self.clip_value_loss!r}")
         if self.total_timesteps < self.batch_size:
             raise ValueError(
                 f"total_timesteps ({self.total_timesteps}) must be at least one update's "
@@ -169,6 +173,16 @@ class PPOConfig:
         )
 
 
+def clipped_value_loss(
+    value: jax.Array, old_value: jax.Array, target: jax.Array, clip_eps: float | jax.Array
+) -> jax.Array:
+    """PPO's clipped value loss (OpenAI baselines; CleanRL's ``clip_vloss``), all ``[B]``:
+    ``0.5 mean(max((V - G)^2, (V_old + clip(V - V_old, -eps, eps) - G)^2))``."""
+    target = jax.lax.stop_gradient(target)
+    clipped = old_value + jnp.clip(value - old_value, -clip_eps, clip_eps)
+    return 0.5 * jnp.mean(jnp.maximum((value - target) ** 2, (clipped - target) ** 2))
+
+
 def ppo_loss(
     params: Any, network: Any, batch: Batch, config: PPOConfig
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
@@ -179,7 +193,10 @@ def ppo_loss(
     if config.normalize_advantages:
         advantage = normalize_advantages(advantage, axis_name=config.pmean_axis)
     pg_loss, aux = ppo_clip_loss(log_prob, batch.log_prob, advantage, config.clip_eps)
-    v_loss = value_loss(value, batch.target)
+    if config.clip_value_loss:
+        v_loss = clipped_value_loss(value, batch.value, batch.target, config.clip_eps)
+    else:
+        v_loss = value_loss(value, batch.target)
     entropy = jnp.mean(dist.entropy())
     loss = pg_loss + config.vf_coef * v_loss - config.ent_coef * entropy
     return loss, {"policy_loss": pg_loss, "value_loss": v_loss, "entropy": entropy, **aux}
