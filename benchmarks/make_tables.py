@@ -57,7 +57,7 @@ EXPECTED_TARGETS: dict[str, list[tuple[str, str, str]]] = {
             (f"ppo_{env}_{k}", f"PPO {env}: {label}", goal)
             for k, label, goal in (
                 ("speed", "steady-state env steps/s vs brax", ">= 1.2x"),
-                ("return", "greedy eval return vs brax, same budget (3 seeds)", ">= brax"),
+                ("return", "greedy eval return vs brax, same budget (>= 3 seeds asked)", ">= brax"),
                 ("first_epoch", "time to the first epoch vs brax", "<= 0.5x"),
                 ("first_epoch_cached", "time to the first epoch, warm cache, vs brax", "<= 0.5x"),
             )
