@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test run lint format bench bench-gpu clean
+.PHONY: install test test-all run lint format bench bench-gpu clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -15,6 +15,10 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 test: $(STAMP)
+	$(PY) -m pytest -n 2 -q --durations=25 -m "not heavy" $(PYTEST_ARGS)
+
+# Everything, the heavy tests too (the GPU report's MJX sections compiled on the CPU: ~15 min).
+test-all: $(STAMP)
 	$(PY) -m pytest -n 2 -q --durations=25 $(PYTEST_ARGS)
 
 run: $(STAMP)

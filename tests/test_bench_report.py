@@ -156,7 +156,7 @@ def test_quick_report_runs_every_light_section_on_cpu(tmp_path):
     assert [e["section"] for e in log] == LIGHT.split(",")
 
 
-@pytest.mark.slow
+@pytest.mark.heavy
 def test_quick_report_runs_every_mjx_section_on_cpu(tmp_path):
     log = _quick(tmp_path, MJX)
     assert [e["section"] for e in log] == MJX.split(",")

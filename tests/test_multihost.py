@@ -74,7 +74,9 @@ def test_a_killed_process_is_reported_by_the_other(tmp_path):
     procs = _launch(["--num-updates", 5000, "--segment-updates", 1], d, tmp_path, timeout)
     try:
         deadline = time.time() + 180
-        while not any(p.name.isdigit() for p in (d / "checkpoints").glob("*")):
+        # Two checkpoints: every program is compiled (the watchdog pauses while compiling)
+        # and both processes are in the steady loop of segments.
+        while sum(p.name.isdigit() for p in (d / "checkpoints").glob("*")) < 2:
             assert all(p.poll() is None for p in procs), (tmp_path / "log0.txt").read_text()
             assert time.time() < deadline, "no checkpoint appeared"
             time.sleep(0.1)
