@@ -332,7 +332,9 @@ def resolve_algorithm(name: str) -> Algorithm:
             f"--algo {name!r}: a learner module needs exactly one *Config dataclass and "
             "make_train(config, env, env_params)"
         )
-    return Algorithm(name, configs[0], module.make_train, module)
+    return Algorithm(
+        name, configs[0], module.make_train, module, getattr(module, "make_policy", None)
+    )
 
 
 # -- the parser --------------------------------------------------------------------------
