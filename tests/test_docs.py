@@ -20,6 +20,7 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
+import types
 from pathlib import Path
 from typing import NamedTuple
 
@@ -154,7 +155,14 @@ def run_block(block: Block) -> None:
     """Execute ``block`` in a fresh namespace. The code is compiled under the Markdown file's
     path with its own line numbers, so a traceback points at the line of the page."""
     code = "\n" * block.line + block.code  # line k of the block is line `line + k` of the page
-    exec(compile(code, str(block.path), "exec"), {"__name__": "__docs__"})
+    # A real (temporary) module, as a script would have: dataclasses and pickling look up the
+    # defining module in sys.modules.
+    module = types.ModuleType("__docs__")
+    sys.modules["__docs__"] = module
+    try:
+        exec(compile(code, str(block.path), "exec"), module.__dict__)
+    finally:
+        sys.modules.pop("__docs__", None)
 
 
 @pytest.mark.parametrize("block", ALL_BLOCKS, ids=[f"{_rel(b.path)}-{b.index}" for b in ALL_BLOCKS])
