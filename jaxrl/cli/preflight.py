@@ -175,20 +175,6 @@ def check_disk(estimate: Estimate, run_dir: Path, force: bool) -> tuple[int, int
     return need, free
 
 
-def memory_per_chunk(seg: Any) -> int | None:
-    """Device bytes of the hungriest compiled program, from XLA's memory analysis."""
-    best = None
-    for compiled in getattr(seg, "_compiled", {}).values():
-        try:
-            stats = compiled.memory_analysis()
-            need = stats.temp_size_in_bytes + stats.output_size_in_bytes
-            need += stats.argument_size_in_bytes
-        except Exception:  # no memory analysis on this backend
-            continue
-        best = need if best is None else max(best, need)
-    return best
-
-
 __all__ = [
     "Estimate",
     "check_disk",
@@ -196,5 +182,4 @@ __all__ = [
     "check_writable",
     "estimate_run",
     "format_bytes",
-    "memory_per_chunk",
 ]

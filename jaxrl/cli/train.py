@@ -159,7 +159,7 @@ class Driver:
 
     def _resolve(self) -> None:
         """Fix segment length and chunk size (compiling the main programs) into the spec."""
-        from jaxrl.cli.preflight import format_bytes, memory_per_chunk
+        from jaxrl.cli.preflight import format_bytes
         from jaxrl.progress import CompileTicker
 
         seg, spec, opts = self.seg, self.spec, self.opts
@@ -183,7 +183,7 @@ class Driver:
             )
         self.spec = dataclasses.replace(spec, segment_updates=k, chunk_size=chunk)
         self.fingerprint = self.spec.fingerprint()
-        memory = memory_per_chunk(seg)
+        memory = seg.memory_need()
         self.say(
             f"[jaxrl] {seg.plan.num_chunks} chunk(s) of up to {chunk} runs"
             + (f"; device memory per chunk {format_bytes(memory)}" if memory else "")

@@ -292,6 +292,12 @@ class SegmentedSweep:
         return self.plan.chunk_size
 
     # -- public API ------------------------------------------------------------------------
+    def memory_need(self) -> int | None:
+        """Device bytes of the hungriest program compiled so far, from XLA's memory analysis
+        (None: nothing compiled yet, or no memory analysis on this backend)."""
+        needs = [n for n in map(_memory_need, self._compiled.values()) if n is not None]
+        return max(needs) if needs else None
+
     def inputs(self, chunk: int) -> ChunkInputs:
         """Inputs of ``chunk`` (with its ``group`` and flat run indices ``runs``)."""
         return chunk_inputs(self.plan, chunk, self.sharding)
