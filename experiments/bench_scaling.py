@@ -2,7 +2,7 @@
 
 For N in ``--devices`` (each <= the local device count) it measures, on the first N devices:
 
-(a) a PPO CartPole seed sweep (``jaxrl.sweep``, batch axis sharded over devices) and checks that
+(a) a PPO CartPole seed sweep (``jaxrl.workflow.sweep``, batch axis sharded over devices) and checks that
     its results equal the one-device results seed for seed;
 (b) one PPO run whose environments and batch are split over devices (``shard_map`` with
     ``PPOConfig.pmean_axis``: gradients and statistics averaged with ``pmean``), on
@@ -35,7 +35,7 @@ import envs
 from envs.tabular import garnet
 from jaxrl import dp
 from jaxrl.agents import ppo
-from jaxrl.sweep import _make_batched, config_fn, plan_sweep, run_chunk
+from jaxrl.workflow.sweep import _make_batched, config_fn, plan_sweep, run_chunk
 
 try:  # jax >= 0.7 exposes shard_map at the top level
     from jax import shard_map

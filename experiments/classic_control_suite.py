@@ -1,7 +1,7 @@
 """Every deep-RL agent on the classic-control tasks, many seeds at once, with honest statistics.
 
 For each (agent, env) pair of :mod:`experiments.suite_configs` the script trains ``--seeds``
-seeds as ONE ``jit(vmap)`` program (:func:`jaxrl.sweep.run_sweep`), evaluates each seed's
+seeds as ONE ``jit(vmap)`` program (:func:`jaxrl.workflow.sweep.run_sweep`), evaluates each seed's
 final policy greedily on ``--eval-episodes`` episodes inside the same program
 (:func:`jaxrl.evaluate.evaluate`), and writes under ``--out``:
 
@@ -48,10 +48,10 @@ import envs
 from experiments.suite_configs import SuiteEntry, select, sequential_work
 from jaxrl.algorithms import get_algorithm
 from jaxrl.evaluate import evaluate
-from jaxrl.runs import iqm_ci, plain, write_json
-from jaxrl.stats import aggregate
-from jaxrl.sweep import run_sweep
 from jaxrl.training import Trainer
+from jaxrl.workflow.runs import iqm_ci, plain, write_json
+from jaxrl.workflow.stats import aggregate
+from jaxrl.workflow.sweep import run_sweep
 
 CURVE_COLUMNS = ("agent", "env", "seed", "update", "env_steps", "episode_return")
 _COMPILE_EVENTS = (
@@ -157,7 +157,7 @@ def run_pair(
     max_steps = int(env_params.max_steps_in_episode)
     # The trainer is built here, outside the traced program: make_train may build
     # wrappers that inspect the action space with Python control flow (RescaleAction),
-    # which jaxrl.sweep.config_fn (make_train inside the trace) cannot do.
+    # which jaxrl.workflow.sweep.config_fn (make_train inside the trace) cannot do.
     trainer = with_final_evaluation(
         algorithm.make_train(config, env, env_params),
         act,

@@ -24,7 +24,7 @@ import jax
 
 from experiments.classic_control_suite import run_pair, summarize
 from experiments.suite_configs import select
-from jaxrl.runs import write_json
+from jaxrl.workflow.runs import write_json
 
 ENVS = ("CartPole-v1", "Acrobot-v1", "MountainCar-v0")
 

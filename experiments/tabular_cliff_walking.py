@@ -28,8 +28,8 @@ from experiments.tabular_common import (
     smooth,
     summarize,
 )
-from jaxrl.sweep import config_fn, run_sweep
 from jaxrl.tabular import TabularConfig, greedy_rollout, make_train
+from jaxrl.workflow.sweep import config_fn, run_sweep
 
 NAME = "tabular_cliff_walking"
 ALGORITHMS = {"sarsa": "SARSA", "q_learning": "Q-learning"}

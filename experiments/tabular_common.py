@@ -1,8 +1,8 @@
 """Shared pieces of the tabular reproductions (``experiments/tabular_*.py``).
 
-* :func:`history_fn` -- a :func:`jaxrl.sweep.run_sweep` function that also records a quantity
+* :func:`history_fn` -- a :func:`jaxrl.workflow.sweep.run_sweep` function that also records a quantity
   of the carry after every episode (e.g. the value table, for RMS-error curves);
-* :func:`summarize` -- :func:`jaxrl.stats.aggregate` over seeds, in column chunks (the
+* :func:`summarize` -- :func:`jaxrl.workflow.stats.aggregate` over seeds, in column chunks (the
   bootstrap's ``[..., resamples, seeds]`` temporary stays small);
 * :func:`band` -- a mean curve with its 95% bootstrap confidence band;
 * :func:`on_grid` -- per-seed step functions (e.g. "episodes completed by time step t")
@@ -29,8 +29,8 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from jaxrl.stats import aggregate  # noqa: E402
 from jaxrl.tabular import make_train  # noqa: E402
+from jaxrl.workflow.stats import aggregate  # noqa: E402
 
 COLORS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:gray")
 
@@ -43,7 +43,7 @@ def parser(description: str, num_seeds: int) -> argparse.ArgumentParser:
 
 
 def history_fn(env, env_params, base_config, record: Callable[[Any], Any]):
-    """``fn(key, hparams) -> (result, history)`` for :func:`jaxrl.sweep.run_sweep`.
+    """``fn(key, hparams) -> (result, history)`` for :func:`jaxrl.workflow.sweep.run_sweep`.
 
     ``history`` stacks ``record(carry)`` after each training update (``[E, ...]``); the first
     entry ``record(init carry)`` is prepended, so ``history[e]`` is after ``e`` episodes.
@@ -68,7 +68,7 @@ def history_fn(env, env_params, base_config, record: Callable[[Any], Any]):
 
 
 def summarize(x: np.ndarray, axis: int = 0, num_resamples: int = 2000, max_elems: int = 20_000_000):
-    """:func:`jaxrl.stats.aggregate` along ``axis`` (seeds), chunked over the other axes."""
+    """:func:`jaxrl.workflow.stats.aggregate` along ``axis`` (seeds), chunked over the other axes."""
     x = np.moveaxis(np.asarray(x, np.float64), axis, -1)
     lead = x.shape[:-1]
     flat = x.reshape(-1, x.shape[-1])

@@ -2,7 +2,7 @@
 
 Q-learning (alpha 0.5, Q = 0, 500 episodes) with epsilon-greedy exploration over a grid of
 epsilon and with Boltzmann exploration over a grid of temperatures, each grid one
-``jaxrl.sweep`` over ``parameter x seeds``. Boltzmann explores in proportion to the value
+``jaxrl.workflow.sweep`` over ``parameter x seeds``. Boltzmann explores in proportion to the value
 estimates, so once the cliff's -100 is learned it is almost never tried again, while
 epsilon-greedy keeps stepping off the edge with probability about epsilon / 4.
 
@@ -30,8 +30,8 @@ from experiments.tabular_common import (
     smooth,
     summarize,
 )
-from jaxrl.sweep import config_fn, run_sweep
 from jaxrl.tabular import TabularConfig, make_train
+from jaxrl.workflow.sweep import config_fn, run_sweep
 
 NAME = "tabular_exploration"
 EPSILONS = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)

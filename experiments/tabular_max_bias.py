@@ -19,8 +19,8 @@ import numpy as np
 
 from envs.tabular import TabularEnv, maximization_bias, maximization_bias_action_mask
 from experiments.tabular_common import COLORS, Timer, band, parser, save_outputs, summarize
-from jaxrl.sweep import config_fn, run_sweep
 from jaxrl.tabular import TabularConfig, make_train
+from jaxrl.workflow.sweep import config_fn, run_sweep
 
 NAME = "tabular_max_bias"
 ALGORITHMS = {"q_learning": "Q-learning", "double_q_learning": "Double Q-learning"}

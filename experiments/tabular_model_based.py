@@ -29,8 +29,8 @@ from experiments.tabular_common import (
     save_outputs,
     summarize,
 )
-from jaxrl.sweep import run_sweep
 from jaxrl.tabular import TabularConfig, greedy_rollout
+from jaxrl.workflow.sweep import run_sweep
 
 NAME = "tabular_model_based"
 CAP = 100

@@ -25,8 +25,8 @@ from experiments.tabular_common import (
     save_outputs,
     summarize,
 )
-from jaxrl.sweep import run_sweep
 from jaxrl.tabular import TabularConfig
+from jaxrl.workflow.sweep import run_sweep
 
 NAME = "tabular_random_walk"
 TD_ALPHAS = (0.05, 0.1, 0.15)

@@ -2,7 +2,7 @@
 cliff walking as a function of alpha.
 
 SARSA, Expected SARSA and Q-learning, epsilon-greedy 0.1, alpha in 0.1 .. 1.0, one sweep per
-method over ``alpha x seeds`` (``jaxrl.sweep``). Interim: mean return of the first 100
+method over ``alpha x seeds`` (``jaxrl.workflow.sweep``). Interim: mean return of the first 100
 episodes; asymptotic: mean return of the last half of ``--num-episodes`` episodes (the book
 averages 100,000 episodes over 10 runs; here 1,000 episodes over 100 runs by default, so
 the "asymptotic" curves are those of episodes 501-1000). Bands: 95% bootstrap CIs over runs.
@@ -19,8 +19,8 @@ import numpy as np
 
 from envs.tabular import TabularEnv, cliff_walking
 from experiments.tabular_common import COLORS, Timer, band, parser, save_outputs, summarize
-from jaxrl.sweep import config_fn, run_sweep
 from jaxrl.tabular import TabularConfig, make_train
+from jaxrl.workflow.sweep import config_fn, run_sweep
 
 NAME = "tabular_td_control_alpha"
 ALPHAS = tuple(round(0.1 * i, 1) for i in range(1, 11))

@@ -19,8 +19,8 @@ import numpy as np
 
 from envs.tabular import TabularEnv, problem_grid_info, windy_gridworld
 from experiments.tabular_common import COLORS, Timer, band, on_grid, parser, save_outputs, summarize
-from jaxrl.sweep import config_fn, run_sweep
 from jaxrl.tabular import TabularConfig, greedy_rollout, make_train
+from jaxrl.workflow.sweep import config_fn, run_sweep
 
 NAME = "tabular_windy"
 WIND = (0, 0, 0, 1, 1, 1, 2, 2, 1, 0)

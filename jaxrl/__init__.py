@@ -1,7 +1,8 @@
 """jaxrl: reinforcement learning as pure, jit- and vmap-able JAX programs.
 
-Subpackages: :mod:`jaxrl.dp` (dynamic programming), :mod:`jaxrl.tabular` (tabular TD),
-:mod:`jaxrl.agents` (deep RL), :mod:`jaxrl.sweep` (seed x hyperparameter sweeps).
+The jittable library: :mod:`jaxrl.dp` (dynamic programming), :mod:`jaxrl.tabular` (tabular
+TD), :mod:`jaxrl.agents` (deep RL), :mod:`jaxrl.nets` (networks). The host-side workflow:
+:mod:`jaxrl.workflow` (sweeps, run directories, checkpoints, plots) and :mod:`jaxrl.cli`.
 """
 
 from jaxrl.training import Trainer

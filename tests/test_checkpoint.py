@@ -1,4 +1,4 @@
-"""jaxrl.checkpoint: orbax round trips of a batched carry with typed keys, errors, retention."""
+"""jaxrl.workflow.checkpoint: orbax round trips of a batched carry with typed keys, errors, retention."""
 
 import shutil
 
@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxrl.checkpoint import (
+from jaxrl.workflow.checkpoint import (
     Checkpointer,
     CheckpointError,
     from_storable,
@@ -16,7 +16,7 @@ from jaxrl.checkpoint import (
     save_tree,
     to_storable,
 )
-from jaxrl.sweep import batch_sharding
+from jaxrl.workflow.sweep import batch_sharding
 
 
 @flax.struct.dataclass

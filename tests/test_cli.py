@@ -23,8 +23,8 @@ import yaml
 
 from jaxrl.cli import main
 from jaxrl.config import check_positive_int, check_range
-from jaxrl.runs import RunDir, sort_rows
 from jaxrl.training import Trainer
+from jaxrl.workflow.runs import RunDir, sort_rows
 
 ROOT = Path(__file__).resolve().parent.parent
 TOY = [
@@ -89,7 +89,7 @@ def metrics(run_dir) -> dict[str, np.ndarray]:
 
 
 def final_leaves(run_dir, chunk: int = 0) -> list[np.ndarray]:
-    from jaxrl.checkpoint import load_tree
+    from jaxrl.workflow.checkpoint import load_tree
 
     tree = load_tree(Path(run_dir) / "final" / f"chunk_{chunk:04d}")
     return [np.asarray(x) for x in jax.tree.leaves(tree)]
@@ -180,7 +180,7 @@ def test_run_directory_contents(sweep_run):
     rows = (m["config"] == 1) & (m["seed"] == 2)
     np.testing.assert_array_equal(m["episode_return"][rows], np.asarray(alone["episode_return"]))
     # The CSV holds the same values as the npz.
-    from jaxrl.runs import read_csv
+    from jaxrl.workflow.runs import read_csv
 
     raw, csv = rd.read_metrics(), read_csv(rd.metrics_csv)
     assert list(csv) == list(raw)

@@ -16,7 +16,7 @@ import pytest
 
 import jaxrl
 from jaxrl.cli import main
-from jaxrl.runs import RunDir, sort_rows
+from jaxrl.workflow.runs import RunDir, sort_rows
 
 TOY = ["--algo", "tests.test_cli", "--env", "chain", "--no-compile-cache", "--no-progress",
        "--no-plots"]  # fmt: skip
@@ -49,7 +49,7 @@ def test_diverged_runs_are_flagged_and_excluded(diverged, capsys):
     assert div["num_seeds"] == 3 and div["finished"] == 0 and math.isnan(div["mean"])
     assert (diverged / "plots" / "learning_curves.png").is_file()
     # The plots leave them out too.
-    from jaxrl.plotting import without_diverged
+    from jaxrl.workflow.plotting import without_diverged
 
     kept, counts = without_diverged(RunDir(diverged).read_metrics())
     assert counts == {1: 3} and set(kept["config"]) == {0}
@@ -86,7 +86,7 @@ def test_ppo_with_a_diverging_learning_rate(tmp_path, capsys):
 
 def test_all_seeds_are_counted_and_finished_is_its_own_column():
     """Seeds that finish no episode in the final window are counted, and listed apart."""
-    from jaxrl.runs import summarize, tidy_metrics
+    from jaxrl.workflow.runs import summarize, tidy_metrics
 
     ret = np.array([[np.nan] * 10, [1.0] * 10, [np.nan] * 9 + [2.0]])
     cols = tidy_metrics({}, 3, {"episode_return": ret, "env_steps": np.ones((3, 10))})
@@ -149,7 +149,7 @@ def test_jaxrl_eval_and_load_policy(evaluated, capsys):
     e = json.loads((evaluated / "eval.json").read_text())
     assert e["source"] == "final" and len(e["runs"]) == 4 and len(e["configs"]) == 2
     # load_policy: the greedy toy policy acts on the run's final x.
-    from jaxrl.checkpoint import load_tree
+    from jaxrl.workflow.checkpoint import load_tree
 
     final = load_tree(evaluated / "final" / "chunk_0000")
     for run in (0, 3):

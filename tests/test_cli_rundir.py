@@ -22,7 +22,7 @@ import pytest
 
 from jaxrl.cli import main
 from jaxrl.cli.lock import RunLock
-from jaxrl.runs import RunDir, read_csv, sort_rows
+from jaxrl.workflow.runs import RunDir, read_csv, sort_rows
 
 ROOT = Path(__file__).resolve().parent.parent
 TOY = ["--algo", "tests.test_cli", "--env", "chain", "--no-compile-cache", "--no-progress",

@@ -15,7 +15,7 @@ import pytest
 
 from jaxrl.cli import main
 from jaxrl.cli.args import parse_grid
-from jaxrl.runs import RunDir, sort_rows
+from jaxrl.workflow.runs import RunDir, sort_rows
 
 TOY = ["--algo", "tests.test_cli", "--env", "chain", "--no-compile-cache", "--no-progress",
        "--no-plots"]  # fmt: skip

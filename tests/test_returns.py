@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from jaxrl import losses, returns
-from jaxrl.distributions import Categorical, DiagGaussian, TanhGaussian
+from jaxrl.nets.distributions import Categorical, DiagGaussian, TanhGaussian
 
 GAMMA, LAM = 0.9, 0.8
 

@@ -1,12 +1,12 @@
-"""jaxrl.runs: atomic writes, the tidy metrics table, CSV, summaries, run configs."""
+"""jaxrl.workflow.runs: atomic writes, the tidy metrics table, CSV, summaries, run configs."""
 
 import os
 
 import numpy as np
 import pytest
 
-from jaxrl import runs
-from jaxrl.runs import (
+from jaxrl.workflow import runs
+from jaxrl.workflow.runs import (
     MetricsLog,
     RunSpec,
     atomic_open,

@@ -1,5 +1,5 @@
-"""jaxrl.sweep: named axes, batch invariance, chunking, sharding, validation, segmented
-execution with progress callbacks; jaxrl.stats."""
+"""jaxrl.workflow.sweep: named axes, batch invariance, chunking, sharding, validation, segmented
+execution with progress callbacks; jaxrl.workflow.stats."""
 
 import dataclasses
 import os
@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from jaxrl.config import check_range
-from jaxrl.stats import aggregate, bootstrap_ci, iqm
-from jaxrl.sweep import SegmentedSweep, config_fn, plan_sweep, run_sweep
 from jaxrl.training import Trainer
+from jaxrl.workflow.stats import aggregate, bootstrap_ci, iqm
+from jaxrl.workflow.sweep import SegmentedSweep, config_fn, plan_sweep, run_sweep
 
 
 @dataclasses.dataclass(frozen=True)
@@ -175,13 +175,13 @@ def test_sharded_over_four_cpu_devices_equals_one_device():
         """
         import numpy as np, jax
         from tests.test_sweep import make_toy, NoisyConfig, GRID
-        from jaxrl.sweep import config_fn, run_sweep
+        from jaxrl.workflow.sweep import config_fn, run_sweep
         assert len(jax.devices()) == 4
         fn = config_fn(make_toy, NoisyConfig())
         sharded = run_sweep(fn, GRID, num_seeds=6, chunk_size=8)
         single = run_sweep(fn, GRID, num_seeds=6, devices=jax.devices()[:1])
         np.testing.assert_array_equal(sharded.values, single.values)
-        from jaxrl.sweep import SegmentedSweep
+        from jaxrl.workflow.sweep import SegmentedSweep
         calls = []
         seg = SegmentedSweep(make_toy, NoisyConfig(), GRID, num_seeds=6, chunk_size=8,
                              progress=lambda *a: calls.append(int(a[0])), progress_interval=2)

@@ -1,4 +1,4 @@
-"""jaxrl.sweep with structural grid fields (toy learners: cheap, bit-exact): groups, chunks
+"""jaxrl.workflow.sweep with structural grid fields (toy learners: cheap, bit-exact): groups, chunks
 across groups, padding and mask, exact ``select``, typed keys in outputs, divergence."""
 
 import dataclasses
@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from jaxrl.config import check_range
-from jaxrl.stats import aggregate
-from jaxrl.sweep import (
+from jaxrl.training import Trainer
+from jaxrl.workflow.stats import aggregate
+from jaxrl.workflow.sweep import (
     SegmentedSweep,
     config_fn,
     is_numeric_field,
@@ -19,7 +20,6 @@ from jaxrl.sweep import (
     to_host,
     validate_grid,
 )
-from jaxrl.training import Trainer
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""jaxrl.sweep on the real learners (tiny budgets): every registered learner through
+"""jaxrl.workflow.sweep on the real learners (tiny budgets): every registered learner through
 ``run_sweep(config_fn(...))`` returns its full result (typed keys included); a structural x
 numeric PPO grid equals each point run alone; SegmentedSweep over ``num_minibatches`` groups
 in segments equals the fused run.
@@ -18,7 +18,7 @@ import pytest
 
 import envs
 from jaxrl.algorithms import algorithm_names, get_algorithm
-from jaxrl.sweep import SegmentedSweep, config_fn, run_sweep, to_host
+from jaxrl.workflow.sweep import SegmentedSweep, config_fn, run_sweep, to_host
 
 # Tiny budgets: fields a learner's config lacks are ignored.
 TINY = dict(

@@ -10,8 +10,8 @@ import pytest
 
 from envs.tabular import TabularEnv, cliff_walking, make_mdp, sutton_barto_4x4
 from jaxrl import dp
-from jaxrl.sweep import config_fn, run_sweep
 from jaxrl.tabular import TabularConfig, greedy_rollout, make_train
+from jaxrl.workflow.sweep import config_fn, run_sweep
 
 GAMMA = 0.8
 KEYS = jax.random.split(jax.random.key(0), 8)

@@ -36,7 +36,7 @@ from jaxrl.agents.off_policy import (
 )
 from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.config import check_choice, check_positive_int, check_range
-from jaxrl.qnets import DiscreteQNetwork
+from jaxrl.nets.qnets import DiscreteQNetwork
 from jaxrl.replay import Transition
 from jaxrl.targets import periodic_update
 from jaxrl.training import Trainer

@@ -56,7 +56,7 @@ from jaxrl.config import (
     check_positive_int,
     check_range,
 )
-from jaxrl.nets import ACTIVATIONS, MLP, activation_fn, orthogonal, torso_for
+from jaxrl.nets import ACTIVATIONS, MLP, orthogonal, torso_for
 from jaxrl.returns import lambda_returns
 from jaxrl.training import Trainer
 
@@ -161,11 +161,10 @@ class PQNQNetwork(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        act = activation_fn(self.activation)
         if len(self.obs_shape) <= 1:
-            torso = MLP(tuple(self.hidden), act, layer_norm=self.layer_norm)
+            torso = MLP(tuple(self.hidden), self.activation, layer_norm=self.layer_norm)
         else:
-            torso = torso_for(self.obs_shape, self.hidden, act)
+            torso = torso_for(self.obs_shape, self.hidden, self.activation)
         return nn.Dense(self.num_actions, kernel_init=orthogonal(1.0))(torso(obs))
 
 

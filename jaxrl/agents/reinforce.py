@@ -63,7 +63,7 @@ from jaxrl.losses import (
     policy_gradient_loss,
     value_loss,
 )
-from jaxrl.nets import ACTIVATIONS, ValueNet, activation_fn, policy_for, torso_for
+from jaxrl.nets import ACTIVATIONS, ValueNet, policy_for, torso_for
 from jaxrl.returns import discounted_returns
 from jaxrl.training import Trainer
 
@@ -145,7 +145,7 @@ def _networks(config: ReinforceConfig, env: Environment, env_params: Any):
             f"init_log_std is for continuous (Box) action spaces; {env.name} has {act_space!r}"
         )
     shape = encoded_obs_shape(obs_space)
-    act = activation_fn(config.activation)
+    act = config.activation
     init_log_std = 0.0 if config.init_log_std is None else config.init_log_std
     policy = policy_for(act_space, shape, config.hidden_sizes, act, init_log_std)
     value = ValueNet(torso_for(shape, config.hidden_sizes, act))

@@ -40,7 +40,7 @@ from jaxrl.config import (
     check_positive_int,
     check_range,
 )
-from jaxrl.nets import ACTIVATIONS, ActorCritic, activation_fn, actor_critic_for
+from jaxrl.nets import ACTIVATIONS, ActorCritic, actor_critic_for
 from jaxrl.returns import gae_advantages
 from jaxrl.running_stats import RunningStats, init_stats, normalize, update_stats
 
@@ -321,7 +321,7 @@ def build_actor_critic(config: Any, obs_space: Space, act_space: Space) -> Actor
         act_space,
         encoded_obs_shape(obs_space),
         config.hidden_sizes,
-        activation_fn(config.activation),
+        config.activation,
         init_log_std,
     )
 

@@ -1,6 +1,6 @@
 """SAC (Haarnoja et al., 2018) with twin critics and automatic entropy tuning.
 
-A tanh-Gaussian actor (:class:`jaxrl.distributions.TanhGaussian`: actions in ``(-1, 1)``, the
+A tanh-Gaussian actor (:class:`jaxrl.nets.distributions.TanhGaussian`: actions in ``(-1, 1)``, the
 env is wrapped in ``RescaleAction``), ``num_critics`` critics with Polyak-averaged targets and
 a learned temperature ``alpha`` driven to the target entropy ``-target_entropy_scale * |A|``.
 Per gradient update, on one minibatch (CleanRL's ``sac_continuous_action.py``):
@@ -43,8 +43,8 @@ from jaxrl.agents.off_policy import (
 )
 from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.config import check_positive_int, check_range
-from jaxrl.distributions import TanhGaussian
-from jaxrl.qnets import CriticEnsemble, GaussianActor
+from jaxrl.nets.distributions import TanhGaussian
+from jaxrl.nets.qnets import CriticEnsemble, GaussianActor
 from jaxrl.replay import Transition
 from jaxrl.targets import periodic_update
 from jaxrl.training import Trainer

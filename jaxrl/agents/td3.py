@@ -38,7 +38,7 @@ from jaxrl.agents.off_policy import (
 )
 from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.config import check_positive_int, check_range
-from jaxrl.qnets import CriticEnsemble, DeterministicActor
+from jaxrl.nets.qnets import CriticEnsemble, DeterministicActor
 from jaxrl.replay import Transition
 from jaxrl.targets import polyak_update
 from jaxrl.training import Trainer

@@ -90,7 +90,7 @@ class EvalArgs:
 
 def _plot(argv: Sequence[str]) -> int:
     args = tyro.cli(PlotArgs, args=list(argv), prog="jaxrl plot")
-    from jaxrl.plotting import plot_runs
+    from jaxrl.workflow.plotting import plot_runs
 
     for path in plot_runs(args.run_dirs, args.out, args.metric, args.x, args.smooth):
         print(path)

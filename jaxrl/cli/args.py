@@ -24,8 +24,8 @@ import tyro
 import yaml
 
 from jaxrl.algorithms import Algorithm, algorithm_names, get_algorithm
-from jaxrl.runs import RunDir, RunSpec, diff_specs, load_config_file, plain
-from jaxrl.sweep import validate_grid
+from jaxrl.workflow.runs import RunDir, RunSpec, diff_specs, load_config_file, plain
+from jaxrl.workflow.sweep import validate_grid
 
 Append = tyro.conf.UseAppendAction
 

@@ -25,7 +25,7 @@ def time_fused(req: TrainRequest, repeats: int = 3) -> dict[str, Any]:
     import jax
 
     from jaxrl.cli.build import build_sweep
-    from jaxrl.sweep import _make_batched, config_fn
+    from jaxrl.workflow.sweep import _make_batched, config_fn
 
     seg = build_sweep(req.spec, req.config)
     fn = config_fn(seg.make_trainer, seg.base_config)

@@ -102,7 +102,7 @@ def base_config(spec):
 
 
 def build_sweep(spec, config, progress=None, progress_interval: int = 0):
-    from jaxrl.sweep import SegmentedSweep
+    from jaxrl.workflow.sweep import SegmentedSweep
 
     return SegmentedSweep(
         make_trainer_fn(spec),
@@ -123,7 +123,7 @@ def auto_segment_updates(num_updates: int, segments: int = 20) -> int:
 def config_labels(grid: dict[str, tuple]) -> list[str]:
     import itertools
 
-    from jaxrl.summary import format_value
+    from jaxrl.workflow.summary import format_value
 
     points = list(itertools.product(*grid.values()))
     return [

@@ -32,7 +32,7 @@ class _Run:
 def _open(run_dir: str | Path) -> _Run:
     from jaxrl.cli.args import resolve_algorithm
     from jaxrl.cli.build import base_config, build_sweep, make_env, policy_maker
-    from jaxrl.runs import RunDir, RunSpec, load_config_file
+    from jaxrl.workflow.runs import RunDir, RunSpec, load_config_file
 
     rd = RunDir(run_dir)
     if not rd.config.is_file():
@@ -56,7 +56,7 @@ def _load_chunk(run: _Run, chunk: int, checkpoint: int | None) -> tuple[Any, np.
     """``(carry [n, ...] on one device, flat run indices [n])`` of a chunk."""
     import jax
 
-    from jaxrl.checkpoint import Checkpointer, load_tree
+    from jaxrl.workflow.checkpoint import Checkpointer, load_tree
 
     seg = run.seg
     inputs = seg.inputs(chunk)
@@ -78,7 +78,7 @@ def _load_chunk(run: _Run, chunk: int, checkpoint: int | None) -> tuple[Any, np.
 
 
 def _chunks_of(run: _Run, checkpoint: int | None) -> list[int]:
-    from jaxrl.checkpoint import Checkpointer
+    from jaxrl.workflow.checkpoint import Checkpointer
 
     plan = run.seg.plan
     if checkpoint is None:
@@ -100,7 +100,7 @@ def _chunks_of(run: _Run, checkpoint: int | None) -> list[int]:
 
 def _point_values(run: _Run, runs: np.ndarray) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Structural values of the runs' group and their numeric values ``{name: [n]}``."""
-    from jaxrl.sweep import points
+    from jaxrl.workflow.sweep import points
 
     plan = run.seg.plan
     pts = points(plan.grid)
@@ -142,8 +142,8 @@ def evaluate_run(
 ) -> dict[str, Any]:
     """Evaluate every run's greedy policy; writes and returns the ``eval.json`` record."""
     from jaxrl.config import check_positive_int
-    from jaxrl.runs import write_json
-    from jaxrl.summary import diverged_runs, summarize, tidy_metrics
+    from jaxrl.workflow.runs import write_json
+    from jaxrl.workflow.summary import diverged_runs, summarize, tidy_metrics
 
     check_positive_int("--episodes", episodes)
     check_positive_int("--max-steps", max_steps)
@@ -189,7 +189,7 @@ def evaluate_run(
 
 
 def format_eval(result: dict[str, Any]) -> str:
-    from jaxrl.summary import format_summary
+    from jaxrl.workflow.summary import format_summary
 
     names = tuple(result["grid"])
     table = format_summary(result["configs"], names, "eval return")

@@ -14,7 +14,7 @@ def block(driver, runs: np.ndarray, history: dict, start: int, stop: int) -> dic
     """Tidy rows of updates ``start + 1 .. stop`` of a chunk's runs ``runs`` from its history
     ``{name: [runs, updates]}``: the sweep's per-update ``nonfinite`` flag becomes the
     cumulative ``diverged`` column (all False when the sweep does not report it)."""
-    from jaxrl.summary import cumulative_diverged, tidy_metrics
+    from jaxrl.workflow.summary import cumulative_diverged, tidy_metrics
 
     plan = driver.seg.plan
     metrics = {k: np.asarray(v)[:, start:stop] for k, v in history.items() if k != NONFINITE}
@@ -52,8 +52,8 @@ def _process_start() -> float:
 
 def finish(driver, results: dict[int, dict[str, np.ndarray]]) -> dict[str, Any]:
     """Write ``metrics.npz``, ``summary.json`` and the plots (process 0); print the table."""
-    from jaxrl.runs import atomic_write, to_csv, write_json
-    from jaxrl.summary import concat_columns, count_diverged, format_summary, summarize
+    from jaxrl.workflow.runs import atomic_write, to_csv, write_json
+    from jaxrl.workflow.summary import concat_columns, count_diverged, format_summary, summarize
 
     seg, plan, spec = driver.seg, driver.seg.plan, driver.spec
     columns = concat_columns(
@@ -101,7 +101,7 @@ def finish(driver, results: dict[int, dict[str, np.ndarray]]) -> dict[str, Any]:
         rd.write_metrics(columns)
         write_json(rd.summary, summary)
         if driver.opts.plots and "episode_return" in columns:
-            from jaxrl.plotting import plot_runs
+            from jaxrl.workflow.plotting import plot_runs
 
             plot_runs([rd.path])
     if driver.main and driver.verbose:

@@ -54,7 +54,7 @@ def check_run_dir(rd: Any, resume: bool, overwrite: bool) -> None:
     unwritable run directory on resume; an unwritable output; an existing directory without
     ``overwrite``; with it, one that is not a run directory or holds files jaxrl did not write.
     """
-    from jaxrl.run_dir import LOCK
+    from jaxrl.workflow.run_dir import LOCK
 
     if resume:
         if not rd.path.is_dir():
@@ -110,7 +110,7 @@ def _tree_bytes(tree: Any) -> int:
     """Bytes of a tree of shapes as stored (typed keys as their key data)."""
     import jax
 
-    from jaxrl.checkpoint import to_storable
+    from jaxrl.workflow.checkpoint import to_storable
 
     tree = jax.eval_shape(to_storable, tree)
     return sum(math.prod(x.shape) * np.dtype(x.dtype).itemsize for x in jax.tree.leaves(tree))
@@ -122,7 +122,7 @@ def estimate_run(make_trainer, base_config: Any, grid: dict, opts: Any, spec: An
     the old ones until a new one is complete), every run's final carry, and the metrics."""
     import jax
 
-    from jaxrl.sweep import normalize_grid, points, structural_fields
+    from jaxrl.workflow.sweep import normalize_grid, points, structural_fields
 
     grid = normalize_grid(base_config, grid)
     structural = structural_fields(base_config, grid)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 def check_fingerprint(driver) -> None:
     """A resumed run's checkpoints and chunk files must come from this configuration."""
-    from jaxrl.checkpoint import CheckpointError
+    from jaxrl.workflow.checkpoint import CheckpointError
 
     fp = driver.spec.fingerprint()
     ckpt = checkpointer(driver)
@@ -30,7 +30,7 @@ def check_fingerprint(driver) -> None:
 def checkpointer(driver):
     """The run's checkpoint manager, created with the folder at the first save (so an
     existing but empty ``checkpoints/`` means checkpoints were lost)."""
-    from jaxrl.checkpoint import Checkpointer
+    from jaxrl.workflow.checkpoint import Checkpointer
 
     if driver.spec.fused:
         return None
@@ -45,7 +45,7 @@ def restore_chunk(driver, c: int, inputs):
     """``(carry, history, meta)`` of the latest readable checkpoint of chunk ``c``, or
     ``None`` to start the chunk afresh; a damaged checkpoint falls back to the one before
     (with a warning, the damaged one is moved aside)."""
-    from jaxrl.checkpoint import CheckpointError
+    from jaxrl.workflow.checkpoint import CheckpointError
 
     ckpt = checkpointer(driver)
     if ckpt is None:

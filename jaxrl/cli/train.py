@@ -1,6 +1,6 @@
 """The training driver behind ``jaxrl train``: segments, checkpoints, resume, outputs.
 
-Each chunk of the seeds x grid batch (:class:`~jaxrl.sweep.SegmentedSweep`; a chunk never
+Each chunk of the seeds x grid batch (:class:`~jaxrl.workflow.sweep.SegmentedSweep`; a chunk never
 mixes two structural groups) is trained ``segment_updates`` updates per jitted call. Calls
 are pipelined: the next segment is dispatched before the host fetches the previous one's
 metrics, appends them to ``metrics.csv``, reports progress and checkpoints its carry, so the
@@ -71,7 +71,7 @@ class Driver:
         import jax
 
         from jaxrl.cli.lock import RunLock
-        from jaxrl.runs import MetricsLog, RunDir
+        from jaxrl.workflow.runs import MetricsLog, RunDir
 
         self.req, self.spec, self.opts = req, req.spec, req.options
         self.stream = stream or sys.stderr
@@ -125,7 +125,7 @@ class Driver:
 
         summary = already_complete(self.rd, self.spec)
         if summary is not None:
-            from jaxrl.summary import format_summary
+            from jaxrl.workflow.summary import format_summary
 
             self.say(format_summary(summary["configs"], tuple(self.spec.grid), "episode_return"))
             self.say(f"{self.rd.path} is already complete: nothing to do")
@@ -160,7 +160,7 @@ class Driver:
     def _resolve(self) -> None:
         """Fix segment length and chunk size (compiling the main programs) into the spec."""
         from jaxrl.cli.preflight import format_bytes
-        from jaxrl.progress import CompileTicker
+        from jaxrl.workflow.progress import CompileTicker
 
         seg, spec, opts = self.seg, self.spec, self.opts
         u = seg.num_updates
@@ -190,7 +190,7 @@ class Driver:
         )
 
     def _write_dir(self) -> None:
-        from jaxrl.runs import environment_info, write_json
+        from jaxrl.workflow.runs import environment_info, write_json
 
         rd = self.rd
         if self.req.resume or not self.main:
@@ -229,7 +229,7 @@ class Driver:
                 self.watchdog.stop()
 
     def _run_locked(self, t_begin: float) -> dict[str, Any]:
-        from jaxrl.progress import Progress, TensorBoardLogger
+        from jaxrl.workflow.progress import Progress, TensorBoardLogger
 
         self._print_config()
         self._preflight()
@@ -302,7 +302,7 @@ class Driver:
         return checkpointer(self)
 
     def _load_chunk(self, c: int) -> dict[str, np.ndarray]:
-        from jaxrl.runs import load_npz
+        from jaxrl.workflow.runs import load_npz
 
         data = load_npz(self.rd.chunk_file(c))
         fp = str(data.pop("_fingerprint", ""))
@@ -334,9 +334,9 @@ class Driver:
     def _run_chunk(self, c: int) -> dict[str, np.ndarray]:
         import jax
 
-        from jaxrl.checkpoint import save_tree
-        from jaxrl.runs import save_npz
-        from jaxrl.sweep import to_host
+        from jaxrl.workflow.checkpoint import save_tree
+        from jaxrl.workflow.runs import save_npz
+        from jaxrl.workflow.sweep import to_host
 
         seg = self.seg
         inputs = seg.inputs(c)
@@ -399,7 +399,7 @@ class Driver:
         """Append updates ``start + 1 .. stop`` of chunk ``c`` to ``metrics.csv`` (process 0);
         returns the committed size (computed the same on every process)."""
         from jaxrl.cli.outputs import block
-        from jaxrl.runs import csv_rows, to_csv
+        from jaxrl.workflow.runs import csv_rows, to_csv
 
         columns = block(self, self.runs, history, start, stop)
         text = (to_csv(columns) if self.committed == 0 else csv_rows(columns)).encode()
@@ -423,7 +423,7 @@ class Driver:
         return carry
 
     def _after_segment(self, c, inputs, history, s, length, carry, metrics):
-        from jaxrl.sweep import to_host
+        from jaxrl.workflow.sweep import to_host
 
         n, u = inputs.num_valid, self.seg.chunk_num_updates(c)
         host = {k: to_host(v)[:n] for k, v in metrics.items()}
@@ -459,7 +459,7 @@ class Driver:
                 "train_s": self._chunk_elapsed(self._chunk_clock),
             }
             if ckpt is None:
-                from jaxrl.checkpoint import Checkpointer
+                from jaxrl.workflow.checkpoint import Checkpointer
 
                 self.ckpt = ckpt = Checkpointer(
                     self.rd.checkpoints, self.opts.keep_checkpoints, asynchronous=True

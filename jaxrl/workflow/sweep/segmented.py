@@ -14,8 +14,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from jaxrl.sweep.grid import points
-from jaxrl.sweep.run import (
+from jaxrl.workflow.sweep.grid import points
+from jaxrl.workflow.sweep.run import (
     ChunkInputs,
     _device_memory,
     _memory_need,
@@ -90,7 +90,7 @@ class SegmentedSweep:
 
     Besides the learner's metrics, every update reports ``"nonfinite"`` ``[chunk_size]`` bool:
     a non-finite ``*loss*`` metric or parameter after that update (see
-    :func:`~jaxrl.sweep.nonfinite`); ``finalize`` drops it before calling the learner's.
+    :func:`~jaxrl.workflow.sweep.nonfinite`); ``finalize`` drops it before calling the learner's.
 
     The updates are a ``lax.scan`` *outside* the ``vmap`` over runs, so ``progress`` (called
     through ``jax.debug.callback`` under ``lax.cond`` every ``progress_interval`` updates and

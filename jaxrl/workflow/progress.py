@@ -1,6 +1,6 @@
 """Progress of a running sweep: a tqdm bar fed from inside the jitted program, TensorBoard.
 
-:class:`Progress` is handed to :class:`~jaxrl.sweep.SegmentedSweep` as its ``progress``
+:class:`Progress` is handed to :class:`~jaxrl.workflow.sweep.SegmentedSweep` as its ``progress``
 callback: the program calls it (``jax.debug.callback`` under ``lax.cond``) with the number of
 updates done in the current chunk, the batch's mean ``env_steps`` per run and its mean
 ``episode_return``. The driver also calls :meth:`Progress.report` between segments. On a

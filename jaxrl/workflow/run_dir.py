@@ -8,14 +8,14 @@ Layout::
     config.yaml        RunSpec: algorithm, env, grid, seeds, segmenting, every config field
                        (re-runnable: ``jaxrl train --config RUN_DIR/config.yaml``)
     environment.json   package versions, devices, git commit, command line
-    checkpoints/       orbax checkpoints of the chunk in progress (jaxrl.checkpoint)
+    checkpoints/       orbax checkpoints of the chunk in progress (jaxrl.workflow.checkpoint)
     chunks/            chunk_0000.npz: metrics of each finished chunk ([runs, updates])
     final/             chunk_0000/: final carry of each finished chunk (orbax)
     metrics.csv        tidy table, one row per configuration x seed x update, appended while
                        the run goes (always a prefix of the finished run's table)
     metrics.npz        the same columns once the run is complete (metrics.parquet with pyarrow)
     summary.json       final return per configuration (mean, 95% CI, IQM), divergence, timings
-    plots/             learning curves and aggregate bars (jaxrl.plotting)
+    plots/             learning curves and aggregate bars (jaxrl.workflow.plotting)
     eval.json          written by ``jaxrl eval``
 """
 
@@ -57,7 +57,7 @@ ENTRIES: dict[str, bool | str] = {
 
 
 def _is_temp(name: str, pattern: str) -> bool:
-    """A temporary file of :func:`jaxrl.runs.atomic_open` for a name matching ``pattern``."""
+    """A temporary file of :func:`jaxrl.workflow.runs.atomic_open` for a name matching ``pattern``."""
     m = re.fullmatch(r"\.(.+)\.[^.]+\.tmp", name)
     return bool(m and re.fullmatch(pattern, m.group(1)))
 
@@ -108,7 +108,7 @@ class RunDir:
 
     def write_marker(self) -> dict[str, Any]:
         from jaxrl import __version__
-        from jaxrl.runs import write_json
+        from jaxrl.workflow.runs import write_json
 
         data = {
             "jaxrl_run": 1,
@@ -174,23 +174,23 @@ class RunDir:
 
     # -- readers and writers ---------------------------------------------------------------
     def read_spec(self) -> dict[str, Any]:
-        from jaxrl.runs import load_config_file
+        from jaxrl.workflow.runs import load_config_file
 
         if not self.config.is_file():
             raise ValueError(f"{self.path} is not a jaxrl run directory (no config.yaml)")
         return load_config_file(self.config)
 
     def write_spec(self, spec: Any) -> None:
-        from jaxrl.runs import atomic_write
+        from jaxrl.workflow.runs import atomic_write
 
         atomic_write(self.config, spec.to_yaml())
 
     def write_metrics(self, columns: Mapping[str, np.ndarray], parquet: bool = True) -> None:
         """The finished table as ``metrics.npz`` (and ``metrics.parquet`` with pyarrow);
-        ``metrics.csv`` is written while the run goes (:class:`jaxrl.runs.MetricsLog`)."""
+        ``metrics.csv`` is written while the run goes (:class:`jaxrl.workflow.runs.MetricsLog`)."""
         import io
 
-        from jaxrl.runs import atomic_write, save_npz
+        from jaxrl.workflow.runs import atomic_write, save_npz
 
         save_npz(self.metrics_npz, columns)
         if parquet:
@@ -205,7 +205,7 @@ class RunDir:
 
     def read_metrics(self) -> dict[str, np.ndarray]:
         """The finished table, or the rows written so far by a running or stopped run."""
-        from jaxrl.runs import load_npz, read_csv
+        from jaxrl.workflow.runs import load_npz, read_csv
 
         if self.metrics_npz.is_file():
             return load_npz(self.metrics_npz)

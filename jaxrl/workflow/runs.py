@@ -1,6 +1,6 @@
 """Run records on disk: atomic writes, the run spec (``config.yaml``), the tidy CSV, the
-environment; :class:`RunDir` (``jaxrl.run_dir``) and the summary functions
-(``jaxrl.summary``) are re-exported here.
+environment; :class:`RunDir` (``jaxrl.workflow.run_dir``) and the summary functions
+(``jaxrl.workflow.summary``) are re-exported here.
 
 Every file but ``metrics.csv`` is written atomically (:func:`atomic_open`): a temporary file in
 the same folder, flushed and fsynced, then ``os.replace``\\ d over the target, so a crash
@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from jaxrl.run_dir import RunDir
-from jaxrl.summary import (
+from jaxrl.workflow.run_dir import RunDir
+from jaxrl.workflow.summary import (
     INDEX_COLUMNS,
     concat_columns,
     count_diverged,

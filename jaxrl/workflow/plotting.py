@@ -1,6 +1,6 @@
 """Learning curves with 95% bootstrap bands and aggregate bar charts, from run directories.
 
-Both read the tidy metrics table of one or several runs (:mod:`jaxrl.runs`): one curve per
+Both read the tidy metrics table of one or several runs (:mod:`jaxrl.workflow.runs`): one curve per
 (run, configuration), the mean over seeds of ``metric`` against ``x`` (default
 ``episode_return`` against ``env_steps``) with its 95% percentile-bootstrap band; bars show
 the final score per configuration (mean over the last 10% of updates, per seed), its mean
@@ -20,8 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxrl.runs import INDEX_COLUMNS, RunDir, atomic_write, final_scores, format_value, iqm_ci
-from jaxrl.stats import aggregate, bootstrap_ci
+from jaxrl.workflow.runs import (
+    INDEX_COLUMNS,
+    RunDir,
+    atomic_write,
+    final_scores,
+    format_value,
+    iqm_ci,
+)
+from jaxrl.workflow.stats import aggregate, bootstrap_ci
 
 
 def _smooth(y: np.ndarray, window: int) -> np.ndarray:

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from jaxrl.stats import aggregate
+from jaxrl.workflow.stats import aggregate
 
 INDEX_COLUMNS = ("config", "seed", "update")
 
@@ -118,7 +118,7 @@ def cumulative_diverged(nonfinite: np.ndarray, before: np.ndarray | None = None)
 
 def iqm_ci(x: np.ndarray, num_resamples: int = 2000, seed: int = 0) -> tuple[float, float]:
     """95% percentile-bootstrap interval of the interquartile mean of ``x`` ``[seeds]``."""
-    from jaxrl.stats import iqm
+    from jaxrl.workflow.stats import iqm
 
     x = np.asarray(x, np.float64)
     x = x[~np.isnan(x)]

@@ -1,7 +1,7 @@
 """Checkpoints of a batched training carry with orbax, typed PRNG keys included.
 
 A checkpoint holds three items: ``carry`` (the batch carry of a
-:class:`~jaxrl.sweep.SegmentedSweep` chunk, every leaf a sharded ``jax.Array``), ``history``
+:class:`~jaxrl.workflow.sweep.SegmentedSweep` chunk, every leaf a sharded ``jax.Array``), ``history``
 (host metrics so far, NumPy ``[runs, updates_done]``) and ``meta`` (JSON: chunk, updates done,
 the plan's fingerprint). orbax writes each step into a temporary folder and renames it when
 complete, so a process killed mid-save leaves the previous steps readable; the manager keeps

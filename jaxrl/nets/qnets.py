@@ -1,6 +1,6 @@
 """Q-function and actor heads for the off-policy agents (flax.linen).
 
-* :class:`DiscreteQNetwork`: ``obs -> Q[A]`` over a torso from :func:`jaxrl.nets.torso_for`
+* :class:`DiscreteQNetwork`: ``obs -> Q[A]`` over a torso from :func:`jaxrl.nets.layers.torso_for`
   (MLP for vectors, CNN for images): DQN.
 * :class:`ContinuousCritic`: ``(obs, action) -> Q``; :class:`CriticEnsemble` stacks
   ``num_critics`` independent copies (twin critics of TD3/SAC) -> ``[num_critics, ...]``.
@@ -8,7 +8,7 @@
 * :class:`GaussianActor`: ``obs -> (mean, log_std)`` of the pre-tanh Gaussian of SAC.
 
 All modules accept any number of leading batch axes; ``activation`` names one of
-:data:`jaxrl.nets.ACTIVATIONS`.
+:data:`jaxrl.nets.layers.ACTIVATIONS`.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from jaxrl.nets import MLP, activation_fn, torso_for
+from jaxrl.nets.layers import MLP, torso_for
 
 
 def _small_init() -> nn.initializers.Initializer:
@@ -36,7 +36,7 @@ class DiscreteQNetwork(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        torso = torso_for(self.obs_shape, self.hidden, activation_fn(self.activation))
+        torso = torso_for(self.obs_shape, self.hidden, self.activation)
         return nn.Dense(self.num_actions)(torso(obs))
 
 
@@ -58,7 +58,7 @@ class ContinuousCritic(nn.Module):
         else:
             obs = obs.reshape(obs.shape[: obs.ndim - len(self.obs_shape)] + (-1,))
         x = jnp.concatenate([obs.astype(jnp.float32), action.astype(jnp.float32)], axis=-1)
-        x = MLP(tuple(self.hidden), activation_fn(self.activation))(x)
+        x = MLP(tuple(self.hidden), self.activation)(x)
         return nn.Dense(1)(x)[..., 0]
 
 
@@ -93,7 +93,7 @@ class DeterministicActor(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        torso = torso_for(self.obs_shape, self.hidden, activation_fn(self.activation))
+        torso = torso_for(self.obs_shape, self.hidden, self.activation)
         return jnp.tanh(nn.Dense(self.action_dim, kernel_init=_small_init())(torso(obs)))
 
 
@@ -112,7 +112,7 @@ class GaussianActor(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
-        torso = torso_for(self.obs_shape, self.hidden, activation_fn(self.activation))
+        torso = torso_for(self.obs_shape, self.hidden, self.activation)
         features = torso(obs)
         mean = nn.Dense(self.action_dim, kernel_init=_small_init())(features)
         raw = jnp.tanh(nn.Dense(self.action_dim, kernel_init=_small_init())(features))

@@ -14,10 +14,10 @@ agrees to about 1e-6 (vmapped matmuls may reduce in another order).
 Any other field (``num_envs``, ``num_minibatches``, ``hidden_sizes``, bools, strings) is
 structural: grid points are grouped by their structural values, each group gets its own
 compiled program and runs its numeric points x seeds as one batch, and the result covers the
-full grid (see :mod:`jaxrl.sweep.grid`). Leaves whose shapes differ between groups (per-update
+full grid (see :mod:`jaxrl.workflow.sweep.grid`). Leaves whose shapes differ between groups (per-update
 metrics when the number of updates differs, parameters of other widths) are padded with NaN /
 0 / False to the largest shape, and ``SweepResult.mask`` marks the real entries (see
-:mod:`jaxrl.sweep.result`).
+:mod:`jaxrl.workflow.sweep.result`).
 
 **Divergence.** With a :func:`config_fn` sweep function, each run tracks inside the program
 whether any ``*loss*`` metric or parameter became non-finite (:func:`nonfinite`):
@@ -42,7 +42,7 @@ checkpoints, resume and progress reporting; ``jaxrl train`` is built on it)::
     carry, metrics = seg.run(carry, inputs, start=0, length=50)  # metrics [chunk_size, 50]
 """
 
-from jaxrl.sweep.grid import (
+from jaxrl.workflow.sweep.grid import (
     SweepPlan,
     is_numeric_field,
     normalize_grid,
@@ -50,8 +50,8 @@ from jaxrl.sweep.grid import (
     structural_fields,
     validate_grid,
 )
-from jaxrl.sweep.result import ChunkOutput, SweepResult, assemble, to_host
-from jaxrl.sweep.run import (
+from jaxrl.workflow.sweep.result import ChunkOutput, SweepResult, assemble, to_host
+from jaxrl.workflow.sweep.run import (
     BATCH_AXIS,
     ChunkInputs,
     SweepFn,
@@ -66,7 +66,7 @@ from jaxrl.sweep.run import (
     run_sweep,
     train_flagged,
 )
-from jaxrl.sweep.segmented import NONFINITE, ProgressFn, SegmentedSweep
+from jaxrl.workflow.sweep.segmented import NONFINITE, ProgressFn, SegmentedSweep
 
 __all__ = [
     "BATCH_AXIS",

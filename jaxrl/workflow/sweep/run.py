@@ -1,6 +1,6 @@
 """``run_sweep``: the whole grid x seeds batch, one ``jit(vmap)`` program per structural group.
 
-Also the pieces shared with :class:`~jaxrl.sweep.SegmentedSweep`: the sharding of the batch
+Also the pieces shared with :class:`~jaxrl.workflow.sweep.SegmentedSweep`: the sharding of the batch
 axis, chunk inputs, memory-based chunk sizes, and the per-update divergence flag.
 """
 
@@ -16,8 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxrl.sweep.grid import SweepPlan, normalize_grid, structural_fields, validate_grid
-from jaxrl.sweep.result import ChunkOutput, SweepResult, assemble, to_host
+from jaxrl.workflow.sweep.grid import SweepPlan, normalize_grid, structural_fields, validate_grid
+from jaxrl.workflow.sweep.result import ChunkOutput, SweepResult, assemble, to_host
 
 log = logging.getLogger(__name__)
 
@@ -290,7 +290,7 @@ def run_sweep(
     Args:
       fn: ``fn(key, hparams) -> pytree`` (e.g. from :func:`config_fn`).
       grid: ``{field: values}``; numeric fields are vmapped, structural ones (see
-        :mod:`jaxrl.sweep.grid`) get one compiled program per combination (empty: seeds only).
+        :mod:`jaxrl.workflow.sweep.grid`) get one compiled program per combination (empty: seeds only).
       num_seeds: seeds per grid point; seed ``k`` uses ``fold_in(key(base_seed), k)``.
       chunk_size: runs per jitted call (rounded up to a multiple of the device count);
         ``None`` picks the largest that fits half the free device memory.

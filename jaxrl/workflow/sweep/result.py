@@ -21,8 +21,8 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
-from jaxrl.stats import Aggregate, aggregate
-from jaxrl.sweep.grid import SweepPlan
+from jaxrl.workflow.stats import Aggregate, aggregate
+from jaxrl.workflow.sweep.grid import SweepPlan
 
 
 def to_host(x: Any) -> np.ndarray:
@@ -145,7 +145,7 @@ class SweepResult:
     ``mask``: a tree like ``values`` of bool arrays, True on real entries, False on padding
     (see the module docstring). ``diverged``: ``[*grid sizes, num_seeds]`` bool, True for a
     run with a non-finite loss or parameter at any update; ``None`` when the sweep function
-    is not a :func:`~jaxrl.sweep.config_fn` of a Trainer.
+    is not a :func:`~jaxrl.workflow.sweep.config_fn` of a Trainer.
     """
 
     values: Any
