@@ -1,9 +1,9 @@
 """Sections ``mjx_ppo_ant``, ``mjx_ppo_humanoid``, ``mjx_sac`` and ``mjx_seeds``: jaxrl's
 PPO/SAC vs brax's trainers on MJX with brax's published settings
-(:mod:`experiments.mjx_configs`), same device.
+(:mod:`experiments.mjx.configs`), same device.
 
 * ``mjx_ppo_ant`` / ``mjx_ppo_humanoid``: PPO on Ant (5M env steps) / Humanoid (3M), 3 seeds
-  per library, through :func:`experiments.bench_mjx_ppo.bench_ppo` (3 equal epochs; steady
+  per library, through :func:`experiments.bench.mjx_brax.bench_ppo` (3 equal epochs; steady
   state = last epoch).
 * ``mjx_sac``: SAC on Hopper (32,768 env steps after the 8,192-step prefill), 2 seeds.
 * ``mjx_seeds``: 8 seeds of Ant PPO as one ``jit(vmap(train))`` program vs 1 seed
@@ -29,7 +29,7 @@ import jax
 import numpy as np
 
 import envs
-from experiments import bench_mjx_ppo as bmp
+from experiments.bench import mjx_brax as bmp
 from experiments.bench.common import (
     SectionArgs,
     compile_timed,
@@ -38,8 +38,8 @@ from experiments.bench.common import (
     median_time,
     target,
 )
-from experiments.mjx_configs import ppo_settings, sac_settings
-from experiments.mjx_train import sized
+from experiments.mjx.configs import ppo_settings, sac_settings
+from experiments.mjx.train import sized
 from jaxrl.agents import ppo
 
 PPO_STEPS = {"ant": 5_000_000, "humanoid": 3_000_000}

@@ -1,7 +1,7 @@
 """Section ``pqn``: wall-clock to a greedy return of 475 on CartPole-v1, PQN vs DQN vs PPO.
 
 Each learner trains 16 seeds as one ``vmap``-ed program with its classic-control suite config
-(:mod:`experiments.suite_configs`; PQN: its suite entry, else ``PQNConfig()``, the paper's
+(:mod:`experiments.classic_control.configs`; PQN: its suite entry, else ``PQNConfig()``, the paper's
 CartPole settings), in 20 equal segments of updates (:meth:`jaxrl.training.Trainer.run`).
 After each segment the 16 greedy policies are evaluated (32 episodes each, up to 500 steps,
 :func:`jaxrl.evaluate.evaluate`) and the run stops once their mean return reaches 475.
@@ -28,7 +28,7 @@ QUICK = dict(seeds=2, segments=2, eval_episodes=2, max_steps=20)
 
 
 def learner_config(agent: str, quick: bool):
-    from experiments.suite_configs import get_entry
+    from experiments.classic_control.configs import get_entry
 
     try:
         return get_entry(agent, ENV).get(quick), "suite"

@@ -1,6 +1,6 @@
 """Section ``suite``: the classic-control suite, every agent on its tasks, 16 seeds per pair.
 
-Runs :func:`experiments.classic_control_suite.main` with ``--gpu`` (16 seeds, full budgets,
+Runs :func:`experiments.classic_control.suite.main` with ``--gpu`` (16 seeds, full budgets,
 4 workers). ``--quick``: one pair (A2C CartPole-v1), 2 seeds, its quick budget. Each pair's greedy evaluation return and its target (the suite's own) are kept.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import tempfile
 
-from experiments import classic_control_suite
+from experiments.classic_control import suite as classic_control_suite
 from experiments.bench.common import SectionArgs, section_main, target
 
 FULL = ["--gpu"]
@@ -33,7 +33,7 @@ def run(args: SectionArgs) -> dict:
                 pairs=len(summaries),
             ),
         },  # fmt: skip
-        "command_detail": "python -m experiments.classic_control_suite "
+        "command_detail": "python -m experiments.classic_control.suite "
         + " ".join(QUICK if args.quick else FULL),
     }
 

@@ -1,4 +1,4 @@
-"""Shared pieces of the tabular reproductions (``experiments/tabular_*.py``).
+"""Shared pieces of the tabular reproductions (``experiments/tabular/*.py``).
 
 * :func:`history_fn` -- a :func:`jaxrl.workflow.sweep.run_sweep` function that also records a quantity
   of the carry after every episode (e.g. the value table, for RMS-error curves);
@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import json
@@ -33,13 +32,6 @@ from jaxrl.tabular import make_train  # noqa: E402
 from jaxrl.workflow.stats import aggregate  # noqa: E402
 
 COLORS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:gray")
-
-
-def parser(description: str, num_seeds: int) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=description)
-    p.add_argument("--num-seeds", type=int, default=num_seeds, help="runs per configuration")
-    p.add_argument("--out", type=Path, default=None, help="output folder (default results/NAME)")
-    return p
 
 
 def history_fn(env, env_params, base_config, record: Callable[[Any], Any]):
@@ -166,7 +158,6 @@ __all__ = [
     "band",
     "history_fn",
     "on_grid",
-    "parser",
     "save_outputs",
     "smooth",
     "summarize",

@@ -1,6 +1,6 @@
 """jaxrl's PPO / SAC vs brax's trainers on the MJX envs: same settings, budget and device.
 
-For each env both libraries train from :mod:`experiments.mjx_configs` (brax's published
+For each env both libraries train from :mod:`experiments.mjx.configs` (brax's published
 settings; ``--steps`` shrinks the budget) split the same way, into ``--epochs`` training
 epochs of equal size (brax: ``num_evals = epochs + 1``; jaxrl: ``trainer.run(carry, k)``
 chunks of ``k`` updates). Reported per run:
@@ -26,9 +26,9 @@ CPU smoke run exercises the same code).
 
 Writes ``results/bench_mjx_ppo/bench_mjx_ppo.json`` and ``.png`` and prints a table.
 
-    python -m experiments.bench_mjx_ppo                          # GPU: PPO ant + humanoid
-    python -m experiments.bench_mjx_ppo --suite sac              # GPU: SAC hopper
-    python -m experiments.bench_mjx_ppo --suite ppo sac --envs ant --sac-envs hopper \\
+    python -m experiments.bench.mjx_brax                          # GPU: PPO ant + humanoid
+    python -m experiments.bench.mjx_brax --suite sac              # GPU: SAC hopper
+    python -m experiments.bench.mjx_brax --suite ppo sac --envs ant --sac-envs hopper \\
         --steps 160 --num-envs 8 --batch-size 8 --num-minibatches 2 --unroll-length 5 \\
         --sac-steps 512 --sac-num-envs 8 --sac-min-replay 64 --sac-batch-size 16 \\
         --sac-grad-updates 2 --hidden 16 --eval-episodes 2 --episode-length 20   # CPU smoke
@@ -51,8 +51,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from experiments.mjx_configs import BraxPPO, BraxSAC, ppo_settings, sac_settings
-from experiments.mjx_train import add_precision_arg, add_size_args, evaluate_greedy, sized
+from experiments.mjx.configs import BraxPPO, BraxSAC, ppo_settings, sac_settings
+from experiments.mjx.train import add_precision_arg, add_size_args, evaluate_greedy, sized
 from jaxrl.agents import ppo, sac
 
 DEFAULT_PPO_STEPS = {"ant": 10_000_000, "humanoid": 5_000_000}

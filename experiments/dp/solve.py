@@ -1,6 +1,6 @@
 """Solve the textbook MDPs by DP, check the books' numbers, and batch-solve Garnet MDPs.
 
-``python -m experiments.dp_solve`` (what ``make run`` runs; well under 2 min on a laptop CPU):
+``python -m experiments.dp.solve`` (what ``make run`` runs; well under 2 min on a laptop CPU):
 
 1. For each named problem: the uniform random policy's values (exact solve and iterative
    evaluation), then value iteration, policy iteration and modified policy iteration (values,
@@ -20,7 +20,6 @@ Outputs under ``results/dp_solve/``: ``results.json``, ``results.csv``, ``<probl
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import time
@@ -31,7 +30,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import tabular as T
-from experiments.plotting_tabular import grid_table, save_grid_figure
+from experiments import cli
+from experiments.tabular.plotting import grid_table, save_grid_figure
 from jaxrl import dp
 
 GRIDS = (
@@ -231,9 +231,8 @@ def accelerated_on_grid(size: int, gamma: float) -> list[dict]:
         return rows
 
 
-def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--out", default="results/dp_solve")
+def main(argv: list[str] | None = None) -> dict:
+    p = cli.parser(__doc__, __spec__.name, out="results/dp_solve")
     p.add_argument("--problems", nargs="*", default=list(GRIDS + OTHERS))
     p.add_argument("--mpi-m", type=int, default=16, help="MPI partial-evaluation sweeps")
     p.add_argument("--batch", type=int, default=1000, help="Garnet MDPs in the vmapped batch")
@@ -243,7 +242,7 @@ def main(argv=None) -> dict:
     p.add_argument("--accel-grid", type=int, default=24, help="open grid side (0: skip)")
     p.add_argument("--accel-gamma", type=float, default=0.999)
     args = p.parse_args(argv)
-    out_dir = Path(args.out)
+    out_dir = args.out
     out_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
 

@@ -1,6 +1,6 @@
 """Every deep-RL agent on the classic-control tasks, many seeds at once, with honest statistics.
 
-For each (agent, env) pair of :mod:`experiments.suite_configs` the script trains ``--seeds``
+For each (agent, env) pair of :mod:`experiments.classic_control.configs` the script trains ``--seeds``
 seeds as ONE ``jit(vmap)`` program (:func:`jaxrl.workflow.sweep.run_sweep`), evaluates each seed's
 final policy greedily on ``--eval-episodes`` episodes inside the same program
 (:func:`jaxrl.evaluate.evaluate`), and writes under ``--out``:
@@ -23,9 +23,9 @@ env steps). ``--workers K`` runs K pairs at once in threads, so that one pair's 
 compilation overlap another's run (their timings then overlap too); ``--dry-run`` prints
 each pair's budget and sequential work without training.
 
-    python -m experiments.classic_control_suite --quick --seeds 2            # CPU smoke run
-    python -m experiments.classic_control_suite --agents ppo dqn --envs CartPole-v1
-    python -m experiments.classic_control_suite --gpu                         # 16 seeds, full
+    python -m experiments.classic_control.suite --quick --seeds 2            # CPU smoke run
+    python -m experiments.classic_control.suite --agents ppo dqn --envs CartPole-v1
+    python -m experiments.classic_control.suite --gpu                         # 16 seeds, full
 """
 
 from __future__ import annotations
@@ -45,7 +45,8 @@ import jax
 import numpy as np
 
 import envs
-from experiments.suite_configs import SuiteEntry, select, sequential_work
+from experiments import cli
+from experiments.classic_control.configs import SuiteEntry, select, sequential_work
 from jaxrl.algorithms import get_algorithm
 from jaxrl.evaluate import evaluate
 from jaxrl.training import Trainer
@@ -361,14 +362,13 @@ def _file_name(text: str) -> str:
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(
-        prog="python -m experiments.classic_control_suite",
-        description=__doc__.split("\n\n")[0],
-    )
+    p = cli.parser(
+        __doc__, __spec__.name, out="results/classic_control_suite",
+        quick="small budgets (CPU smoke runs)",
+    )  # fmt: skip
     p.add_argument("--agents", nargs="+", default=None, help="subset of agents (default: all)")
     p.add_argument("--envs", nargs="+", default=None, help="subset of envs (default: all)")
     p.add_argument("--seeds", type=int, default=None, help="seeds per pair (default 4; --gpu 16)")
-    p.add_argument("--quick", action="store_true", help="small budgets (CPU smoke runs)")
     p.add_argument("--gpu", action="store_true", help="preset: 16 seeds, full budgets")
     p.add_argument("--eval-episodes", type=int, default=32, help="greedy episodes per seed")
     p.add_argument("--curve-points", type=int, default=200, help="points per learning curve")
@@ -380,7 +380,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="pairs traced, compiled and run concurrently in threads (default 1; --gpu 4); "
         "with more than 1 the per-pair timings overlap",
     )
-    p.add_argument("--out", default="results/classic_control_suite")
     p.add_argument(
         "--dry-run", action="store_true", help="list the pairs and their budgets; train nothing"
     )
@@ -407,7 +406,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     if args.dry_run:
         print(plan_table(entries, args.quick))
         return []
-    out = Path(args.out)
+    out = args.out
     os.makedirs(out, exist_ok=True)
     print(
         f"{len(entries)} pairs x {args.seeds} seeds, {budget} budgets, {args.workers} "

@@ -7,7 +7,7 @@ alpha 0.1, 300 episodes. A "left" action from A is an episode of two steps. Plot
 actions from A per episode (mean over runs, 95% bootstrap band) and the optimal 5%
 (epsilon / 2).
 
-    python -m experiments.tabular_max_bias [--num-seeds 2000]
+    python -m experiments.tabular.max_bias [--seeds 2000]
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from envs.tabular import TabularEnv, maximization_bias, maximization_bias_action_mask
-from experiments.tabular_common import COLORS, Timer, band, parser, save_outputs, summarize
+from experiments import cli
+from experiments.tabular.common import COLORS, Timer, band, save_outputs, summarize
 from jaxrl.tabular import TabularConfig, make_train
 from jaxrl.workflow.sweep import config_fn, run_sweep
 
@@ -26,10 +27,10 @@ NAME = "tabular_max_bias"
 ALGORITHMS = {"q_learning": "Q-learning", "double_q_learning": "Double Q-learning"}
 
 
-def main() -> None:
-    p = parser(__doc__.splitlines()[0], num_seeds=2000)
+def main(argv: list[str] | None = None) -> None:
+    p = cli.parser(__doc__, __spec__.name, seeds=2000)
     p.add_argument("--num-episodes", type=int, default=300)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     env = TabularEnv(maximization_bias(num_b_actions=10), max_steps_in_episode=10)
     base = TabularConfig(
         alpha=0.1, epsilon=0.1, num_episodes=args.num_episodes,
@@ -37,15 +38,15 @@ def main() -> None:
     )  # fmt: skip
     fig, ax = plt.subplots(figsize=(7, 4.5))
     episodes = np.arange(1, args.num_episodes + 1)
-    summary = {"num_seeds": args.num_seeds, "num_episodes": args.num_episodes}
+    summary = {"num_seeds": args.seeds, "num_episodes": args.num_episodes}
     table = {"episode": episodes}
     for i, (alg, label) in enumerate(ALGORITHMS.items()):
         fn = config_fn(
             lambda c: make_train(c, env, env.default_params),
             dataclasses.replace(base, algorithm=alg),
         )
-        with Timer(f"{label}: {args.num_seeds} runs"):
-            out = run_sweep(fn, None, args.num_seeds, chunk_size=args.num_seeds).values
+        with Timer(f"{label}: {args.seeds} runs"):
+            out = run_sweep(fn, None, args.seeds, chunk_size=args.seeds).values
         left = 100.0 * (np.asarray(out.episode_lengths) == 2)  # [seed, E]
         agg = summarize(left, axis=0, num_resamples=1000)
         band(ax, episodes, agg, label, COLORS[i])
@@ -66,7 +67,7 @@ def main() -> None:
     ax.set_ylim(0, 100)
     ax.set_xlabel("Episodes")
     ax.set_ylabel("% left actions from A")
-    ax.set_title(f"Example 6.7 (eps 0.1, alpha 0.1; {args.num_seeds} runs, 95% CI)")
+    ax.set_title(f"Example 6.7 (eps 0.1, alpha 0.1; {args.seeds} runs, 95% CI)")
     ax.legend()
     save_outputs(NAME, args.out, fig, summary, {"left_actions": table})
 

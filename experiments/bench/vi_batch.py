@@ -1,8 +1,8 @@
 """Value-iteration throughput: batched dense sweeps vs copy bandwidth, NumPy and pymdptoolbox;
 dense vs sparse; a 10^6-state sparse MDP; time to an epsilon-optimal policy (VI vs MPI).
 
-    python -m experiments.bench_value_iteration --quick   # CPU smoke run, 1-2 min
-    python -m experiments.bench_value_iteration --gpu     # the GPU preset (< 4 min on an H100)
+    python -m experiments.bench.vi_batch --quick   # CPU smoke run, 1-2 min
+    python -m experiments.bench.vi_batch --gpu     # the GPU preset (< 4 min on an H100)
 
 Sections 1-4 run in float32 on the device (NumPy float32 and pymdptoolbox float64 on the host
 CPU); section 5 in float64:

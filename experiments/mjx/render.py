@@ -2,17 +2,13 @@
 
 A quick check that rendering works on a machine (it reports which GL backend failed and
 why; see :mod:`envs.mjx.render`). Trained policies are rendered by
-``experiments.mjx_train``. Writes ``results/mjx_render/<env>.{mp4|gif}`` and ``_strip.png``.
+``experiments.mjx.train``. Writes ``results/mjx_render/<env>.{mp4|gif}`` and ``_strip.png``.
 
-    MUJOCO_GL=egl python -m experiments.mjx_render --env humanoid --steps 200     # GPU
-    python -m experiments.mjx_render --env hopper --steps 20 --policy random       # CPU
+    MUJOCO_GL=egl python -m experiments.mjx.render --env humanoid --steps 200     # GPU
+    python -m experiments.mjx.render --env hopper --steps 20 --policy random       # CPU
 """
 
 from __future__ import annotations
-
-import argparse
-import os
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -20,6 +16,7 @@ import numpy as np
 
 import envs
 from envs.mjx import render
+from experiments import cli
 
 
 def rollout_qpos(name: str, steps: int, policy: str, seed: int) -> tuple[np.ndarray, float, str]:
@@ -46,20 +43,19 @@ def rollout_qpos(name: str, steps: int, policy: str, seed: int) -> tuple[np.ndar
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = cli.parser(__doc__, __spec__.name, out="results/mjx_render")
     parser.add_argument("--env", default="ant")
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--policy", choices=["zero", "random"], default="random")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--width", type=int, default=320)
-    parser.add_argument("--out", default=os.path.join("results", "mjx_render"))
     args = parser.parse_args(argv)
 
     qpos, dt, xml = rollout_qpos(args.env, args.steps, args.policy, args.seed)
     stride = max(1, round(1 / (dt * 30)))  # about 30 frames per second of sim time
     frames = render.render_frames(xml, qpos[::stride], height=args.height, width=args.width)
-    out = Path(args.out)
+    out = args.out
     video = render.save_video(frames, out / args.env, fps=1 / (dt * stride))
     strip = render.save_strip(frames, out / f"{args.env}_strip")
     print(f"{len(frames)} frames -> {video}, {strip}")

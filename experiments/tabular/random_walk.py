@@ -5,7 +5,7 @@ values 1/6 .. 5/6. Right: RMS error over the five states (averaged over runs) ag
 episodes, for TD(0) with alpha 0.05, 0.1, 0.15 and every-visit constant-alpha MC with alpha
 0.01, 0.02, 0.03, 0.04; V starts at 0.5. Bands: 95% bootstrap CIs over runs.
 
-    python -m experiments.tabular_random_walk [--num-seeds 1000]
+    python -m experiments.tabular.random_walk [--seeds 1000]
 """
 
 from __future__ import annotations
@@ -16,12 +16,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from envs.tabular import TabularEnv, random_walk
-from experiments.tabular_common import (
+from experiments import cli
+from experiments.tabular.common import (
     COLORS,
     Timer,
     band,
     history_fn,
-    parser,
     save_outputs,
     summarize,
 )
@@ -34,10 +34,10 @@ MC_ALPHAS = (0.01, 0.02, 0.03, 0.04)
 TRUE_V = np.arange(1, 6) / 6
 
 
-def main() -> None:
-    p = parser(__doc__.splitlines()[0], num_seeds=1000)
+def main(argv: list[str] | None = None) -> None:
+    p = cli.parser(__doc__, __spec__.name, seeds=1000)
     p.add_argument("--num-episodes", type=int, default=100)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     env = TabularEnv(random_walk(), max_steps_in_episode=1000)
     base = TabularConfig(
         algorithm="td0", num_episodes=args.num_episodes, q_init="constant", q_init_value=0.5,
@@ -48,12 +48,12 @@ def main() -> None:
     histories = {}
     for alg, alphas in (("td0", TD_ALPHAS), ("mc", MC_ALPHAS)):
         fn = history_fn(env, env.default_params, dataclasses.replace(base, algorithm=alg), record)
-        with Timer(f"{alg}: {len(alphas)} alphas x {args.num_seeds} runs"):
+        with Timer(f"{alg}: {len(alphas)} alphas x {args.seeds} runs"):
             res = run_sweep(
                 fn,
                 {"alpha": alphas},
-                num_seeds=args.num_seeds,
-                chunk_size=len(alphas) * args.num_seeds,
+                num_seeds=args.seeds,
+                chunk_size=len(alphas) * args.seeds,
             )
         v_hist = res.values[1][..., 1:6]  # [alpha, seed, E + 1, 5]
         histories[alg] = v_hist
@@ -78,11 +78,11 @@ def main() -> None:
         band(ax1, episodes, rms[("mc", a)], f"MC alpha={a}", COLORS[3 + i], linestyle="--")
     ax1.set_xlabel("Walks / Episodes")
     ax1.set_ylabel("Empirical RMS error, averaged over states")
-    ax1.set_title(f"Example 6.2 ({args.num_seeds} runs, 95% bootstrap CI)")
+    ax1.set_title(f"Example 6.2 ({args.seeds} runs, 95% bootstrap CI)")
     ax1.set_ylim(0, 0.25)
     ax1.legend(ncol=2, fontsize=8)
 
-    summary = {"num_seeds": args.num_seeds, "num_episodes": args.num_episodes, "rms": {}}
+    summary = {"num_seeds": args.seeds, "num_episodes": args.num_episodes, "rms": {}}
     table = {
         "algorithm": [],
         "alpha": [],

@@ -10,7 +10,7 @@ Left: learning curves (10-episode moving average) of epsilon 0.1 (the book's set
 best epsilon and the best temperature. Right: mean online return over all episodes and over
 the last 100, against epsilon / temperature. Bands: 95% bootstrap CIs over runs.
 
-    python -m experiments.tabular_exploration [--num-seeds 100]
+    python -m experiments.tabular.exploration [--seeds 100]
 """
 
 from __future__ import annotations
@@ -21,11 +21,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from envs.tabular import TabularEnv, cliff_walking
-from experiments.tabular_common import (
+from experiments import cli
+from experiments.tabular.common import (
     COLORS,
     Timer,
     band,
-    parser,
     save_outputs,
     smooth,
     summarize,
@@ -38,10 +38,10 @@ EPSILONS = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)
 TEMPERATURES = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0)
 
 
-def main() -> None:
-    p = parser(__doc__.splitlines()[0], num_seeds=100)
+def main(argv: list[str] | None = None) -> None:
+    p = cli.parser(__doc__, __spec__.name, seeds=100)
     p.add_argument("--num-episodes", type=int, default=500)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     env = TabularEnv(cliff_walking(), max_steps_in_episode=10_000)
     base = TabularConfig(alpha=0.5, num_episodes=args.num_episodes)
     families = {
@@ -51,13 +51,13 @@ def main() -> None:
     returns = {}
     for field, (label, cfg, values) in families.items():
         fn = config_fn(lambda c: make_train(c, env, env.default_params), cfg)
-        with Timer(f"{label}: {len(values)} values x {args.num_seeds} runs"):
-            res = run_sweep(fn, {field: values}, args.num_seeds, chunk_size=args.num_seeds)
+        with Timer(f"{label}: {len(values)} values x {args.seeds} runs"):
+            res = run_sweep(fn, {field: values}, args.seeds, chunk_size=args.seeds)
         returns[field] = np.asarray(res.values.episode_returns)  # [value, seed, E]
 
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(13, 4.5))
     episodes = np.arange(1, args.num_episodes + 1)
-    summary = {"num_seeds": args.num_seeds, "num_episodes": args.num_episodes}
+    summary = {"num_seeds": args.seeds, "num_episodes": args.num_episodes}
     table = {}
     for i, (field, (label, _, values)) in enumerate(families.items()):
         overall = summarize(returns[field].mean(-1), axis=1)
@@ -83,7 +83,7 @@ def main() -> None:
     ax0.set_ylim(-120, 0)
     ax0.set_xlabel("Episodes")
     ax0.set_ylabel("Sum of rewards during episode")
-    ax0.set_title(f"Q-learning on cliff walking, alpha 0.5 ({args.num_seeds} runs, 95% CI)")
+    ax0.set_title(f"Q-learning on cliff walking, alpha 0.5 ({args.seeds} runs, 95% CI)")
     ax0.legend(loc="lower right", fontsize=8)
     ax1.set_xscale("log")
     ax1.set_ylim(-150, 0)

@@ -14,8 +14,8 @@ Throughput is steady state (compile excluded); scaling efficiency is
 ``XLA_FLAGS=--xla_force_host_platform_device_count=4`` (the efficiencies then mean nothing:
 the "devices" share the same cores).
 
-    XLA_FLAGS=--xla_force_host_platform_device_count=4 python -m experiments.bench_scaling --quick
-    python -m experiments.bench_scaling --devices 1 2 4 8            # on a multi-GPU host
+    XLA_FLAGS=--xla_force_host_platform_device_count=4 python -m experiments.bench.scaling --quick
+    python -m experiments.bench.scaling --devices 1 2 4 8            # on a multi-GPU host
 """
 
 from __future__ import annotations

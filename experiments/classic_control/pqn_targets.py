@@ -1,41 +1,38 @@
 """PQN's targets on the classic-control tasks (greedy evaluation, >= 4 seeds in one program).
 
-For each env the suite's tuned PQN config (:mod:`experiments.suite_configs`) trains
+For each env the suite's tuned PQN config (:mod:`experiments.classic_control.configs`) trains
 ``--seeds`` seeds as one ``jit(vmap)`` program and evaluates every seed's final greedy
 policy on ``--eval-episodes`` episodes inside it (the classic-control suite's
-:func:`~experiments.classic_control_suite.run_pair`). Prints mean and min over seeds against
+:func:`~experiments.classic_control.suite.run_pair`). Prints mean and min over seeds against
 the target and writes everything to ``--out`` (JSON).
 
-    python -m experiments.pqn_targets                        # 4 seeds, all three envs
-    python -m experiments.pqn_targets --envs CartPole-v1 --seeds 16
+    python -m experiments.classic_control.pqn_targets                        # 4 seeds, all three envs
+    python -m experiments.classic_control.pqn_targets --envs CartPole-v1 --seeds 16
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import jax
 
-from experiments.classic_control_suite import run_pair, summarize
-from experiments.suite_configs import select
+from experiments import cli
+from experiments.classic_control.configs import select
+from experiments.classic_control.suite import run_pair, summarize
 from jaxrl.workflow.runs import write_json
 
 ENVS = ("CartPole-v1", "Acrobot-v1", "MountainCar-v0")
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    p = argparse.ArgumentParser(prog="python -m experiments.pqn_targets", description=__doc__)
+    p = cli.parser(__doc__, __spec__.name, out="benchmarks/cpu/pqn_targets.json",
+                   quick="the suite's small budgets", seeds=4)  # fmt: skip
     p.add_argument("--envs", nargs="+", default=list(ENVS))
-    p.add_argument("--seeds", type=int, default=4)
     p.add_argument("--eval-episodes", type=int, default=32)
-    p.add_argument("--quick", action="store_true", help="the suite's small budgets")
-    p.add_argument("--out", default="benchmarks/cpu/pqn_targets.json")
     argv = sys.argv[1:] if argv is None else list(argv)
     args = p.parse_args(argv)
     if args.seeds < 1 or args.eval_episodes < 1:
@@ -56,7 +53,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             flush=True,
         )
     result = {
-        "command": " ".join(["python -m experiments.pqn_targets", *argv]),
+        "command": " ".join([p.prog, *argv]),
         "num_seeds": args.seeds,
         "budget": "quick" if args.quick else "full",
         "device": device,
@@ -65,7 +62,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "load_average_1min_at_end": os.getloadavg()[0],  # other jobs sharing the CPU
         "pairs": pairs,
     }
-    out = Path(args.out)
+    out = args.out
     out.parent.mkdir(parents=True, exist_ok=True)
     write_json(out, result)
     print(f"wrote {out}")

@@ -6,7 +6,7 @@ book). Right: the greedy path each method learns most often. Printed: online ret
 last 100 episodes (SARSA's above Q-learning's) and the greedy returns (Q-learning's optimal
 path returns -13).
 
-    python -m experiments.tabular_cliff_walking [--num-seeds 500]
+    python -m experiments.tabular.cliff_walking [--seeds 500]
 """
 
 from __future__ import annotations
@@ -19,11 +19,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from envs.tabular import TabularEnv, cliff_walking, problem_grid_info
-from experiments.tabular_common import (
+from experiments import cli
+from experiments.tabular.common import (
     COLORS,
     Timer,
     band,
-    parser,
     save_outputs,
     smooth,
     summarize,
@@ -67,22 +67,22 @@ def draw_grid(ax, info, paths: dict) -> None:
     ax.set_title("Most common greedy path after training")
 
 
-def main() -> None:
-    p = parser(__doc__.splitlines()[0], num_seeds=500)
+def main(argv: list[str] | None = None) -> None:
+    p = cli.parser(__doc__, __spec__.name, seeds=500)
     p.add_argument("--num-episodes", type=int, default=500)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     env = TabularEnv(cliff_walking(), max_steps_in_episode=10_000)
     info = problem_grid_info("cliff_walking")
     base = TabularConfig(alpha=0.5, epsilon=0.1, num_episodes=args.num_episodes)
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(13, 4.5))
-    summary = {"num_seeds": args.num_seeds, "num_episodes": args.num_episodes}
+    summary = {"num_seeds": args.seeds, "num_episodes": args.num_episodes}
     curves = {"episode": np.arange(1, args.num_episodes + 1)}
     modal = {}
     for i, (alg, label) in enumerate(ALGORITHMS.items()):
         cfg = dataclasses.replace(base, algorithm=alg)
         fn = config_fn(lambda c: make_train(c, env, env.default_params), cfg)
-        with Timer(f"{label}: {args.num_seeds} runs"):
-            out = run_sweep(fn, None, num_seeds=args.num_seeds, chunk_size=args.num_seeds).values
+        with Timer(f"{label}: {args.seeds} runs"):
+            out = run_sweep(fn, None, num_seeds=args.seeds, chunk_size=args.seeds).values
         rets = np.asarray(out.episode_returns)
         agg = summarize(smooth(rets, 10), axis=0)
         band(ax0, curves["episode"], agg, label, COLORS[i])
@@ -109,7 +109,7 @@ def main() -> None:
     ax0.set_ylim(-100, 0)
     ax0.set_xlabel("Episodes")
     ax0.set_ylabel("Sum of rewards during episode")
-    ax0.set_title(f"Example 6.6 (eps 0.1, alpha 0.5; {args.num_seeds} runs, 95% CI)")
+    ax0.set_title(f"Example 6.6 (eps 0.1, alpha 0.5; {args.seeds} runs, 95% CI)")
     ax0.legend(loc="lower right")
     draw_grid(ax1, info, modal)
     save_outputs(NAME, args.out, fig, summary, {"returns": curves})

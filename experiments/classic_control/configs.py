@@ -5,7 +5,7 @@ with a small budget for CPU smoke runs (same hyperparameters, fewer env steps), 
 greedy evaluation return the full budget is expected to reach (``target``; ``None`` where
 no claim is made) and a note on where the settings come from or why a pair fails.
 
-    from experiments.suite_configs import get_entry, select
+    from experiments.classic_control.configs import get_entry, select
     entry = get_entry("ppo", "CartPole-v1")
     entry.config.total_timesteps  # 500_000
     [e.agent for e in select(envs=["Pendulum-v1"])]  # ['ppo', 'ddpg', 'td3', 'sac']

@@ -8,7 +8,7 @@ length (optimal: 15). With alpha 0.5 the estimates stay noisy, and after 170 epi
 greedy policy of many runs prefers an action that the wind turns into a self-loop (its value
 is only about 1 below the best one), so the greedy path is reported as a distribution.
 
-    python -m experiments.tabular_windy [--num-seeds 1000]
+    python -m experiments.tabular.windy [--seeds 1000]
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from envs.tabular import TabularEnv, problem_grid_info, windy_gridworld
-from experiments.tabular_common import COLORS, Timer, band, on_grid, parser, save_outputs, summarize
+from experiments import cli
+from experiments.tabular.common import COLORS, Timer, band, on_grid, save_outputs, summarize
 from jaxrl.tabular import TabularConfig, greedy_rollout, make_train
 from jaxrl.workflow.sweep import config_fn, run_sweep
 
@@ -46,10 +47,10 @@ def draw_path(ax, info, states, title: str) -> None:
     ax.set_title(title)
 
 
-def main() -> None:
-    p = parser(__doc__.splitlines()[0], num_seeds=1000)
+def main(argv: list[str] | None = None) -> None:
+    p = cli.parser(__doc__, __spec__.name, seeds=1000)
     p.add_argument("--num-episodes", type=int, default=170)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     mdp = windy_gridworld()
     env = TabularEnv(mdp, max_steps_in_episode=100_000)
     info = problem_grid_info("windy_gridworld")
@@ -58,8 +59,8 @@ def main() -> None:
         max_episode_steps=100_000,
     )  # fmt: skip
     fn = config_fn(lambda c: make_train(c, env, env.default_params), cfg)
-    with Timer(f"SARSA, {args.num_seeds} runs x {args.num_episodes} episodes"):
-        res = run_sweep(fn, None, num_seeds=args.num_seeds, chunk_size=args.num_seeds)
+    with Timer(f"SARSA, {args.seeds} runs x {args.num_episodes} episodes"):
+        res = run_sweep(fn, None, num_seeds=args.seeds, chunk_size=args.seeds)
     out = res.values
     steps = np.asarray(out.env_steps)  # [seed, E] cumulative
     lengths = np.asarray(out.episode_lengths)
@@ -71,7 +72,7 @@ def main() -> None:
     episodes = on_grid(steps, np.arange(1, args.num_episodes + 1), t_grid, before=0.0)
     agg = summarize(episodes, axis=0)
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.5))
-    band(ax0, t_grid, agg, f"SARSA (mean of {args.num_seeds} runs)", COLORS[0])
+    band(ax0, t_grid, agg, f"SARSA (mean of {args.seeds} runs)", COLORS[0])
     ax0.plot(steps[0], np.arange(1, args.num_episodes + 1), color="0.5", lw=0.8, label="run 0")
     ax0.set_xlabel("Time steps")
     ax0.set_ylabel("Episodes")
@@ -89,7 +90,7 @@ def main() -> None:
     optimal = float(np.mean(greedy_len == 15))
     finite = np.isfinite(greedy_len)
     summary = {
-        "num_seeds": args.num_seeds,
+        "num_seeds": args.seeds,
         "num_episodes": args.num_episodes,
         "time_steps_total": {"mean": total.mean, "ci": [total.ci_low, total.ci_high]},
         "last20_episode_length": {"mean": late.mean, "ci": [late.ci_low, late.ci_high]},

@@ -1,7 +1,7 @@
 """Train PPO on an MJX locomotion env over several seeds: curves, video, summary.
 
 One command trains ``--seeds`` seeds as one ``jit(vmap(trainer))`` program with brax's
-published settings (:mod:`experiments.mjx_configs`, overridable from the command line),
+published settings (:mod:`experiments.mjx.configs`, overridable from the command line),
 evaluates each seed's greedy policy on ``--eval-episodes`` episodes, renders seed 0's
 greedy rollout (``mujoco.Renderer``; mp4/GIF + PNG strip, see :mod:`envs.mjx.render`) and
 writes under ``--out`` (default ``results/mjx_train/<env>/``):
@@ -10,8 +10,8 @@ writes under ``--out`` (default ``results/mjx_train/<env>/``):
 * ``rollout.mp4`` (or ``.gif``) and ``rollout_strip.png``;
 * ``summary.json``: config, compile / train seconds, env steps per second, eval returns.
 
-    python -m experiments.mjx_train --env ant --seeds 2 --steps 10000000        # GPU
-    python -m experiments.mjx_train --env hopper --seeds 2 --steps 2048 --num-envs 8 \\
+    python -m experiments.mjx.train --env ant --seeds 2 --steps 10000000        # GPU
+    python -m experiments.mjx.train --env hopper --seeds 2 --steps 2048 --num-envs 8 \\
         --batch-size 8 --num-minibatches 4 --unroll-length 8 --eval-episodes 2 \\
         --episode-length 20 --video-steps 10                                     # CPU smoke
 """
@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -31,14 +30,15 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from experiments.mjx_configs import BraxPPO, ppo_settings
+from experiments import cli
+from experiments.mjx.configs import BraxPPO, ppo_settings
 from jaxrl.agents import ppo
 from jaxrl.evaluate import evaluate
 
 
 def add_size_args(parser: argparse.ArgumentParser) -> None:
     """Command-line overrides of the brax-style PPO sizes (defaults: the env's settings)."""
-    g = parser.add_argument_group("PPO sizes (brax's names; default: experiments.mjx_configs)")
+    g = parser.add_argument_group("PPO sizes (brax's names; default: experiments.mjx.configs)")
     for name in ("num_envs", "batch_size", "unroll_length", "num_minibatches"):
         g.add_argument("--" + name.replace("_", "-"), type=int, default=None)
     g.add_argument("--updates-per-batch", type=int, default=None, help="num_updates_per_batch")
@@ -131,14 +131,12 @@ def _plot_curves(metrics: dict[str, np.ndarray], path: Path, title: str) -> None
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = cli.parser(__doc__, __spec__.name, seeds=2)
     parser.add_argument("--env", default="ant", help="ant, halfcheetah, hopper, walker2d, humanoid")
-    parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0, help="first seed")
     parser.add_argument("--steps", type=int, default=10_000_000, help="env steps per seed")
     parser.add_argument("--eval-episodes", type=int, default=128)
     parser.add_argument("--video-steps", type=int, default=300, help="0: no video")
-    parser.add_argument("--out", default=None)
     add_size_args(parser)
     add_precision_arg(parser)
     args = parser.parse_args(argv)
@@ -147,7 +145,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     settings = sized(ppo_settings(args.env), args, args.steps)
     config = settings.ppo_config()
     env, params = envs.make(args.env, max_steps=settings.episode_length)
-    out = Path(args.out or os.path.join("results", "mjx_train", args.env))
+    out = args.out or Path("results", "mjx_train", args.env)
     out.mkdir(parents=True, exist_ok=True)
     print(
         f"{args.env}: {config.num_updates} updates x {config.batch_size} steps, {args.seeds} seeds"

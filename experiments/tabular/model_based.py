@@ -9,7 +9,7 @@ against the environment steps used so far (a run's last policy is held after its
 episode), on the windy gridworld (optimum 15) and cliff
 walking (optimum 13). Bands: 95% bootstrap CIs over runs.
 
-    python -m experiments.tabular_model_based [--num-seeds 200]
+    python -m experiments.tabular.model_based [--seeds 200]
 """
 
 from __future__ import annotations
@@ -19,13 +19,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from envs.tabular import TabularEnv, cliff_walking, windy_gridworld
-from experiments.tabular_common import (
+from experiments import cli
+from experiments.tabular.common import (
     COLORS,
     Timer,
     band,
     history_fn,
     on_grid,
-    parser,
     save_outputs,
     summarize,
 )
@@ -53,12 +53,12 @@ def first_reach(steps: np.ndarray, length: np.ndarray, optimum: int) -> np.ndarr
     return out
 
 
-def main() -> None:
-    p = parser(__doc__.splitlines()[0], num_seeds=200)
+def main(argv: list[str] | None = None) -> None:
+    p = cli.parser(__doc__, __spec__.name, seeds=200)
     p.add_argument("--num-episodes", type=int, default=300)
-    args = p.parse_args()
+    args = p.parse_args(argv)
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.5))
-    summary = {"num_seeds": args.num_seeds, "num_episodes": args.num_episodes}
+    summary = {"num_seeds": args.seeds, "num_episodes": args.num_episodes}
     tables = {}
     for ax, (pname, (factory, optimum)) in zip(axes, PROBLEMS.items(), strict=True):
         env = TabularEnv(factory(), max_steps_in_episode=100_000)
@@ -75,8 +75,8 @@ def main() -> None:
                 max_episode_steps=100_000, **kw,
             )  # fmt: skip
             fn = history_fn(env, env.default_params, cfg, greedy_length)
-            with Timer(f"{pname}, {label}: {args.num_seeds} runs"):
-                result, hist = run_sweep(fn, None, args.num_seeds, chunk_size=args.num_seeds).values
+            with Timer(f"{pname}, {label}: {args.seeds} runs"):
+                result, hist = run_sweep(fn, None, args.seeds, chunk_size=args.seeds).values
             steps = np.asarray(result.env_steps)  # [seed, E]
             lengths = np.asarray(hist)[:, 1:]  # after each episode
             curves[alg] = (steps, lengths)
@@ -107,7 +107,7 @@ def main() -> None:
         ax.set_ylim(0, CAP + 5)
         ax.set_xlabel("Environment steps")
         ax.set_ylabel(f"Greedy policy's episode length (cap {CAP})")
-        ax.set_title(f"{pname} ({args.num_seeds} runs, 95% CI)")
+        ax.set_title(f"{pname} ({args.seeds} runs, 95% CI)")
         ax.legend(fontsize=8)
     save_outputs(NAME, args.out, fig, summary, tables)
 
