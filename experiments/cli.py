@@ -55,11 +55,13 @@ def parser(
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     if out is REQUIRED:
-        p.add_argument("--out", type=Path, required=True, help="where results go")
+        p.add_argument("--out", type=Path, required=True, metavar="DIR", help="where results go")
     else:
         default = None if out is None else Path(out)
         shown = "chosen by the script" if default is None else default
-        p.add_argument("--out", type=Path, default=default, help=f"where results go ({shown})")
+        p.add_argument(
+            "--out", type=Path, default=default, metavar="PATH", help=f"where results go ({shown})"
+        )
     if quick is not None:
         p.add_argument("--quick", action="store_true", help=quick)
     if seeds is not None:

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import envs
-from experiments import classic_control_suite as suite
-from experiments.suite_configs import (
+from experiments.classic_control import suite
+from experiments.classic_control.configs import (
     AGENTS,
     CONTINUOUS_ENVS,
     DISCRETE_ENVS,

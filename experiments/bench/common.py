@@ -11,7 +11,6 @@ the section again.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import datetime
 import importlib.util
@@ -24,6 +23,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from experiments import cli
 
 # Compile fast on CPU for quick (smoke) runs: the numbers then mean nothing anyway.
 QUICK_XLA_FLAGS = (
@@ -82,16 +83,6 @@ def import_rejax():
     import rejax
 
     return rejax
-
-
-def call_main(main: Callable[..., Any], prog: str, argv: list[str]) -> Any:
-    """Call a script's ``main()`` that reads ``sys.argv`` (``argparse`` without ``argv``)."""
-    saved = sys.argv
-    sys.argv = [prog, *argv]
-    try:
-        return main()
-    finally:
-        sys.argv = saved
 
 
 def enable_compile_cache(path: str | Path) -> None:
@@ -180,9 +171,10 @@ def meta(name: str, quick: bool, elapsed_s: float) -> dict[str, Any]:
 
 def section_main(name: str, run: Callable[[SectionArgs], dict], argv: list[str] | None = None):
     """Command line of a section: ``--out DIR [--quick]``; writes ``DIR/<name>.json``."""
-    p = argparse.ArgumentParser(description=f"benchmark section {name}")
-    p.add_argument("--out", type=Path, required=True, help="folder of this device's JSON")
-    p.add_argument("--quick", action="store_true", help="tiny sizes (CPU smoke run)")
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)  # run as ``python -m``
+    module = spec.name if spec is not None else None
+    doc = sys.modules["__main__"].__doc__ if module else f"benchmark section {name}"
+    p = cli.parser(doc, module, out=cli.REQUIRED, quick="tiny sizes (CPU smoke run)")
     a = p.parse_args(argv)
     import jax
 
@@ -205,7 +197,6 @@ __all__ = [
     "QUICK_XLA_FLAGS",
     "SectionArgs",
     "Skip",
-    "call_main",
     "compile_timed",
     "enable_compile_cache",
     "device_kind",

@@ -1,7 +1,7 @@
 """jaxrl's PPO / SAC vs brax's trainers on the MJX envs: same settings, budget and device.
 
 For each env both libraries train from :mod:`experiments.mjx.configs` (brax's published
-settings; ``--steps`` shrinks the budget) split the same way, into ``--epochs`` training
+settings, the budget set by the caller) split the same way, into ``epochs`` training
 epochs of equal size (brax: ``num_evals = epochs + 1``; jaxrl: ``trainer.run(carry, k)``
 chunks of ``k`` updates). Reported per run:
 
@@ -10,7 +10,7 @@ chunks of ``k`` updates). Reported per run:
   hides it) the time of all epochs in excess of the last one;
 * time to the end of the first epoch from the start of the call (setup, compile, brax's
   initial evaluation included) and the whole call's wall time;
-* evaluation return: ``--eval-episodes`` episodes with the deterministic policy after
+* evaluation return: ``eval_episodes`` episodes with the deterministic policy after
   training (brax: its own evaluator, ``deterministic_eval=True``; jaxrl:
   ``jaxrl.evaluate`` on the greedy policy).
 
@@ -24,24 +24,14 @@ removed in jax 0.11: :func:`patch_jax_for_brax` puts equivalents (stack, then an
 ``jax.pmap``) on the ``jax`` module before brax's trainers run (also on older jax, so the
 CPU smoke run exercises the same code).
 
-Writes ``results/bench_mjx_ppo/bench_mjx_ppo.json`` and ``.png`` and prints a table.
-
-    python -m experiments.bench.mjx_brax                          # GPU: PPO ant + humanoid
-    python -m experiments.bench.mjx_brax --suite sac              # GPU: SAC hopper
-    python -m experiments.bench.mjx_brax --suite ppo sac --envs ant --sac-envs hopper \\
-        --steps 160 --num-envs 8 --batch-size 8 --num-minibatches 2 --unroll-length 5 \\
-        --sac-steps 512 --sac-num-envs 8 --sac-min-replay 64 --sac-batch-size 16 \\
-        --sac-grad-updates 2 --hidden 16 --eval-episodes 2 --episode-length 20   # CPU smoke
+The sections of :mod:`experiments.bench.mjx_ppo` (``mjx_ppo_ant``, ``mjx_ppo_humanoid``,
+``mjx_sac``) run these comparisons at fixed budgets.
 """
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import functools
-import json
 import math
-import os
 import time
 import warnings
 from typing import Any
@@ -51,12 +41,10 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from experiments.mjx.configs import BraxPPO, BraxSAC, ppo_settings, sac_settings
-from experiments.mjx.train import add_precision_arg, add_size_args, evaluate_greedy, sized
+from experiments.mjx.configs import BraxPPO, BraxSAC
+from experiments.mjx.train import evaluate_greedy
 from jaxrl.agents import ppo, sac
 
-DEFAULT_PPO_STEPS = {"ant": 10_000_000, "humanoid": 5_000_000}
-DEFAULT_SAC_STEPS = 200_000
 BRAX_PMAP_AXIS = "i"  # brax.training.agents.{ppo,sac}.train._PMAP_AXIS_NAME
 
 
@@ -248,109 +236,4 @@ def bench_sac(
     return rows + [dict(algo="sac", env=name, impl="brax", seed=seed, **theirs)]
 
 
-def _plot(rows: list[dict], path: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    labels = [f"{r['algo']} {r['env']}\n{r['impl']}" for r in rows]
-    colors = ["tab:blue" if r["impl"] == "jaxrl" else "tab:gray" for r in rows]
-    fig, axes = plt.subplots(1, 3, figsize=(max(9, 2.2 * len(rows)), 3.8))
-    for ax, key, title in zip(
-        axes,
-        ("steady_env_steps_per_s", "compile_s", "eval_return"),
-        ("steady env steps / s", "compile (s)", "eval return"),
-        strict=True,
-    ):
-        ax.bar(range(len(rows)), [r[key] for r in rows], color=colors)
-        ax.set_xticks(range(len(rows)), labels, fontsize=7)
-        ax.set_title(title)
-    fig.suptitle(f"jaxrl vs brax trainers on MJX, {rows[0]['device']}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def main(argv: list[str] | None = None) -> list[dict]:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--suite", nargs="+", default=["ppo"], choices=["ppo", "sac"])
-    parser.add_argument("--envs", nargs="+", default=["ant", "humanoid"], help="PPO envs")
-    parser.add_argument(
-        "--steps", type=int, default=None, help=f"PPO env steps (default {DEFAULT_PPO_STEPS})"
-    )
-    parser.add_argument("--epochs", type=int, default=3, help="equal training epochs (>= 2)")
-    parser.add_argument("--eval-episodes", type=int, default=128)
-    parser.add_argument("--sac-envs", nargs="+", default=["hopper"])
-    parser.add_argument("--sac-steps", type=int, default=DEFAULT_SAC_STEPS)
-    parser.add_argument("--sac-num-envs", type=int, default=None)
-    parser.add_argument("--sac-batch-size", type=int, default=None)
-    parser.add_argument("--sac-grad-updates", type=int, default=None, help="grad_updates_per_step")
-    parser.add_argument("--sac-min-replay", type=int, default=None, help="min_replay_size")
-    parser.add_argument("--no-brax", action="store_true", help="only run jaxrl")
-    parser.add_argument("--out", default=os.path.join("results", "bench_mjx_ppo"))
-    add_size_args(parser)
-    add_precision_arg(parser)
-    args = parser.parse_args(argv)
-    if args.epochs < 2:
-        raise ValueError("--epochs must be >= 2 (the first epoch holds the compilation)")
-    jax.config.update("jax_default_matmul_precision", args.matmul_precision)
-    patch_jax_for_brax()
-    device = jax.devices()[0].device_kind
-
-    rows: list[dict] = []
-    if "ppo" in args.suite:
-        for name in args.envs:
-            settings = sized(
-                ppo_settings(name), args, args.steps or DEFAULT_PPO_STEPS.get(name, 5_000_000)
-            )
-            rows += bench_ppo(name, settings, args.epochs, args.eval_episodes, not args.no_brax)
-            print(*rows[-2:], sep="\n", flush=True)
-    if "sac" in args.suite:
-        for name in args.sac_envs:
-            changes = {"num_timesteps": args.sac_steps}
-            for flag, field in (
-                ("sac_num_envs", "num_envs"),
-                ("sac_batch_size", "batch_size"),
-                ("sac_grad_updates", "grad_updates_per_step"),
-                ("sac_min_replay", "min_replay_size"),
-                ("episode_length", "episode_length"),
-            ):
-                if getattr(args, flag) is not None:
-                    changes[field] = getattr(args, flag)
-            if args.hidden is not None:
-                changes["hidden_sizes"] = tuple(args.hidden)
-            settings = dataclasses.replace(sac_settings(name), **changes)
-            rows += bench_sac(name, settings, args.epochs, args.eval_episodes, not args.no_brax)
-            print(*rows[-2:], sep="\n", flush=True)
-    for r in rows:
-        r["device"] = device
-        peer = [
-            p
-            for p in rows
-            if p["impl"] == "brax" and (p["algo"], p["env"]) == (r["algo"], r["env"])
-        ]
-        r["speed_vs_brax"] = (
-            r["steady_env_steps_per_s"] / peer[0]["steady_env_steps_per_s"] if peer else None
-        )
-
-    os.makedirs(args.out, exist_ok=True)
-    meta = {"device": device, "jax": jax.__version__, "matmul_precision": args.matmul_precision}
-    with open(os.path.join(args.out, "bench_mjx_ppo.json"), "w") as f:
-        json.dump({**meta, "args": vars(args), "rows": rows}, f, indent=2)
-    _plot(rows, os.path.join(args.out, "bench_mjx_ppo.png"))
-    print(
-        "\n| algo | env | impl | steady env steps/s | vs brax | compile s | first epoch done s | wall s | env steps | eval return |"
-    )
-    print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|")
-    for r in rows:
-        print(
-            f"| {r['algo']} | {r['env']} | {r['impl']} | {r['steady_env_steps_per_s']:,.0f} | "
-            f"{(format(r['speed_vs_brax'], '.2f') + 'x') if r['speed_vs_brax'] else '-'} | {r['compile_s']:.1f} | {r['time_to_first_epoch_s']:.1f} | "
-            f"{r['train_wall_s']:.1f} | {r['env_steps']:,} | {r['eval_return']:.1f} |"
-        )
-    return rows
-
-
-if __name__ == "__main__":
-    main()
+__all__ = ["bench_ppo", "bench_sac", "patch_jax_for_brax", "run_brax", "run_jaxrl"]

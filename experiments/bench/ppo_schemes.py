@@ -24,17 +24,16 @@ per variant at 8 seeds).
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import time
 from collections.abc import Callable, Iterator
-from pathlib import Path
 
 import flax.linen as nn
 import jax
 import numpy as np
 import optax
 
+from experiments import cli
 from experiments.bench.common import have, meta, write_json
 from experiments.bench.vs_rejax import EVAL_EPISODES, STEPS, ours, peer
 
@@ -115,9 +114,7 @@ def evaluate_variant(fn, seeds: int, context) -> dict:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--seeds", type=int, default=8)
+    p = cli.parser(__doc__, __spec__.name, out=cli.REQUIRED, seeds=8)
     p.add_argument("--steps", type=int, default=STEPS["ppo"])
     p.add_argument("--episodes", type=int, default=EVAL_EPISODES)
     p.add_argument("--variants", default=",".join(DEFAULT_VARIANTS), help=f"of {list(VARIANTS)}")

@@ -20,9 +20,7 @@ the "devices" share the same cores).
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
 import statistics
 import time
 
@@ -33,6 +31,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 import envs
 from envs.tabular import garnet
+from experiments import cli
 from jaxrl import dp
 from jaxrl.agents import ppo
 from jaxrl.workflow.sweep import _make_batched, config_fn, plan_sweep, run_chunk
@@ -119,14 +118,13 @@ def batched_vi(devices, num_mdps: int, states: int, actions: int, sweeps: int, r
     return num_mdps * sweeps / seconds, np.asarray(out)
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+def main(argv: list[str] | None = None) -> list[dict]:
+    p = cli.parser(__doc__, __spec__.name, out="results/bench_scaling",
+                   quick="tiny sizes for a CPU smoke run")  # fmt: skip
     p.add_argument("--devices", type=int, nargs="+", default=None)
-    p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
     p.add_argument("--dp-env", default=None)
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--out", default="results/bench_scaling")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     all_devices = jax.devices()
     counts = args.devices or [n for n in (1, 2, 4, 8) if n <= len(all_devices)]
     if args.quick:
@@ -172,8 +170,8 @@ def main() -> None:
             row[k.replace("_per_s", "_efficiency")] = row[k] / (n * base[k])
         rows.append(row)
         print(json.dumps(row))
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "bench_scaling.json"), "w") as f:
+    args.out.mkdir(parents=True, exist_ok=True)
+    with open(args.out / "bench_scaling.json", "w") as f:
         json.dump({"device": all_devices[0].device_kind, "sizes": sizes, "rows": rows}, f, indent=1)
     print("\n| N | sweep steps/s | eff. | equal | DP steps/s | eff. | VI sweeps/s | eff. |")
     print("|---|---|---|---|---|---|---|---|")
@@ -183,6 +181,7 @@ def main() -> None:
             f"{r['sweep_equals_one_device']} | {r['dp_env_steps_per_s']:.3g} | {r['dp_env_steps_efficiency']:.0%} | "
             f"{r['vi_mdp_sweeps_per_s']:.3g} | {r['vi_mdp_sweeps_efficiency']:.0%} |"
         )
+    return rows
 
 
 if __name__ == "__main__":

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import tempfile
 
-from experiments.classic_control import suite as classic_control_suite
 from experiments.bench.common import SectionArgs, section_main, target
+from experiments.classic_control import suite as classic_control_suite
 
 FULL = ["--gpu"]
 # the cheapest pair at its quick budget (the suite's own tests cover the rest)

@@ -1,11 +1,9 @@
-"""Value-iteration throughput: batched dense sweeps vs copy bandwidth, NumPy and pymdptoolbox;
-dense vs sparse; a 10^6-state sparse MDP; time to an epsilon-optimal policy (VI vs MPI).
+"""Batched dense value-iteration sweeps against the device's memory bandwidth, NumPy and
+pymdptoolbox (what ``make bench`` runs).
 
-    python -m experiments.bench.vi_batch --quick   # CPU smoke run, 1-2 min
-    python -m experiments.bench.vi_batch --gpu     # the GPU preset (< 4 min on an H100)
+    python -m experiments.bench.vi_batch --out DIR [--quick]
 
-Sections 1-4 run in float32 on the device (NumPy float32 and pymdptoolbox float64 on the host
-CPU); section 5 in float64:
+Float32 on the device (NumPy float32 and pymdptoolbox float64 on the host CPU):
 
 1. **Copy bandwidth** of the device: the best of a jitted ``x + 1`` / ``rows * 2`` over a large
    array (bytes read + written per second), and of a ``sum`` / row sums (bytes read per second;
@@ -15,26 +13,19 @@ CPU); section 5 in float64:
    library as users call it (stop statistics and greedy policy included); ``einsum`` /
    ``reduce`` are bare ``fori_loop`` sweeps ``v <- max_a(r + gamma P v)`` written as a batched
    matvec or as multiply + sum over the contiguous ``s'`` axis. Bandwidth = bytes of ``P``
-   (``4 B S A S``) per sweep / time per sweep; ``%copy`` compares it with section 1.
-   NumPy: the same sweep as a batched ``matmul``; pymdptoolbox: ``ValueIteration.run`` with
-   its stopping disabled (measured on a few of the ``B`` MDPs, scaled to ``B``).
-3. **Dense vs sparse** (``S >= 4096``, branching ``b <= 8``): the same MDPs as
-   :class:`TabularMDP` and :class:`SparseMDP` (``K = b``), library sweeps.
-4. **Sparse S = 10^6** (``--gpu``; 10^5 with ``--quick``): a Garnet that could not be stored
-   densely (``S^2 A`` floats = 16 TB), sweeps and value iteration to convergence.
-5. **Time to an epsilon-optimal policy** (``eps = 1e-3 / (1 - gamma)``) at gamma 0.99 / 0.999
-   on a fast-mixing Garnet and a slow-mixing open grid: value iteration and modified policy
-   iteration with ``stop="span"`` (the greedy policy is provably within ``eps`` of optimal),
-   and pymdptoolbox's ``ValueIteration`` (the same span rule, its own stopping) on the host;
-   the returned policies are evaluated exactly and their true gap ``max(v* - v_pi)`` shown.
+   (``4 B S A S``) per sweep / time per sweep; ``%copy`` compares it with part 1.
+   NumPy: the same sweep as a batched ``matmul``; pymdptoolbox (when installed):
+   ``ValueIteration.run`` with its stopping disabled (measured on a few of the ``B`` MDPs,
+   scaled to ``B``).
 
-Results: ``results/bench_value_iteration/results.json`` and ``bench_value_iteration.png``.
+:data:`FULL` sizes run on an accelerator, :data:`QUICK` ones with ``--quick`` or on a CPU.
+Sparse models, one large dense MDP and the time to an epsilon-optimal policy are the GPU
+report's sections :mod:`experiments.bench.dp_solvers` and :mod:`experiments.bench.vi_unroll`.
+Writes ``DIR/vi_batch.json`` and ``DIR/vi_batch.png``.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
 from functools import partial
 from pathlib import Path
@@ -44,49 +35,24 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import tabular as T
+from experiments.bench.common import SectionArgs, have, section_main
+from experiments.bench.common import median_time as _median_time
 from jaxrl import dp
 
+NAME = "vi_batch"
 HIGHEST = jax.lax.Precision.HIGHEST
-
-PRESETS = {
-    "quick": dict(
-        copy_mb=64,
-        dense=[(1, 256, 4), (16, 128, 4), (256, 64, 4), (1000, 50, 4)],
-        dense_vs_sparse=[(1, 2048, 4, 8)],
-        big_sparse=(100_000, 4, 8),
-        eps_problems=(("garnet", 256), ("grid", 12)),
-        toolbox_budget_s=10.0,
-        gammas=(0.99, 0.999),
-        mpi_m=(4, 16),
-        target_bytes=2e9,
-        numpy_seconds=0.5,
-        toolbox_max_elems=2**22,
-    ),
-    "gpu": dict(
-        copy_mb=2048,
-        dense=[(1, 1024, 4), (1000, 50, 4), (1, 4096, 4), (64, 512, 4), (1024, 128, 4),
-               (16, 1024, 4), (1, 8192, 4), (4, 8192, 4)],
-        dense_vs_sparse=[(1, 4096, 4, 8), (16, 4096, 4, 8), (1, 8192, 4, 4)],
-        big_sparse=(1_000_000, 4, 8),
-        eps_problems=(("garnet", 2048), ("grid", 48)),
-        toolbox_budget_s=20.0,
-        gammas=(0.99, 0.999),
-        mpi_m=(4, 16, 64),
-        target_bytes=4e11,
-        numpy_seconds=1.0,
-        toolbox_max_elems=2**26,
-    ),
-}  # fmt: skip
+QUICK = dict(copy_mb=64, dense=((1, 256, 4), (16, 128, 4), (256, 64, 4), (1000, 50, 4)),
+             target_bytes=2e9, numpy_seconds=0.5, toolbox_max_elems=2**22)  # fmt: skip
+FULL = dict(copy_mb=2048,
+            dense=((1, 1024, 4), (1000, 50, 4), (1, 4096, 4), (64, 512, 4), (1024, 128, 4),
+                   (16, 1024, 4), (1, 8192, 4), (4, 8192, 4)),
+            target_bytes=4e11, numpy_seconds=1.0, toolbox_max_elems=2**26)  # fmt: skip
 
 
 def median_time(fn, *args, repeats: int = 5) -> float:
-    jax.block_until_ready(fn(*args))  # compile + warm up
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    """Median seconds of ``fn(*args)`` after one compile + warm-up call."""
+    jax.block_until_ready(fn(*args))
+    return _median_time(lambda: fn(*args), repeats)[0]
 
 
 # --- 1. copy bandwidth -----------------------------------------------------------------------
@@ -204,119 +170,33 @@ def dense_row(B: int, S: int, A: int, preset: dict, copy: dict) -> dict:
     return row
 
 
-# --- 3./4. sparse ----------------------------------------------------------------------------
-
-
-def sparse_garnets(B: int, S: int, A: int, b: int, gamma: float, seed: int = 0):
-    keys = jax.random.split(jax.random.key(seed), B)
-    return jax.vmap(lambda k: T.garnet_sparse(k, S, A, b, gamma))(keys)
-
-
-def dense_vs_sparse_row(B: int, S: int, A: int, b: int, preset: dict) -> dict:
-    gamma = 0.99
-    sparse = jax.block_until_ready(sparse_garnets(B, S, A, b, gamma))
-    dense_bytes = 4 * B * S * A * S
-    sparse_bytes = 8 * B * S * A * b  # int32 index + float32 probability per successor
-    n = int(np.clip(preset["target_bytes"] / dense_bytes, 10, 2000))
-    t_sparse = median_time(library_sweeps, sparse, n) / n
-    dense = jax.block_until_ready(garnets(B, S, A, b, gamma))  # same keys -> the same MDPs
-    t_dense = median_time(library_sweeps, dense, n) / n
-    same = float(jnp.max(jnp.abs(library_sweeps(dense, 50) - library_sweeps(sparse, 50))))
-    return dict(B=B, S=S, A=A, b=b, sweeps=n, dense_ms=1e3 * t_dense, sparse_ms=1e3 * t_sparse,
-                speedup=t_dense / t_sparse, dense_MB=dense_bytes / 2**20,
-                sparse_MB=sparse_bytes / 2**20, sparse_GBps=sparse_bytes / t_sparse / 1e9,
-                max_abs_diff_after_50_sweeps=same)  # fmt: skip
-
-
-def big_sparse(S: int, A: int, b: int) -> dict:
-    gamma = 0.9
-    t0 = time.perf_counter()
-    mdp = jax.block_until_ready(T.garnet_sparse(jax.random.key(1), S, A, b, gamma))
-    t_build = time.perf_counter() - t0
-    n = 100
-    sweeps = jax.jit(lambda m: dp.value_iteration(m, max_iters=n, stop="none").values)
-    t_sweep = median_time(sweeps, mdp, repeats=3) / n
-    solve = jax.jit(lambda m: dp.value_iteration(m, tol=1e-4))
-    t_solve = median_time(solve, mdp, repeats=3)
-    res = solve(mdp)
-    sparse_bytes = 8 * S * A * b
-    return dict(S=S, A=A, b=b, gamma=gamma, build_s=t_build, model_MB=12 * S * A * b / 2**20,
-                dense_would_need_TB=4 * S * A * S / 1e12, sweep_ms=1e3 * t_sweep,
-                sweep_GBps=sparse_bytes / t_sweep / 1e9, vi_tol=1e-4, vi_s=t_solve,
-                vi_iterations=int(res.iterations), vi_converged=bool(res.converged),
-                vi_delta=float(res.delta))  # fmt: skip
-
-
-# --- 5. time to an epsilon-optimal policy ----------------------------------------------------
-
-
-def eps_problem(kind: str, size: int, gamma: float):
-    """A fast-mixing Garnet(size, 4, 4) or a slow-mixing ``size x size`` open grid (slip 0.2,
-    reward 1 for entering the centre cell, continuing), both with rewards in [0, 1]."""
-    if kind == "garnet":
-        return T.garnet(jax.random.key(2), size, 4, 4, gamma)
-    rows = ["." * size] * size
-    mid = size // 2
-    rows[mid] = rows[mid][:mid] + "G" + rows[mid][mid + 1 :]
-    return T.gridworld(rows, rewards={"G": 1.0}, slip=0.2, gamma=gamma)
-
-
-def true_gaps(mdp, policies: list) -> list[float]:
-    """``max_s v*(s) - v_pi(s)`` (policy iteration + exact evaluation)."""
-    v_star = dp.policy_iteration(mdp).values
-    return [float(jnp.max(v_star - dp.policy_evaluation_exact(mdp, pi))) for pi in policies]
-
-
-def time_to_eps(kind: str, size: int, gamma: float, mpi_ms, toolbox: bool, budget_s: float):
-    """Float64 throughout: in float32 a span of ``eps (1 - gamma) / gamma = 1e-3`` is only ~20
-    ulps of values near ``1 / (1 - gamma)``, too close to rounding noise to certify."""
-    with jax.enable_x64(True):
-        return _time_to_eps(kind, size, gamma, mpi_ms, toolbox, budget_s)
-
-
-def _time_to_eps(kind: str, size: int, gamma: float, mpi_ms, toolbox: bool, budget_s: float):
-    mdp = jax.block_until_ready(eps_problem(kind, size, gamma))
-    eps = 1e-3 / (1 - gamma)  # 0.1% of the largest possible value (rewards in [0, 1])
-    rows, policies = [], []
-    base = dict(problem=kind, S=mdp.num_states, A=mdp.num_actions, gamma=gamma, eps=eps)
-
-    def run(method, fn, sweeps_per_backup):
-        t = median_time(fn, mdp, repeats=3)
-        r = fn(mdp)
-        it = int(r.iterations)
-        policies.append(r.policy)
-        rows.append(dict(base, method=method, seconds=t, optimality_backups=it,
-                         sweeps=1 + (it - 1) * sweeps_per_backup, converged=bool(r.converged),
-                         error_bound=float(r.error_bound)))  # fmt: skip
-
-    run("value_iteration", jax.jit(lambda m: dp.value_iteration(m, tol=eps, stop="span")), 1)
-    for k in mpi_ms:
-        f = jax.jit(lambda x, k=k: dp.modified_policy_iteration(x, m=k, tol=eps, stop="span"))
-        run(f"mpi(m={k})", f, k)
-    if toolbox:  # the same span rule, float64 on the host
-        import mdptoolbox.mdp
-
-        P, r = toolbox_P(np.asarray(mdp.P)), np.asarray(mdp.expected_reward(), np.float64)
-        vi = mdptoolbox.mdp.ValueIteration(P, r, gamma, epsilon=eps)
-        vi.max_iter = 10**7  # its own a-priori bound (Puterman Thm 6.6.6) can stop it early
-        expected = rows[0]["optimality_backups"] * toolbox_sweep_time(P, r, gamma, 3, False)
-        row = dict(base, method="pymdptoolbox ValueIteration", error_bound=None)
-        if expected <= budget_s:
-            t0 = time.perf_counter()
-            vi.run()
-            row.update(seconds=time.perf_counter() - t0, optimality_backups=vi.iter,
-                       sweeps=vi.iter, converged=True)  # fmt: skip
-            policies.append(jnp.asarray(vi.policy, jnp.int32))
-        else:  # too slow to run here: per-sweep time x our VI's sweep count (same criterion)
-            row.update(seconds=expected, optimality_backups=rows[0]["optimality_backups"],
-                       sweeps=rows[0]["sweeps"], converged=None, extrapolated=True)  # fmt: skip
-        rows.append(row)
-    for row, gap in zip(rows, true_gaps(mdp, policies), strict=False):
-        row["true_gap"] = gap
-    return rows
-
-
-# --- report ----------------------------------------------------------------------------------
+def run(args: SectionArgs) -> dict:
+    quick = args.quick or jax.default_backend() == "cpu"
+    preset = dict(QUICK if quick else FULL)
+    if not have("mdptoolbox"):
+        print("pymdptoolbox not importable: its columns are skipped")
+        preset["toolbox_max_elems"] = 0
+    device = jax.devices()[0].device_kind
+    print(f"device: {device} ({jax.default_backend()}), sizes {'quick' if quick else 'full'}")
+    copy = copy_bandwidth(preset["copy_mb"])
+    print(f"copy bandwidth over {copy['bytes'] / 2**20:.0f} MiB (read + write): "
+          f"{copy['copy_GBps']:.1f} GB/s; read only: {copy['read_GBps']:.1f} GB/s ("
+          + ", ".join(f"{k} {v:.0f}" for k, v in copy["variants_GBps"].items()) + ")")  # fmt: skip
+    dense = []
+    for B, S, A in preset["dense"]:
+        dense.append(dense_row(B, S, A, preset, copy))
+        print(f"  dense B={B} S={S} A={A}: {dense[-1]['jaxrl_GBps']:.1f} GB/s", flush=True)
+    print_table("dense sweeps (ms per sweep of all B MDPs; GB/s of P)", dense, [
+        ("B", "B", 5, "d"), ("S", "S", 5, "d"), ("A", "A", 2, "d"), ("P MiB", "P_MB", 7, ".1f"),
+        ("sweeps", "sweeps", 6, "d"), ("jaxrl ms", "jaxrl_ms", 9, ".4f"),
+        ("sweeps/s", "jaxrl_sweeps_per_s", 9, ".4g"), ("GB/s", "jaxrl_GBps", 7, ".1f"),
+        ("%copy", "jaxrl_pct_copy", 6, ".0f"), ("%read", "jaxrl_pct_read", 6, ".0f"),
+        ("einsum", "einsum_GBps", 7, ".1f"),
+        ("mul+sum", "reduce_GBps", 7, ".1f"), ("numpy ms", "numpy_ms", 9, ".3f"),
+        ("x numpy", "speedup_vs_numpy", 8, ".1f"), ("mdptb ms", "toolbox_ms", 9, ".3f"),
+        ("x mdptb", "speedup_vs_toolbox", 8, ".1f")])  # fmt: skip
+    save_figure(args.out / f"{NAME}.png", copy, dense, device)
+    return {"preset": "quick" if quick else "full", "copy": copy, "dense": dense}
 
 
 def _cell(x, spec: str) -> str:
@@ -333,135 +213,31 @@ def print_table(title: str, rows: list[dict], cols: list[tuple[str, str, int, st
         print(" ".join(f"{_cell(r.get(k), s):>{w}}" for _, k, w, s in cols))
 
 
-def save_figure(path: Path, copy: dict, dense: list[dict], eps_rows: list[dict], device: str):
+def save_figure(path: Path, copy: dict, dense: list[dict], device: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig, ax = plt.subplots(figsize=(7, 4.5))
     labels = [f"B={r['B']}\nS={r['S']}" for r in dense]
     x = np.arange(len(dense))
     for i, (key, name) in enumerate((("jaxrl_GBps", "jaxrl VI"), ("einsum_GBps", "bare einsum"),
                                      ("reduce_GBps", "bare mul+sum"))):  # fmt: skip
-        ax1.bar(x + (i - 1) * 0.27, [r[key] for r in dense], 0.27, label=name)
-    ax1.axhline(copy["copy_GBps"], color="k", ls="--", label="copy (best of 2)")
-    ax1.axhline(copy["read_GBps"], color="gray", ls=":", label="read only (best of 2)")
-    ax1.set_xticks(x, labels, fontsize=7)
-    ax1.set_ylabel("GB/s of P read per sweep")
-    ax1.set_title(f"dense value-iteration sweeps, A=4 ({device})", fontsize=9)
-    ax1.legend(fontsize=7)
-    methods = list(dict.fromkeys(r["method"] for r in eps_rows))
-    groups = list(dict.fromkeys((r["problem"], r["S"], r["gamma"]) for r in eps_rows))
-    w = 0.8 / max(1, len(methods))
-    for i, m in enumerate(methods):
-        by_group = {(r["problem"], r["S"], r["gamma"]): r["seconds"]
-                    for r in eps_rows if r["method"] == m}  # fmt: skip
-        ts = [by_group.get(grp, np.nan) for grp in groups]
-        ax2.bar(np.arange(len(groups)) + (i - (len(methods) - 1) / 2) * w, ts, w, label=m)
-    ax2.set_yscale("log")
-    ax2.set_xticks(np.arange(len(groups)), [f"{k} S={n}\ngamma={g}" for k, n, g in groups],
-                   fontsize=7)  # fmt: skip
-    ax2.set_ylabel("seconds to an eps-optimal policy")
-    ax2.set_title("time to a provably eps-optimal policy, eps = 1e-3/(1-gamma)", fontsize=9)
-    ax2.legend(fontsize=7)
+        ax.bar(x + (i - 1) * 0.27, [r[key] for r in dense], 0.27, label=name)
+    ax.axhline(copy["copy_GBps"], color="k", ls="--", label="copy (best of 2)")
+    ax.axhline(copy["read_GBps"], color="gray", ls=":", label="read only (best of 2)")
+    ax.set_xticks(x, labels, fontsize=7)
+    ax.set_ylabel("GB/s of P read per sweep")
+    ax.set_title(f"dense value-iteration sweeps, A=4 ({device})", fontsize=9)
+    ax.legend(fontsize=7)
     fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--quick", action="store_true", help="small CPU sizes")
-    g.add_argument("--gpu", action="store_true", help="the GPU preset")
-    p.add_argument("--out", default="results/bench_value_iteration")
-    p.add_argument("--no-toolbox", action="store_true", help="skip pymdptoolbox")
-    p.add_argument("--sections", nargs="*", default=["copy", "dense", "sparse", "big", "eps"])
-    args = p.parse_args(argv)
-    name = "gpu" if args.gpu or (not args.quick and jax.default_backend() == "gpu") else "quick"
-    preset = PRESETS[name]
-    toolbox = not args.no_toolbox
-    if toolbox:
-        try:
-            import mdptoolbox.mdp  # noqa: F401
-        except ImportError:
-            print("pymdptoolbox not importable: its columns are skipped")
-            toolbox = False
-    if not toolbox:
-        preset = dict(preset, toolbox_max_elems=0)
-    device = jax.devices()[0].device_kind
-    out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
-    print(f"device: {device} ({jax.default_backend()}), jax {jax.__version__}, preset {name}")
-    res = dict(device=device, backend=jax.default_backend(), jax=jax.__version__, preset=name)
-
-    copy = copy_bandwidth(preset["copy_mb"])
-    res["copy"] = copy
-    print(f"copy bandwidth over {copy['bytes'] / 2**20:.0f} MiB (read + write): "
-          f"{copy['copy_GBps']:.1f} GB/s; read only: {copy['read_GBps']:.1f} GB/s ("
-          + ", ".join(f"{k} {v:.0f}" for k, v in copy["variants_GBps"].items()) + ")")  # fmt: skip
-
-    dense = []
-    if "dense" in args.sections:
-        for B, S, A in preset["dense"]:
-            dense.append(dense_row(B, S, A, preset, copy))
-            print(f"  dense B={B} S={S} A={A}: {dense[-1]['jaxrl_GBps']:.1f} GB/s", flush=True)
-        print_table("dense sweeps (ms per sweep of all B MDPs; GB/s of P)", dense, [
-            ("B", "B", 5, "d"), ("S", "S", 5, "d"), ("A", "A", 2, "d"), ("P MiB", "P_MB", 7, ".1f"),
-            ("sweeps", "sweeps", 6, "d"), ("jaxrl ms", "jaxrl_ms", 9, ".4f"),
-            ("sweeps/s", "jaxrl_sweeps_per_s", 9, ".4g"), ("GB/s", "jaxrl_GBps", 7, ".1f"),
-            ("%copy", "jaxrl_pct_copy", 6, ".0f"), ("%read", "jaxrl_pct_read", 6, ".0f"),
-            ("einsum", "einsum_GBps", 7, ".1f"),
-            ("mul+sum", "reduce_GBps", 7, ".1f"), ("numpy ms", "numpy_ms", 9, ".3f"),
-            ("x numpy", "speedup_vs_numpy", 8, ".1f"), ("mdptb ms", "toolbox_ms", 9, ".3f"),
-            ("x mdptb", "speedup_vs_toolbox", 8, ".1f")])  # fmt: skip
-    res["dense"] = dense
-
-    if "sparse" in args.sections:
-        rows = [dense_vs_sparse_row(*cfg, preset) for cfg in preset["dense_vs_sparse"]]
-        print_table("dense vs sparse (library sweeps, ms per sweep)", rows, [
-            ("B", "B", 4, "d"), ("S", "S", 6, "d"), ("A", "A", 2, "d"), ("b", "b", 2, "d"),
-            ("dense MiB", "dense_MB", 9, ".1f"), ("sparse MiB", "sparse_MB", 10, ".2f"),
-            ("dense ms", "dense_ms", 9, ".4f"), ("sparse ms", "sparse_ms", 9, ".4f"),
-            ("speedup", "speedup", 8, ".1f"),
-            ("max|dv|", "max_abs_diff_after_50_sweeps", 8, ".1e")])  # fmt: skip
-        res["dense_vs_sparse"] = rows
-
-    if "big" in args.sections:
-        big = big_sparse(*preset["big_sparse"])
-        print(f"\n== sparse Garnet S={big['S']:,} A={big['A']} b={big['b']} (dense would need "
-              f"{big['dense_would_need_TB']:.3g} TB): model {big['model_MB']:.0f} MiB built in "
-              f"{big['build_s']:.2f} s; {big['sweep_ms']:.3f} ms/sweep "
-              f"({big['sweep_GBps']:.1f} GB/s of index+prob); VI to tol {big['vi_tol']:g}: "
-              f"{big['vi_s']:.3f} s, {big['vi_iterations']} sweeps, converged "
-              f"{big['vi_converged']}")  # fmt: skip
-        res["big_sparse"] = big
-
-    eps_rows = []
-    if "eps" in args.sections:
-        for kind, size in preset["eps_problems"]:
-            for gamma in preset["gammas"]:
-                eps_rows += time_to_eps(kind, size, gamma, preset["mpi_m"], toolbox,
-                                        preset["toolbox_budget_s"])  # fmt: skip
-        print_table("time to an eps-optimal policy (stop='span'; true gap by exact evaluation)",
-                    eps_rows, [
-            ("problem", "problem", 7, ""), ("S", "S", 5, "d"), ("gamma", "gamma", 6, ".4g"),
-            ("eps", "eps", 6, ".3g"), ("method", "method", 28, ""),
-            ("seconds", "seconds", 9, ".4f"), ("backups", "optimality_backups", 8, "d"),
-            ("sweeps", "sweeps", 7, "d"), ("bound", "error_bound", 9, ".3g"),
-            ("true gap", "true_gap", 9, ".3g"), ("conv", "converged", 5, ""),
-            ("extrap.", "extrapolated", 7, "")])  # fmt: skip
-    res["time_to_eps"] = eps_rows
-
-    res["wall_s"] = time.perf_counter() - t_start
-    (out_dir / "results.json").write_text(json.dumps(res, indent=2))
-    save_figure(out_dir / "bench_value_iteration.png", copy, dense, eps_rows, device)
-    print(f"\nwrote {out_dir}/results.json and bench_value_iteration.png "
-          f"({res['wall_s']:.0f} s)")  # fmt: skip
-    return res
-
+__all__ = ["FULL", "QUICK", "copy_bandwidth", "dense_row", "run"]
 
 if __name__ == "__main__":
-    main()
+    section_main(NAME, run)

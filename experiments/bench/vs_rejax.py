@@ -2,7 +2,7 @@
 ``rejax_ppo`` and ``rejax_dqn``).
 
 For each seed count both libraries train that many seeds as one ``jit(vmap(train))`` program
-with rejax's CartPole hyperparameters (:data:`experiments.bench_rejax.PPO_HP` / ``DQN_HP``)
+with rejax's CartPole hyperparameters (:data:`PPO_HP` / ``DQN_HP``)
 and the same step budget, then evaluate the final policies *with the same evaluator*
 (:func:`jaxrl.evaluate.evaluate` on jaxrl's CartPole-v1, 128 episodes, inside the program):
 greedy (argmax) and, for PPO, sampled from the policy. rejax's own evaluation (sampled PPO
@@ -40,7 +40,6 @@ from experiments.bench.common import (
     target,
 )
 from experiments.bench.hlo import kernels_per_iteration, loop_kernels
-from experiments.bench_rejax import DQN_HP, PPO_HP
 from jaxrl.agents import dqn, ppo
 from jaxrl.evaluate import evaluate
 
@@ -49,6 +48,14 @@ STEPS = {"ppo": 500_000, "dqn": 100_000}
 QUICK = dict(seeds=(2,), steps={"ppo": 4096, "dqn": 1_200}, eval_episodes=4, variant_seeds=2)
 EVAL_EPISODES, MAX_STEPS, VARIANT_SEEDS = 128, 500, 256
 SPEED_GOAL = {"ppo": 1.5, "dqn": 2.0}  # issue 12: x rejax's throughput at 256 seeds
+
+# Matched hyperparameters: rejax's CartPole settings (rejax's names), constant learning rate.
+PPO_HP = dict(num_envs=16, num_steps=128, num_minibatches=8, num_epochs=4, learning_rate=2.5e-4,
+              gamma=0.99, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01, vf_coef=0.5,
+              max_grad_norm=0.5)  # fmt: skip
+DQN_HP = dict(num_envs=1, buffer_size=10_000, learning_starts=1_000, batch_size=64,
+              learning_rate=2.5e-4, gamma=0.99, eps_start=1.0, eps_end=0.05,
+              exploration_fraction=0.5, target_update_freq=500, max_grad_norm=10.0)  # fmt: skip
 
 
 def ppo_config(total_steps: int, **overrides) -> ppo.PPOConfig:
@@ -292,4 +299,15 @@ def run_dqn(args: SectionArgs) -> dict:
     return compare("dqn", args)
 
 
-__all__ = ["Skip", "compare", "dqn_config", "ours", "peer", "ppo_config", "run_dqn", "run_ppo"]
+__all__ = [
+    "DQN_HP",
+    "PPO_HP",
+    "Skip",
+    "compare",
+    "dqn_config",
+    "ours",
+    "peer",
+    "ppo_config",
+    "run_dqn",
+    "run_ppo",
+]
