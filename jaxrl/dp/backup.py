@@ -25,12 +25,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs.tabular import SparseMDP, TabularMDP
-from jaxrl.config import is_concrete
+from jaxrl.config import check_policy_rows, is_concrete
 
 Model = TabularMDP | SparseMDP
 
 HIGHEST = jax.lax.Precision.HIGHEST
-POLICY_SUM_TOL = 1e-5
 # Default tie tolerance of ``greedy_policy``, in units of eps(dtype) * max|q|.
 TIE_ULPS = 64
 
@@ -140,17 +139,7 @@ def check_policy(model: Model, policy: jax.Array, what: str = "policy") -> jax.A
                 f"{policy.shape}{hint}"
             )
         if is_concrete(policy):
-            p = np.asarray(policy, np.float64)
-            if not np.isfinite(p).all() or (p < 0).any():
-                raise ValueError(f"{what}: probabilities must be finite and non-negative")
-            sums = p.sum(-1)
-            bad = np.abs(sums - 1.0) > POLICY_SUM_TOL
-            if bad.any():
-                s = int(np.argmax(bad))
-                raise ValueError(
-                    f"{what}: rows must sum to 1 (tol {POLICY_SUM_TOL}); "
-                    f"row {s} sums to {sums[s]:.6g}"
-                )
+            check_policy_rows(what, policy)
         return policy
     raise ValueError(
         f"{what}: dtype must be integer ([S] actions) or float ([S, A]), got {policy.dtype}"
