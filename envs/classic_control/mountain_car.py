@@ -52,13 +52,13 @@ class MountainCarContinuousParams:
     max_steps_in_episode: int = 999
 
 
-def _reset(key: jax.Array) -> tuple[jax.Array, MountainCarState]:
+def _reset(key: jax.Array) -> MountainCarState:
     position = jax.random.uniform(key, (), jnp.float32, -0.6, -0.4)
-    state = MountainCarState(position, jnp.zeros((), jnp.float32), jnp.zeros((), jnp.int32))
-    return _obs(state), state
+    return MountainCarState(position, jnp.zeros((), jnp.float32), jnp.zeros((), jnp.int32))
 
 
-def _obs(state: MountainCarState) -> jax.Array:
+def _position_velocity(state: MountainCarState) -> jax.Array:
+    """``[2]`` float32: ``(position, velocity)``, the observation of both variants."""
     return jnp.stack([state.position, state.velocity]).astype(jnp.float32)
 
 
@@ -93,7 +93,8 @@ class MountainCar(Environment[MountainCarState, MountainCarParams]):
     def reset(
         self, key: jax.Array, params: MountainCarParams | None = None
     ) -> tuple[jax.Array, MountainCarState]:
-        return _reset(key)
+        state = _reset(key)
+        return self.get_obs(state), state
 
     def step(
         self,
@@ -107,7 +108,10 @@ class MountainCar(Environment[MountainCarState, MountainCarParams]):
         new, terminated = _move(p, state, accel)
         truncated = (new.time >= p.max_steps_in_episode) & ~terminated
         reward = -jnp.ones((), jnp.float32)
-        return _obs(new), new, reward, terminated, truncated, {}
+        return self.get_obs(new), new, reward, terminated, truncated, {}
+
+    def get_obs(self, state: MountainCarState) -> jax.Array:
+        return _position_velocity(state)
 
     def observation_space(self, params: MountainCarParams | None = None) -> Box:
         return _state_space(self._params(params))
@@ -130,7 +134,8 @@ class MountainCarContinuous(Environment[MountainCarState, MountainCarContinuousP
     def reset(
         self, key: jax.Array, params: MountainCarContinuousParams | None = None
     ) -> tuple[jax.Array, MountainCarState]:
-        return _reset(key)
+        state = _reset(key)
+        return self.get_obs(state), state
 
     def step(
         self,
@@ -146,7 +151,10 @@ class MountainCarContinuous(Environment[MountainCarState, MountainCarContinuousP
         new, terminated = _move(p, state, accel)
         truncated = (new.time >= p.max_steps_in_episode) & ~terminated
         reward = jnp.where(terminated, 100.0, 0.0) - 0.1 * a**2
-        return _obs(new), new, reward.astype(jnp.float32), terminated, truncated, {}
+        return self.get_obs(new), new, reward.astype(jnp.float32), terminated, truncated, {}
+
+    def get_obs(self, state: MountainCarState) -> jax.Array:
+        return _position_velocity(state)
 
     def observation_space(self, params: MountainCarContinuousParams | None = None) -> Box:
         return _state_space(self._params(params))
