@@ -9,13 +9,16 @@ import flax.struct
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 import envs
 from envs.core import Environment
 from envs.spaces import Box, Discrete
 from jaxrl.agents import ddpg, dqn, sac, td3
-from jaxrl.agents.off_policy import bootstrap_target
+from jaxrl.agents.exploration import epsilon_greedy, uniform_actions
+from jaxrl.agents.off_policy import bootstrap_target, wrap_env
+from jaxrl.agents.optim import clip_by_global_norm
 from jaxrl.evaluate import evaluate, with_evaluation
 from jaxrl.replay import Transition
 
@@ -109,6 +112,79 @@ def test_linear_schedule():
     )
 
 
+def test_epsilon_greedy_distribution():
+    """pi(a) = eps / A + (1 - eps) [a = argmax q]; eps = 1 draws exactly uniform_actions'
+    actions from the same key (the warm-up shares the explore key)."""
+    q = jnp.tile(jnp.array([0.0, 3.0, 1.0, 3.0]), (20_000, 1))  # ties go to the first max
+    key = jax.random.key(3)
+    for eps in (0.0, 0.3):
+        actions = np.asarray(jax.jit(epsilon_greedy)(key, q, eps))
+        freq = np.bincount(actions, minlength=4) / len(actions)
+        want = np.full(4, eps / 4) + (1 - eps) * np.array([0, 1, 0, 0])
+        np.testing.assert_allclose(freq, want, atol=0.015)
+    uniform = uniform_actions(Discrete(4), key, 20_000)
+    np.testing.assert_array_equal(epsilon_greedy(key, q, 1.0), uniform)
+    np.testing.assert_allclose(np.bincount(np.asarray(uniform)) / 20_000, 0.25, atol=0.015)
+    box = uniform_actions(Box(-2.0, 2.0, (3,), jnp.float32), key, 5)
+    assert box.shape == (5, 3) and np.all(np.abs(np.asarray(box)) <= 1.0)
+
+
+def _random_draws(fn, *args) -> int:
+    """PRNG calls (``random_split`` / ``random_bits`` equations) in the jaxpr of ``fn``."""
+
+    def walk(jaxpr) -> int:
+        count = 0
+        for eqn in jaxpr.eqns:
+            count += eqn.primitive.name in ("random_split", "random_bits", "random_fold_in")
+            for param in eqn.params.values():
+                for sub in param if isinstance(param, (list, tuple)) else [param]:
+                    inner = getattr(sub, "jaxpr", sub)
+                    if hasattr(inner, "eqns"):
+                        count += walk(inner)
+        return count
+
+    return walk(jax.make_jaxpr(fn)(*args).jaxpr)
+
+
+def test_dqn_update_draws_few_random_numbers():
+    """One DQN iteration makes 6 PRNG calls besides the env's: one split for all its keys,
+    one [N, A] Gumbel draw each for exploration and warm-up (the same key, hence the same
+    bits), the replay sample's randint (split + 2 draws). The per-step and per-piece splits
+    and the separate coin flip and randint of epsilon-greedy made 15."""
+    env = CountEnv()
+    config = dqn.DQNConfig(**TINY, total_timesteps=24)
+    trainer = dqn.make_train(config, env, env.default_params)
+    carry = jax.jit(trainer.init)(jax.random.key(0))
+    venv = wrap_env(env, config.num_envs)
+    action = jnp.zeros((config.num_envs,), jnp.int32)
+    env_draws = _random_draws(venv.step, carry.key, carry.env_state, action, env.default_params)
+    assert _random_draws(trainer.update, carry) - env_draws <= 6
+
+
+def test_clip_by_global_norm_matches_optax():
+    """Same clipping as optax.clip_by_global_norm: unclipped updates bit for bit, clipped
+    ones within 1e-6 relative (float32 rounding: measured <= 3 ulp); same (empty) state;
+    max_norm may be vmapped."""
+    keys = jax.random.split(jax.random.key(0), 5)
+    shapes = [(64, 64), (64,), (4, 64), (2,), ()]
+    tree = {
+        f"leaf{i}": jax.random.normal(k, s) * 10.0 ** (i - 2)
+        for i, (k, s) in enumerate(zip(keys, shapes, strict=True))
+    }
+    for max_norm in (1e-2, 1.0, 1e4):
+        ours, state = jax.jit(clip_by_global_norm(max_norm).update)(tree, optax.EmptyState())
+        ref, _ = optax.clip_by_global_norm(max_norm).update(tree, optax.EmptyState())
+        assert state == optax.EmptyState()
+        _leaves_equal(ours, ref, exact=max_norm == 1e4)
+        for x, y in zip(jax.tree.leaves(ours), jax.tree.leaves(ref), strict=True):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-6)
+    norms = jnp.array([1e-2, 1e4])
+    swept = jax.vmap(lambda m: clip_by_global_norm(m).update(tree, optax.EmptyState())[0])(norms)
+    np.testing.assert_array_equal(swept["leaf0"][1], tree["leaf0"])
+    clipped_norm = np.sqrt(sum(np.sum(np.asarray(x[0], np.float64) ** 2) for x in swept.values()))
+    np.testing.assert_allclose(clipped_norm, 1e-2, rtol=1e-5)
+
+
 # --------------------------------------------------------------------------- the shared loop
 
 AGENTS = {
@@ -167,13 +243,17 @@ def _check_buffer_and_metrics(name, carry, metrics):
     assert not term[(nxt[:, 0] == 3) & ~quit_].any()
     if act.ndim == 2:  # continuous agents act in [-1, 1] (RescaleAction maps it to [-2, 2])
         assert np.all(np.abs(act) <= 1.0)
-    # Reward t + 1 per step: an episode of length L returns L (L + 1) / 2.
+    # Reward t + 1 per step: an episode of length L in {1, 2, 3} returns f(L) = L (L + 1) / 2,
+    # so an update's mean return lies between f(mean length) (Jensen) and the chord
+    # 1 + 2.5 (mean length - 1), and equals f(length) when it saw one episode.
     ret, length = np.asarray(metrics["episode_return"]), np.asarray(metrics["episode_length"])
     episodes = np.asarray(metrics["episodes"])
-    assert (episodes == 1).any()
-    np.testing.assert_allclose(
-        ret[episodes == 1], length[episodes == 1] * (length[episodes == 1] + 1) / 2
-    )
+    seen = episodes > 0
+    assert seen.any()
+    assert np.all(ret[seen] >= length[seen] * (length[seen] + 1) / 2 - 1e-5)
+    assert np.all(ret[seen] <= 1.0 + 2.5 * (length[seen] - 1.0) + 1e-5)
+    one = episodes == 1
+    np.testing.assert_allclose(ret[one], length[one] * (length[one] + 1) / 2)
     assert np.isnan(ret[episodes == 0]).all()
     np.testing.assert_array_equal(np.asarray(metrics["env_steps"]), 4 * np.arange(1, 7))
     # Learning starts once 8 env steps are in the buffer: from update 2 on.

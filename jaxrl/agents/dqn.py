@@ -25,6 +25,7 @@ import optax
 
 from envs.core import Environment
 from envs.spaces import Discrete
+from jaxrl.agents.exploration import epsilon_greedy
 from jaxrl.agents.off_policy import (
     OffPolicyAgent,
     OffPolicyConfig,
@@ -157,11 +158,7 @@ def _explore(
         config.exploration_fraction * config.total_timesteps,
         env_steps,
     )
-    key_explore, key_action = jax.random.split(key)
-    greedy = jnp.argmax(qnet.apply(state.params, obs), axis=-1).astype(jnp.int32)
-    random = jax.random.randint(key_action, greedy.shape, 0, qnet.num_actions, jnp.int32)
-    explore = jax.random.uniform(key_explore, greedy.shape) < eps
-    return jnp.where(explore, random, greedy), {"epsilon": eps}
+    return epsilon_greedy(key, qnet.apply(state.params, obs), eps), {"epsilon": eps}
 
 
 def _learn(
@@ -225,12 +222,10 @@ def _select(
     obs: jax.Array,
     key: jax.Array | None,
 ) -> jax.Array:
-    greedy = jnp.argmax(qnet.apply(params, obs), axis=-1).astype(jnp.int32)
+    q = qnet.apply(params, obs)
     if key is None:
-        return greedy
-    key_explore, key_action = jax.random.split(key)
-    random = jax.random.randint(key_action, greedy.shape, 0, qnet.num_actions, jnp.int32)
-    return jnp.where(jax.random.uniform(key_explore, greedy.shape) < config.end_e, random, greedy)
+        return jnp.argmax(q, axis=-1).astype(jnp.int32)
+    return epsilon_greedy(key, q, config.end_e)
 
 
 def make_policy(config: DQNConfig, env: Environment, env_params: Any):

@@ -37,6 +37,7 @@ import jax.numpy as jnp
 from envs.core import Environment
 from envs.spaces import Box, Discrete, Space
 from envs.wrappers import AutoReset, EpisodeStatistics, RescaleAction, VecEnv
+from jaxrl.agents.exploration import uniform_actions
 from jaxrl.agents.optim import make_optimizer
 from jaxrl.agents.spaces import check_action_space, encode_obs, obs_shape
 from jaxrl.config import (
@@ -211,12 +212,6 @@ def wrap_env(env: Environment, num_envs: int) -> VecEnv:
     return VecEnv(EpisodeStatistics(AutoReset(env)), num_envs)
 
 
-def _random_actions(space: Discrete | Box, key: jax.Array, num: int) -> jax.Array:
-    if isinstance(space, Discrete):
-        return jax.random.randint(key, (num,), 0, space.n, dtype=jnp.int32)
-    return jax.random.uniform(key, (num,) + tuple(space.shape), jnp.float32, -1.0, 1.0)
-
-
 def _normalize_obs(ctx: _Context, stats: RunningStats, obs: jax.Array) -> jax.Array:
     return normalize(stats, obs) if ctx.config.normalize_observations else obs
 
@@ -258,15 +253,36 @@ def _init(ctx: _Context, key: jax.Array) -> OffPolicyCarry:
     )
 
 
+class _UpdateKeys(NamedTuple):
+    """Every key of one training iteration, from one split of ``carry.key``."""
+
+    carry: jax.Array  # [] the next iteration's key
+    collect: jax.Array  # [train_frequency, 2] (act, env) per env step
+    learn: jax.Array  # [grad_updates_per_step, 2] (sample, learn) per gradient update
+
+
+def _update_keys(cfg: OffPolicyConfig, key: jax.Array) -> _UpdateKeys:
+    tf, gu = cfg.train_frequency, cfg.grad_updates_per_step
+    keys = jax.random.split(key, 1 + 2 * tf + 2 * gu)
+    return _UpdateKeys(
+        keys[0], keys[1 : 1 + 2 * tf].reshape(tf, 2), keys[1 + 2 * tf :].reshape(gu, 2)
+    )
+
+
 def _collect_step(
-    ctx: _Context, carry: OffPolicyCarry, _: Any
+    ctx: _Context, carry: OffPolicyCarry, keys: jax.Array
 ) -> tuple[OffPolicyCarry, tuple[jax.Array, jax.Array, jax.Array, Metrics]]:
-    """One vectorised env step: act, step, store the ``num_envs`` transitions."""
+    """One vectorised env step: act, step, store the ``num_envs`` transitions.
+
+    ``keys [2]``: (act, env). Warm-up (uniform) and exploration actions share the act key:
+    which one is taken depends on ``env_steps`` alone, not on a random draw, so exactly one
+    of them is used (and for the agents here both read the same random bits, drawn once).
+    """
     cfg = ctx.config
-    key, key_act, key_random, key_env = jax.random.split(carry.key, 4)
+    key_act, key_env = keys[0], keys[1]
     obs_in = _normalize_obs(ctx, carry.obs_stats, carry.obs)
     action, explore_metrics = ctx.agent.explore(carry.learner, obs_in, key_act, carry.env_steps)
-    random_action = _random_actions(ctx.action_space, key_random, cfg.num_envs)
+    random_action = uniform_actions(ctx.action_space, key_act, cfg.num_envs)
     action = jnp.where(carry.env_steps < cfg.learning_starts, random_action, action)
     obs, env_state, reward, terminated, truncated, info = ctx.env.step(
         key_env, carry.env_state, action, ctx.env_params
@@ -287,7 +303,6 @@ def _collect_step(
         env_state=env_state,
         obs=obs,
         obs_stats=obs_stats,
-        key=key,
         env_steps=carry.env_steps + cfg.num_envs,
     )
     done = jnp.logical_or(terminated, truncated)
@@ -296,35 +311,33 @@ def _collect_step(
     return carry, (return_sum, length_sum, jnp.sum(done), explore_metrics)
 
 
-def _learn_steps(ctx: _Context, carry: OffPolicyCarry, key: jax.Array) -> tuple[Any, Metrics]:
-    """``grad_updates_per_step`` agent updates on fresh minibatches; metrics averaged."""
+def _learn_steps(ctx: _Context, carry: OffPolicyCarry, keys: jax.Array) -> tuple[Any, Metrics]:
+    """``grad_updates_per_step`` agent updates on fresh minibatches; metrics averaged.
+    ``keys [grad_updates_per_step, 2]``: (sample, learn) per update."""
 
-    def grad_step(learner: Any, step_key: jax.Array) -> tuple[Any, Metrics]:
-        key_sample, key_learn = jax.random.split(step_key)
-        batch = sample(carry.buffer, key_sample, ctx.config.batch_size)
+    def grad_step(learner: Any, step_keys: jax.Array) -> tuple[Any, Metrics]:
+        batch = sample(carry.buffer, step_keys[0], ctx.config.batch_size)
         batch = _prepare_batch(ctx, carry.obs_stats, batch)
-        return ctx.agent.learn(learner, batch, key_learn)
+        return ctx.agent.learn(learner, batch, step_keys[1])
 
-    keys = jax.random.split(key, ctx.config.grad_updates_per_step)
     learner, metrics = jax.lax.scan(grad_step, carry.learner, keys)
     return learner, jax.tree.map(lambda m: jnp.mean(m, axis=0), metrics)
 
 
 def _update(ctx: _Context, carry: OffPolicyCarry) -> tuple[OffPolicyCarry, Metrics]:
     cfg = ctx.config
+    keys = _update_keys(cfg, carry.key)
     carry, (return_sum, length_sum, num_done, explore_metrics) = jax.lax.scan(
-        functools.partial(_collect_step, ctx), carry, None, length=cfg.train_frequency
+        functools.partial(_collect_step, ctx), carry.replace(key=keys.carry), keys.collect
     )
-    key, key_learn = jax.random.split(carry.key)
-    carry = carry.replace(key=key)
     learn = functools.partial(_learn_steps, ctx)
-    metric_shapes = jax.eval_shape(learn, carry, key_learn)[1]
+    metric_shapes = jax.eval_shape(learn, carry, keys.learn)[1]
 
     def skip(c: OffPolicyCarry, _: jax.Array) -> tuple[Any, Metrics]:
         return c.learner, jax.tree.map(lambda s: jnp.full(s.shape, jnp.nan, s.dtype), metric_shapes)
 
     learning = carry.env_steps >= cfg.learning_starts
-    learner, learn_metrics = jax.lax.cond(learning, learn, skip, carry, key_learn)
+    learner, learn_metrics = jax.lax.cond(learning, learn, skip, carry, keys.learn)
     carry = carry.replace(learner=learner)
 
     episodes = jnp.sum(num_done)
