@@ -14,7 +14,7 @@ import envs
 from envs.core import Environment
 from envs.spaces import Box, Discrete
 from jaxrl.agents import a2c, ppo, reinforce
-from jaxrl.agents import rollout as ro
+from jaxrl.agents import on_policy as ro
 from jaxrl.running_stats import init_stats, update_stats
 
 CARTPOLE, CARTPOLE_PARAMS = envs.make("CartPole-v1")

@@ -13,8 +13,8 @@ import pytest
 
 import envs
 from jaxrl.agents import pqn
+from jaxrl.agents.on_policy import Trajectory
 from jaxrl.agents.pqn import PQNConfig, make_policy, make_train
-from jaxrl.agents.rollout import Trajectory
 from jaxrl.algorithms import get_algorithm
 from jaxrl.evaluate import evaluate
 

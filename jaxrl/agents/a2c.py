@@ -11,8 +11,10 @@ advantages. Same networks, spaces, observation normalisation, reward scaling and
 data-parallel ``pmean_axis`` semantics as :mod:`jaxrl.agents.ppo` (whose one-epoch,
 one-minibatch, unclipped special case this is).
 
-The carry is a :class:`~jaxrl.agents.rollout.ActorCriticState`; trained parameters are
-``carry.params`` (with ``carry.obs_stats`` when observations are normalised).
+The loop is :mod:`jaxrl.agents.on_policy` (:func:`~jaxrl.agents.on_policy.actor_critic_agent`,
+shared with PPO); this module holds the config and the update rule. The carry is an
+:class:`~jaxrl.agents.on_policy.OnPolicyState`; trained parameters are ``carry.params``
+(with ``carry.obs_stats`` when observations are normalised).
 """
 
 from __future__ import annotations
@@ -21,31 +23,25 @@ import dataclasses
 from typing import Any
 
 import jax
-import jax.numpy as jnp
-import optax
 
 from envs.core import Environment
-from jaxrl.agents.optim import apply_gradients
-from jaxrl.agents.rollout import (
-    ActorCriticState,
+from jaxrl.agents.on_policy import (
     Batch,
-    act_with,
-    actor_critic_optimizer,
-    actor_critic_params,
-    build_actor_critic_agent,
+    RolloutBudget,
+    actor_critic_agent,
+    actor_critic_loss,
     check_actor_critic_config,
-    collect_gae_batch,
-    init_actor_critic,
-    make_vec_env,
-    pmean,
-    psum,
+    make_on_policy_policy,
+    make_on_policy_train,
+    squared_value_term,
+    whole_batch_rule,
 )
-from jaxrl.losses import normalize_advantages, policy_gradient_loss, value_loss
+from jaxrl.losses import policy_gradient_loss
 from jaxrl.training import Trainer
 
 
 @dataclasses.dataclass(frozen=True)
-class A2CConfig:
+class A2CConfig(RolloutBudget):
     """A2C hyperparameters (defaults learn CartPole-v1 in about 100k steps).
 
     Structural: ``num_envs, unroll_length, total_timesteps, normalize_observations,
@@ -81,98 +77,49 @@ class A2CConfig:
 
     @property
     def rollout_length(self) -> int:
+        """Steps per env per update."""
         return self.unroll_length
 
     @property
-    def batch_size(self) -> int:
-        """Transitions per update (per replica)."""
-        return self.num_envs * self.unroll_length
+    def num_minibatches(self) -> int:
+        """One minibatch: the whole batch (PPO's special case)."""
+        return 1
 
     @property
-    def num_updates(self) -> int:
-        return self.total_timesteps // self.batch_size
+    def update_epochs(self) -> int:
+        """One gradient step per update (PPO's special case)."""
+        return 1
+
+
+def a2c_policy_term(
+    log_prob: jax.Array, advantage: jax.Array, batch: Batch, config: A2CConfig
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """The vanilla policy-gradient surrogate ``-mean(A_t log pi(a_t|s_t))``."""
+    del batch, config
+    return policy_gradient_loss(log_prob, advantage), {}
 
 
 def a2c_loss(
     params: Any, network: Any, batch: Batch, config: A2CConfig
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Policy-gradient + ``vf_coef`` * value loss - ``ent_coef`` * entropy on the batch."""
-    dist, value = network.apply(params, batch.obs)
-    advantage = batch.advantage
-    if config.normalize_advantages:
-        advantage = normalize_advantages(advantage, axis_name=config.pmean_axis)
-    pg_loss = policy_gradient_loss(dist.log_prob(batch.action), advantage)
-    v_loss = value_loss(value, batch.target)
-    entropy = jnp.mean(dist.entropy())
-    loss = pg_loss + config.vf_coef * v_loss - config.ent_coef * entropy
-    return loss, {"policy_loss": pg_loss, "value_loss": v_loss, "entropy": entropy}
+    return actor_critic_loss(a2c_policy_term, squared_value_term, params, network, batch, config)
 
 
-def a2c_update(
-    state: ActorCriticState,
-    network: Any,
-    optimizer: optax.GradientTransformation,
-    vec_env: Any,
-    env_params: Any,
-    config: A2CConfig,
-) -> tuple[ActorCriticState, dict[str, jax.Array]]:
-    """One A2C iteration: rollout, GAE, one gradient step."""
-    key, key_rollout = jax.random.split(state.key)
-    state, batch, episode_return = collect_gae_batch(
-        key_rollout,
-        state,
-        network,
-        vec_env,
-        env_params,
-        length=config.rollout_length,
-        gamma=config.gamma,
-        gae_lambda=config.gae_lambda,
-        reward_scaling=config.reward_scaling,
-        normalize_observations=config.normalize_observations,
-        axis_name=config.pmean_axis,
-    )
-    grads, metrics = jax.grad(a2c_loss, has_aux=True)(state.params, network, batch, config)
-    grads = pmean(grads, config.pmean_axis)
-    params, opt_state = apply_gradients(optimizer, grads, state.opt_state, state.params)
-    update_step = state.update_step + 1
-    state = state.replace(
-        params=params,
-        opt_state=opt_state,
-        key=key,
-        update_step=update_step,
-    )
-    metrics = {
-        **pmean(metrics, config.pmean_axis),
-        "env_steps": update_step * psum(config.batch_size, config.pmean_axis),
-        "episode_return": episode_return,
-    }
-    return state, metrics
+def a2c_agent(config: A2CConfig, env: Environment, env_params: Any):
+    """A2C's :class:`~jaxrl.agents.on_policy.OnPolicyAgent`."""
+    return actor_critic_agent(config, env, env_params, "A2C", whole_batch_rule(a2c_loss))
 
 
 def make_train(config: A2CConfig, env: Environment, env_params: Any = None) -> Trainer:
     """A2C on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv)."""
-    env_params = env.default_params if env_params is None else env_params
-    _, _, network = build_actor_critic_agent(config, env, env_params, "A2C")
-    optimizer = actor_critic_optimizer(config, 1)
-    vec_env = make_vec_env(env, config.num_envs)
-
-    def init(key: jax.Array) -> ActorCriticState:
-        return init_actor_critic(key, network, optimizer, vec_env, env_params, config.pmean_axis)
-
-    def update(state: ActorCriticState) -> tuple[ActorCriticState, dict[str, jax.Array]]:
-        return a2c_update(state, network, optimizer, vec_env, env_params, config)
-
-    return Trainer(
-        init=init, update=update, num_updates=config.num_updates, params=actor_critic_params
-    )
+    return make_on_policy_train(a2c_agent, config, env, env_params)
 
 
 def make_policy(config: A2CConfig, env: Environment, env_params: Any = None):
     """``act(carry_or_params, obs, key=None) -> action``; greedy when ``key`` is None.
     Params: ``Trainer.params(carry)`` = ``carry.params``."""
-    env_params = env.default_params if env_params is None else env_params
-    obs_space, act_space, network = build_actor_critic_agent(config, env, env_params, "A2C")
-    return act_with(network, act_space, obs_space, config.normalize_observations)
+    return make_on_policy_policy(a2c_agent, config, env, env_params)
 
 
-__all__ = ["A2CConfig", "make_policy", "make_train"]
+__all__ = ["A2CConfig", "a2c_agent", "a2c_loss", "a2c_policy_term", "make_policy", "make_train"]

@@ -15,8 +15,10 @@ own ``num_envs`` envs (``num_envs`` and ``total_timesteps`` are per replica); gr
 advantage statistics and observation statistics are averaged over the axis, so all
 replicas hold identical parameters. ``env_steps`` then counts every replica's steps.
 
-The carry is a :class:`~jaxrl.agents.rollout.ActorCriticState`; trained parameters are
-``carry.params`` (with ``carry.obs_stats`` when observations are normalised).
+The loop is :mod:`jaxrl.agents.on_policy` (:func:`~jaxrl.agents.on_policy.actor_critic_agent`,
+shared with A2C); this module holds the config and the update rule. The carry is an
+:class:`~jaxrl.agents.on_policy.OnPolicyState`; trained parameters are ``carry.params``
+(with ``carry.obs_stats`` when observations are normalised).
 """
 
 from __future__ import annotations
@@ -26,26 +28,21 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import optax
 
 from envs.core import Environment
-from jaxrl.agents.optim import apply_gradients
-from jaxrl.agents.rollout import (
-    ActorCriticState,
+from jaxrl.agents.on_policy import (
     Batch,
-    act_with,
-    actor_critic_optimizer,
-    actor_critic_params,
-    build_actor_critic_agent,
+    RolloutBudget,
+    actor_critic_agent,
+    actor_critic_loss,
     check_actor_critic_config,
-    collect_gae_batch,
-    init_actor_critic,
-    make_vec_env,
-    pmean,
-    psum,
+    make_on_policy_policy,
+    make_on_policy_train,
+    minibatch_rule,
+    squared_value_term,
 )
 from jaxrl.config import check_divisible, check_positive_int, check_range
-from jaxrl.losses import normalize_advantages, ppo_clip_loss, value_loss
+from jaxrl.losses import ppo_clip_loss
 from jaxrl.training import Trainer
 
 # brax.training.agents.ppo.train argument names -> PPOConfig fields.
@@ -58,7 +55,7 @@ _BRAX_ALIASES = {
 
 
 @dataclasses.dataclass(frozen=True)
-class PPOConfig:
+class PPOConfig(RolloutBudget):
     """PPO hyperparameters. Defaults: purejaxrl's CartPole settings, except ``learning_rate``
     1e-3 (purejaxrl: 2.5e-4): CartPole-v1 return 500 on 16 of 16 seeds after 500k steps.
 
@@ -115,19 +112,6 @@ class PPOConfig:
         """Steps per env per update."""
         return self.unroll_length * self.num_unrolls
 
-    @property
-    def batch_size(self) -> int:
-        """Transitions per update (per replica)."""
-        return self.num_envs * self.rollout_length
-
-    @property
-    def minibatch_size(self) -> int:
-        return self.batch_size // self.num_minibatches
-
-    @property
-    def num_updates(self) -> int:
-        return self.total_timesteps // self.batch_size
-
     @classmethod
     def from_brax(
         cls,
@@ -183,115 +167,57 @@ def clipped_value_loss(
     return 0.5 * jnp.mean(jnp.maximum((value - target) ** 2, (clipped - target) ** 2))
 
 
+def ppo_policy_term(
+    log_prob: jax.Array, advantage: jax.Array, batch: Batch, config: PPOConfig
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """The clipped surrogate of the probability ratio (Schulman et al. 2017, eq. 7)."""
+    return ppo_clip_loss(log_prob, batch.log_prob, advantage, config.clip_eps)
+
+
+def ppo_value_term(value: jax.Array, batch: Batch, config: PPOConfig) -> jax.Array:
+    """:func:`clipped_value_loss` with ``clip_value_loss``, else the squared error."""
+    if config.clip_value_loss:
+        return clipped_value_loss(value, batch.value, batch.target, config.clip_eps)
+    return squared_value_term(value, batch, config)
+
+
 def ppo_loss(
     params: Any, network: Any, batch: Batch, config: PPOConfig
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Clipped surrogate + ``vf_coef`` * value loss - ``ent_coef`` * entropy, on a minibatch."""
-    dist, value = network.apply(params, batch.obs)
-    log_prob = dist.log_prob(batch.action)
-    advantage = batch.advantage
-    if config.normalize_advantages:
-        advantage = normalize_advantages(advantage, axis_name=config.pmean_axis)
-    pg_loss, aux = ppo_clip_loss(log_prob, batch.log_prob, advantage, config.clip_eps)
-    if config.clip_value_loss:
-        v_loss = clipped_value_loss(value, batch.value, batch.target, config.clip_eps)
-    else:
-        v_loss = value_loss(value, batch.target)
-    entropy = jnp.mean(dist.entropy())
-    loss = pg_loss + config.vf_coef * v_loss - config.ent_coef * entropy
-    return loss, {"policy_loss": pg_loss, "value_loss": v_loss, "entropy": entropy, **aux}
+    return actor_critic_loss(ppo_policy_term, ppo_value_term, params, network, batch, config)
 
 
-def sgd_epochs(
-    key: jax.Array,
-    params: Any,
-    opt_state: Any,
-    batch: Batch,
-    network: Any,
-    optimizer: optax.GradientTransformation,
-    config: PPOConfig,
-) -> tuple[Any, Any, dict[str, jax.Array]]:
-    """``update_epochs`` shuffled passes of ``num_minibatches`` gradient steps each."""
-    grad_fn = jax.grad(ppo_loss, has_aux=True)
-
-    def minibatch_step(carry, minibatch):
-        params, opt_state = carry
-        grads, metrics = grad_fn(params, network, minibatch, config)
-        grads = pmean(grads, config.pmean_axis)
-        return apply_gradients(optimizer, grads, opt_state, params), metrics
-
-    def epoch(carry, key):
-        perm = jax.random.permutation(key, config.batch_size)
-        shape = (config.num_minibatches, config.minibatch_size)
-        minibatches = jax.tree.map(lambda x: x[perm].reshape(shape + x.shape[1:]), batch)
-        return jax.lax.scan(minibatch_step, carry, minibatches)
-
-    keys = jax.random.split(key, config.update_epochs)
-    (params, opt_state), metrics = jax.lax.scan(epoch, (params, opt_state), keys)
-    return params, opt_state, jax.tree.map(jnp.mean, metrics)
+# PPO's update rule, (key, params, opt_state, batch, network, optimizer, config) ->
+# (params, opt_state, metrics): ``update_epochs`` shuffled passes of ``num_minibatches``
+# gradient steps of ppo_loss each (gradients averaged over ``pmean_axis``).
+sgd_epochs = minibatch_rule(ppo_loss)
 
 
-def ppo_update(
-    state: ActorCriticState,
-    network: Any,
-    optimizer: optax.GradientTransformation,
-    vec_env: Any,
-    env_params: Any,
-    config: PPOConfig,
-) -> tuple[ActorCriticState, dict[str, jax.Array]]:
-    """One PPO iteration: rollout, GAE, then the minibatch epochs."""
-    key, key_rollout, key_sgd = jax.random.split(state.key, 3)
-    state, batch, episode_return = collect_gae_batch(
-        key_rollout,
-        state,
-        network,
-        vec_env,
-        env_params,
-        length=config.rollout_length,
-        gamma=config.gamma,
-        gae_lambda=config.gae_lambda,
-        reward_scaling=config.reward_scaling,
-        normalize_observations=config.normalize_observations,
-        axis_name=config.pmean_axis,
-    )
-    params, opt_state, metrics = sgd_epochs(
-        key_sgd, state.params, state.opt_state, batch, network, optimizer, config
-    )
-    update_step = state.update_step + 1
-    state = state.replace(params=params, opt_state=opt_state, key=key, update_step=update_step)
-    steps = psum(config.batch_size, config.pmean_axis)
-    metrics = {
-        **pmean(metrics, config.pmean_axis),
-        "env_steps": update_step * steps,
-        "episode_return": episode_return,
-    }
-    return state, metrics
+def ppo_agent(config: PPOConfig, env: Environment, env_params: Any):
+    """PPO's :class:`~jaxrl.agents.on_policy.OnPolicyAgent`."""
+    return actor_critic_agent(config, env, env_params, "PPO", sgd_epochs)
 
 
 def make_train(config: PPOConfig, env: Environment, env_params: Any = None) -> Trainer:
     """PPO on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv)."""
-    env_params = env.default_params if env_params is None else env_params
-    _, _, network = build_actor_critic_agent(config, env, env_params, "PPO")
-    optimizer = actor_critic_optimizer(config, config.num_minibatches * config.update_epochs)
-    vec_env = make_vec_env(env, config.num_envs)
-
-    def init(key: jax.Array) -> ActorCriticState:
-        return init_actor_critic(key, network, optimizer, vec_env, env_params, config.pmean_axis)
-
-    def update(state: ActorCriticState) -> tuple[ActorCriticState, dict[str, jax.Array]]:
-        return ppo_update(state, network, optimizer, vec_env, env_params, config)
-
-    return Trainer(
-        init=init, update=update, num_updates=config.num_updates, params=actor_critic_params
-    )
+    return make_on_policy_train(ppo_agent, config, env, env_params)
 
 
 def make_policy(config: PPOConfig, env: Environment, env_params: Any = None):
     """``act(carry_or_params, obs, key=None) -> action``; greedy when ``key`` is None.
     Params: ``Trainer.params(carry)`` = ``carry.params``."""
-    env_params = env.default_params if env_params is None else env_params
-    obs_space, act_space, network = build_actor_critic_agent(config, env, env_params, "PPO")
-    return act_with(network, act_space, obs_space, config.normalize_observations)
+    return make_on_policy_policy(ppo_agent, config, env, env_params)
 
 
-__all__ = ["PPOConfig", "make_policy", "make_train"]
+__all__ = [
+    "PPOConfig",
+    "clipped_value_loss",
+    "make_policy",
+    "make_train",
+    "ppo_agent",
+    "ppo_loss",
+    "ppo_policy_term",
+    "ppo_value_term",
+    "sgd_epochs",
+]

@@ -2,7 +2,7 @@
 Learning") as a pure :class:`~jaxrl.training.Trainer`.
 
 One update = an epsilon-greedy rollout of ``rollout_len`` steps in each of ``num_envs``
-envs (:func:`jaxrl.agents.rollout.rollout`, the on-policy agents' collector), Q(lambda)
+envs (the shared on-policy loop of :mod:`jaxrl.agents.on_policy`), Q(lambda)
 targets over that rollout (:func:`jaxrl.returns.lambda_returns` with
 ``V(s'_t) = max_a Q(final_obs_t, a)``: truncated steps bootstrap from the observation
 reached before the auto-reset, terminated ones do not), then ``update_epochs`` shuffled
@@ -12,7 +12,8 @@ and no target network: LayerNorm in the Q-network keeps the bootstrapped regress
 the optimizer is RAdam behind global-norm clipping with an optionally annealed rate, as in
 the paper's code (purejaxql) and CleanRL's ``pqn.py``.
 
-The carry is a :class:`PQNState`; the trained Q-network parameters are ``carry.params``
+The carry is a :class:`PQNState` (the on-policy agents' :class:`~jaxrl.agents.on_policy.
+OnPolicyState`); the trained Q-network parameters are ``carry.params``
 (``trainer.params(carry)``), which :func:`make_policy`'s ``act`` accepts in place of it.
 
     config = PQNConfig(total_timesteps=100_000)
@@ -28,7 +29,6 @@ from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import flax.linen as nn
-import flax.struct
 import jax
 import jax.numpy as jnp
 import optax
@@ -36,18 +36,21 @@ import optax
 from envs.core import Environment
 from envs.spaces import Discrete, Space
 from jaxrl.agents.dqn import linear_schedule
-from jaxrl.agents.off_policy import check_action_space
-from jaxrl.agents.optim import apply_gradients
-from jaxrl.agents.optim import make_optimizer as make_adam
-from jaxrl.agents.rollout import (
+from jaxrl.agents.on_policy import (
+    OnPolicyAgent,
+    OnPolicyState,
+    RolloutBudget,
     Trajectory,
     check_spaces,
-    episode_return_mean,
-    make_vec_env,
-    reset,
-    rollout,
+    flatten_steps,
+    init_on_policy_state,
+    lambda_targets,
+    make_on_policy_policy,
+    make_on_policy_train,
+    sgd_epochs,
 )
-from jaxrl.agents.spaces import encode_obs, encoded_obs_shape
+from jaxrl.agents.optim import make_optimizer as make_adam
+from jaxrl.agents.spaces import check_action_space, encoded_obs_shape
 from jaxrl.config import (
     check_choice,
     check_divisible,
@@ -57,12 +60,13 @@ from jaxrl.config import (
     check_range,
 )
 from jaxrl.nets import ACTIVATIONS, MLP, orthogonal, torso_for
-from jaxrl.returns import lambda_returns
 from jaxrl.training import Trainer
+
+Metrics = dict[str, jax.Array]
 
 
 @dataclasses.dataclass(frozen=True)
-class PQNConfig:
+class PQNConfig(RolloutBudget):
     """PQN hyperparameters. Defaults: the paper's CartPole settings (purejaxql's
     ``pqn_cartpole.yaml``: 32 envs x 64 steps, 4 epochs x 16 minibatches, 2 x 256 LayerNorm
     MLP, RAdam lr 1e-4 annealed, rewards x 0.1, lambda 0.95) except epsilon ``1 -> 0.05``
@@ -128,17 +132,9 @@ class PQNConfig:
         check_hidden_sizes("hidden_sizes", self.hidden_sizes)
 
     @property
-    def batch_size(self) -> int:
-        """Transitions per update: ``num_envs * rollout_len``."""
-        return self.num_envs * self.rollout_len
-
-    @property
-    def minibatch_size(self) -> int:
-        return self.batch_size // self.num_minibatches
-
-    @property
-    def num_updates(self) -> int:
-        return self.total_timesteps // self.batch_size
+    def rollout_length(self) -> int:
+        """Steps per env per update (``rollout_len``)."""
+        return self.rollout_len
 
     @property
     def sgd_steps_per_update(self) -> int:
@@ -184,17 +180,8 @@ def _network(config: PQNConfig, env: Environment, env_params: Any) -> tuple[PQNQ
 
 # --------------------------------------------------------------------------- state
 
-
-@flax.struct.dataclass
-class PQNState:
-    """The carry of one run. Trained parameters: ``params``."""
-
-    params: Any  # Q-network parameters
-    opt_state: Any
-    env_state: Any  # VecEnv state [N]
-    obs: jax.Array  # [N, *obs] current encoded observations
-    key: jax.Array
-    update_step: jax.Array  # [] int32 updates done
+# The carry of one run. Trained parameters: ``params`` (Q-network parameters).
+PQNState = OnPolicyState
 
 
 class QBatch(NamedTuple):
@@ -242,8 +229,7 @@ def q_lambda_targets(
     """Q(lambda) targets ``[T, N]`` of a rollout: :func:`~jaxrl.returns.lambda_returns` of
     the scaled rewards with ``V(s'_t) = max_a Q(final_obs_t, a)`` per env."""
     next_value = jnp.max(qnet.apply(params, traj.final_obs), axis=-1)  # [T, N]
-    returns = jax.vmap(lambda_returns, in_axes=(1, 1, 1, 1, None, None), out_axes=1)
-    target = returns(
+    target = lambda_targets(
         traj.reward * config.reward_scaling,
         next_value,
         traj.terminated,
@@ -262,104 +248,59 @@ def q_loss(params: Any, qnet: PQNQNetwork, batch: QBatch) -> tuple[jax.Array, di
     return loss, {"loss": loss, "q_mean": jnp.mean(q_taken)}
 
 
-def sgd_epochs(
-    key: jax.Array,
-    params: Any,
-    opt_state: Any,
-    batch: Any,
-    loss_fn: Callable[[Any, Any], tuple[jax.Array, dict[str, jax.Array]]],
-    optimizer: optax.GradientTransformation,
-    epochs: int,
-    num_minibatches: int,
-) -> tuple[Any, Any, dict[str, jax.Array]]:
-    """``epochs`` passes over ``batch`` (leaves ``[B, ...]``), each a fresh permutation cut
-    into ``num_minibatches`` gradient steps of ``loss_fn(params, minibatch)``; metrics
-    averaged over all steps."""
-    size = jax.tree.leaves(batch)[0].shape[0]
-    grad_fn = jax.grad(loss_fn, has_aux=True)
-
-    def minibatch_step(carry, minibatch):
-        params, opt_state = carry
-        grads, metrics = grad_fn(params, minibatch)
-        return apply_gradients(optimizer, grads, opt_state, params), metrics
-
-    def epoch(carry, key):
-        perm = jax.random.permutation(key, size)
-        shape = (num_minibatches, size // num_minibatches)
-        minibatches = jax.tree.map(lambda x: x[perm].reshape(shape + x.shape[1:]), batch)
-        return jax.lax.scan(minibatch_step, carry, minibatches)
-
-    (params, opt_state), metrics = jax.lax.scan(
-        epoch, (params, opt_state), jax.random.split(key, epochs)
-    )
-    return params, opt_state, jax.tree.map(jnp.mean, metrics)
+# --------------------------------------------------------------------------- the agent
 
 
-# --------------------------------------------------------------------------- trainer
-
-
-class _Context(NamedTuple):
-    """Static pieces bound into :func:`init` / :func:`update` with ``functools.partial``."""
-
-    config: PQNConfig
-    qnet: PQNQNetwork
-    optimizer: optax.GradientTransformation
-    vec_env: Any
-    env_params: Any
-
-
-def init(ctx: _Context, key: jax.Array) -> PQNState:
-    key_params, key_env, key_run = jax.random.split(key, 3)
-    env_state, obs = reset(key_env, ctx.vec_env, ctx.env_params)
-    params = ctx.qnet.init(key_params, obs[0])
-    return PQNState(
-        params=params,
-        opt_state=ctx.optimizer.init(params),
-        env_state=env_state,
-        obs=obs,
-        key=key_run,
-        update_step=jnp.zeros((), jnp.int32),
-    )
-
-
-def update(ctx: _Context, state: PQNState) -> tuple[PQNState, dict[str, jax.Array]]:
-    """One PQN iteration: epsilon-greedy rollout, Q(lambda) targets, minibatch epochs."""
-    cfg = ctx.config
-    key, key_rollout, key_sgd = jax.random.split(state.key, 3)
-    env_steps = state.update_step * cfg.batch_size  # before this update
+def _behaviour(
+    qnet: PQNQNetwork, config: PQNConfig, state: PQNState
+) -> tuple[Callable[[jax.Array, jax.Array], tuple[jax.Array, jax.Array]], Metrics]:
+    """Epsilon-greedy acting; epsilon falls linearly with the env steps before this update."""
+    env_steps = state.update_step * config.batch_size
     epsilon = linear_schedule(
-        cfg.start_e, cfg.end_e, cfg.exploration_fraction * cfg.total_timesteps, env_steps
+        config.start_e,
+        config.end_e,
+        config.exploration_fraction * config.total_timesteps,
+        env_steps,
     )
 
     def act(key: jax.Array, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
-        action = epsilon_greedy(key, ctx.qnet.apply(state.params, obs), epsilon)
+        action = epsilon_greedy(key, qnet.apply(state.params, obs), epsilon)
         return action, jnp.zeros(action.shape, jnp.float32)
 
-    env_state, obs, traj = rollout(
-        key_rollout, ctx.vec_env, ctx.env_params, state.env_state, state.obs, act, cfg.rollout_len
-    )
-    target = q_lambda_targets(ctx.qnet, state.params, traj, cfg)
-    batch = QBatch(traj.obs, traj.action.astype(jnp.int32), target)
-    batch = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), batch)
+    return act, {"epsilon": jnp.asarray(epsilon, jnp.float32)}
+
+
+def _learn(
+    qnet: PQNQNetwork,
+    optimizer: optax.GradientTransformation,
+    config: PQNConfig,
+    state: PQNState,
+    traj: Trajectory,
+    key: jax.Array,
+) -> tuple[PQNState, Metrics]:
+    """Q(lambda) targets of the rollout, then the minibatch epochs of :func:`q_loss`."""
+    target = q_lambda_targets(qnet, state.params, traj, config)
+    batch = flatten_steps(QBatch(traj.obs, traj.action.astype(jnp.int32), target))
     params, opt_state, metrics = sgd_epochs(
-        key_sgd,
+        key,
         state.params,
         state.opt_state,
         batch,
-        lambda params, minibatch: q_loss(params, ctx.qnet, minibatch),
-        ctx.optimizer,
-        cfg.update_epochs,
-        cfg.num_minibatches,
+        lambda params, minibatch: q_loss(params, qnet, minibatch),
+        optimizer,
+        config.update_epochs,
+        config.num_minibatches,
     )
-    update_step = state.update_step + 1
-    state = PQNState(params, opt_state, env_state, obs, key, update_step)
-    metrics = {
-        **metrics,
-        "env_steps": update_step * cfg.batch_size,
-        "episode_return": episode_return_mean(traj.episode_return, traj.done),
-        "epsilon": jnp.asarray(epsilon, jnp.float32),
-    }
-    return state, metrics
+    return state.replace(params=params, opt_state=opt_state), metrics
+
+
+def _select(
+    qnet: PQNQNetwork, end_e: float, params: Any, obs: jax.Array, key: jax.Array | None
+) -> jax.Array:
+    q = qnet.apply(params, obs)
+    if key is None:
+        return jnp.argmax(q, axis=-1).astype(jnp.int32)
+    return epsilon_greedy(key, q, end_e)
 
 
 def pqn_params(state: PQNState) -> Any:
@@ -367,20 +308,27 @@ def pqn_params(state: PQNState) -> Any:
     return state.params
 
 
+def pqn_agent(config: PQNConfig, env: Environment, env_params: Any) -> OnPolicyAgent:
+    """PQN's :class:`~jaxrl.agents.on_policy.OnPolicyAgent`."""
+    qnet, _ = _network(config, env, env_params)
+    optimizer = make_optimizer(config)
+    return OnPolicyAgent(
+        init=functools.partial(init_on_policy_state, qnet, optimizer, None),
+        behaviour=functools.partial(_behaviour, qnet, config),
+        learn=functools.partial(_learn, qnet, optimizer, config),
+        params=pqn_params,
+        select=functools.partial(_select, qnet, config.end_e),
+        carry_type=PQNState,
+        num_envs=config.num_envs,
+        rollout_length=config.rollout_len,
+        num_updates=config.num_updates,
+    )
+
+
 def make_train(config: PQNConfig, env: Environment, env_params: Any = None) -> Trainer:
     """PQN on the base env ``env`` (discrete actions; wrapped here with
     AutoReset/EpisodeStatistics/VecEnv)."""
-    env_params = env.default_params if env_params is None else env_params
-    qnet, _ = _network(config, env, env_params)
-    ctx = _Context(
-        config, qnet, make_optimizer(config), make_vec_env(env, config.num_envs), env_params
-    )
-    return Trainer(
-        init=functools.partial(init, ctx),
-        update=functools.partial(update, ctx),
-        num_updates=config.num_updates,
-        params=pqn_params,
-    )
+    return make_on_policy_train(pqn_agent, config, env, env_params)
 
 
 def make_policy(
@@ -389,19 +337,7 @@ def make_policy(
     """``act(carry_or_params, obs, key=None) -> action``: greedy when ``key`` is None, else
     epsilon-greedy with ``end_e``. ``obs`` is a raw observation, batched or not; pass the
     :class:`PQNState` or its ``params``."""
-    env_params = env.default_params if env_params is None else env_params
-    qnet, obs_space = _network(config, env, env_params)
-
-    def act(carry_or_params: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
-        params = (
-            carry_or_params.params if isinstance(carry_or_params, PQNState) else carry_or_params
-        )
-        q = qnet.apply(params, encode_obs(obs_space, obs))
-        if key is None:
-            return jnp.argmax(q, axis=-1).astype(jnp.int32)
-        return epsilon_greedy(key, q, config.end_e)
-
-    return act
+    return make_on_policy_policy(pqn_agent, config, env, env_params)
 
 
 __all__ = [
@@ -413,6 +349,7 @@ __all__ = [
     "make_optimizer",
     "make_policy",
     "make_train",
+    "pqn_agent",
     "pqn_params",
     "q_lambda_targets",
     "q_loss",

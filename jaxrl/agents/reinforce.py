@@ -18,12 +18,15 @@ biases towards short horizons) without one. An episode still running after
 ``max_episode_steps`` is cut the same way, so set ``max_episode_steps`` to at least the
 env's time limit (CartPole-v1: 500).
 
-The carry is a :class:`ReinforceState`; trained parameters are ``carry.policy_params``.
+The loop is :mod:`jaxrl.agents.on_policy` (a fresh-episode :class:`~jaxrl.agents.on_policy.
+OnPolicyAgent`); this module holds the config, the targets and the update rule. The carry is
+a :class:`ReinforceState`; trained parameters are ``carry.policy_params``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any, NamedTuple
 
 import flax.linen as nn
@@ -35,21 +38,20 @@ import optax
 from envs.core import Environment
 from envs.spaces import Discrete
 from envs.wrappers import VecEnv
-from jaxrl.agents.optim import apply_gradients, make_optimizer
-from jaxrl.agents.rollout import (
+from jaxrl.agents.on_policy import (
+    OnPolicyAgent,
     Trajectory,
     check_spaces,
-    encode_obs,
-    encoded_obs_shape,
-    env_action,
-    episode_return_mean,
-    make_vec_env,
-    pmean,
-    psum,
+    first_episode_mask,
+    gradient_step,
+    make_on_policy_policy,
+    make_on_policy_train,
+    monte_carlo_returns,
     replica_key,
     reset,
-    rollout,
 )
+from jaxrl.agents.optim import make_optimizer
+from jaxrl.agents.spaces import encoded_obs_shape
 from jaxrl.config import (
     check_choice,
     check_finite_fields,
@@ -64,8 +66,9 @@ from jaxrl.losses import (
     value_loss,
 )
 from jaxrl.nets import ACTIVATIONS, ValueNet, policy_for, torso_for
-from jaxrl.returns import discounted_returns
 from jaxrl.training import Trainer
+
+Metrics = dict[str, jax.Array]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,21 +160,13 @@ def reinforce_params(state: ReinforceState) -> ReinforceParams:
     return ReinforceParams(policy=state.policy_params, value=state.value_params)
 
 
-def first_episode_mask(done: jax.Array) -> jax.Array:
-    """``[T, N]`` true up to and including each column's first ``done``."""
-    done = done.astype(jnp.int32)
-    return (jnp.cumsum(done, axis=0) - done) == 0
-
-
 class _Learner(NamedTuple):
-    """The static pieces of a run (modules, optimizers, env) that ``update`` closes over."""
+    """The static pieces of a run (modules, optimizers) bound into the agent's functions."""
 
     policy: nn.Module
     value: nn.Module
     policy_opt: optax.GradientTransformation
     value_opt: optax.GradientTransformation
-    vec_env: VecEnv
-    env_params: Any
 
 
 def monte_carlo_advantages(
@@ -179,8 +174,9 @@ def monte_carlo_advantages(
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``(alive [T, N], returns G_t [T, N], advantages gamma^t (G_t - b(S_t)) [T, N])``."""
     alive = first_episode_mask(traj.done)
-    returns_fn = jax.vmap(discounted_returns, in_axes=(1, 1, 1, 1, None), out_axes=1)
-    returns = returns_fn(traj.reward, next_value, traj.terminated, traj.truncated, config.gamma)
+    returns = monte_carlo_returns(
+        traj.reward, next_value, traj.terminated, traj.truncated, config.gamma
+    )
     advantage = returns - baseline
     if config.normalize_advantages:
         advantage = normalize_advantages(advantage, alive, config.pmean_axis)
@@ -190,26 +186,42 @@ def monte_carlo_advantages(
     return alive, returns, advantage
 
 
-def reinforce_update(
-    state: ReinforceState, learner: _Learner, config: ReinforceConfig
-) -> tuple[ReinforceState, dict[str, jax.Array]]:
-    """One update: ``num_envs`` fresh episodes, one step for the policy and the baseline."""
-    policy, value, axis = learner.policy, learner.value, config.pmean_axis
-    key, key_reset, key_rollout = jax.random.split(state.key, 3)
-    env_state, obs = reset(key_reset, learner.vec_env, learner.env_params)
-
-    def act(key, obs):
-        return policy.apply(state.policy_params, obs).sample_and_log_prob(key)
-
-    _, _, traj = rollout(
-        key_rollout,
-        learner.vec_env,
-        learner.env_params,
-        env_state,
-        obs,
-        act,
-        config.max_episode_steps,
+def _init(
+    learner: _Learner, config: ReinforceConfig, key: jax.Array, vec_env: VecEnv, env_params: Any
+) -> ReinforceState:
+    key_policy, key_value, key_env, key_run = jax.random.split(key, 4)
+    _, obs = reset(key_env, vec_env, env_params)
+    policy_params = learner.policy.init(key_policy, obs[0])
+    value_params = learner.value.init(key_value, obs[0]) if config.baseline else None
+    return ReinforceState(
+        policy_params=policy_params,
+        policy_opt_state=learner.policy_opt.init(policy_params),
+        value_params=value_params,
+        value_opt_state=learner.value_opt.init(value_params) if config.baseline else None,
+        key=replica_key(key_run, config.pmean_axis),
+        update_step=jnp.zeros((), jnp.int32),
+        env_steps=jnp.zeros((), jnp.int32),
     )
+
+
+def _behaviour(learner: _Learner, state: ReinforceState) -> tuple[Any, Metrics]:
+    def act(key: jax.Array, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        return learner.policy.apply(state.policy_params, obs).sample_and_log_prob(key)
+
+    return act, {}
+
+
+def reinforce_learn(
+    learner: _Learner,
+    config: ReinforceConfig,
+    state: ReinforceState,
+    traj: Trajectory,
+    key: None = None,
+) -> tuple[ReinforceState, Metrics]:
+    """One update on ``num_envs`` fresh episodes ``traj [T, N]``: one gradient step for the
+    policy and one for the baseline."""
+    del key
+    policy, value, axis = learner.policy, learner.value, config.pmean_axis
     if config.baseline:
         baseline = value.apply(state.value_params, traj.obs)
         next_value = value.apply(state.value_params, traj.final_obs)
@@ -217,77 +229,65 @@ def reinforce_update(
         baseline = next_value = jnp.zeros_like(traj.reward)
     alive, returns, advantage = monte_carlo_advantages(traj, baseline, next_value, config)
 
-    def policy_loss(params):
+    def policy_loss(params: Any, traj: Trajectory) -> tuple[jax.Array, Metrics]:
         dist = policy.apply(params, traj.obs)
         pg = policy_gradient_loss(dist.log_prob(traj.action), advantage, alive)
         entropy = -entropy_loss(dist.entropy(), alive)
         return pg - config.ent_coef * entropy, {"policy_loss": pg, "entropy": entropy}
 
-    grads, metrics = jax.grad(policy_loss, has_aux=True)(state.policy_params)
-    policy_params, policy_opt_state = apply_gradients(
-        learner.policy_opt, pmean(grads, axis), state.policy_opt_state, state.policy_params
+    policy_params, policy_opt_state, metrics = gradient_step(
+        policy_loss, learner.policy_opt, state.policy_params, state.policy_opt_state, traj, axis
     )
     state = state.replace(policy_params=policy_params, policy_opt_state=policy_opt_state)
     if config.baseline:
 
-        def baseline_loss(params):
-            return value_loss(value.apply(params, traj.obs), returns, alive)
+        def baseline_loss(params: Any, traj: Trajectory) -> tuple[jax.Array, Metrics]:
+            loss = value_loss(value.apply(params, traj.obs), returns, alive)
+            return loss, {"value_loss": loss}
 
-        metrics["value_loss"], grads = jax.value_and_grad(baseline_loss)(state.value_params)
-        value_params, value_opt_state = apply_gradients(
-            learner.value_opt, pmean(grads, axis), state.value_opt_state, state.value_params
+        value_params, value_opt_state, value_metrics = gradient_step(
+            baseline_loss, learner.value_opt, state.value_params, state.value_opt_state, traj, axis
         )
         state = state.replace(value_params=value_params, value_opt_state=value_opt_state)
-    steps = psum(jnp.sum(alive.astype(jnp.int32)), axis)
-    state = state.replace(
-        key=key, update_step=state.update_step + 1, env_steps=state.env_steps + steps
-    )
+        metrics = {**metrics, **value_metrics}
     lengths = jnp.sum(alive, axis=0).astype(jnp.float32)
-    metrics = {
-        **pmean(metrics, axis),
-        "env_steps": state.env_steps,
-        "episode_return": episode_return_mean(
-            traj.episode_return, jnp.logical_and(traj.done, alive), axis
-        ),
-        "episode_length": pmean(jnp.mean(lengths), axis),
-    }
-    return state, metrics
+    return state, {**metrics, "episode_length": jnp.mean(lengths)}
 
 
-def make_train(config: ReinforceConfig, env: Environment, env_params: Any = None) -> Trainer:
-    """REINFORCE on the base env ``env`` (wrapped with AutoReset/EpisodeStatistics/VecEnv)."""
-    env_params = env.default_params if env_params is None else env_params
+def _select(policy: nn.Module, params: Any, obs: jax.Array, key: jax.Array | None) -> jax.Array:
+    if isinstance(params, ReinforceParams):
+        params = params.policy
+    dist = policy.apply(params, obs)
+    return dist.mode() if key is None else dist.sample(key)
+
+
+def reinforce_agent(config: ReinforceConfig, env: Environment, env_params: Any) -> OnPolicyAgent:
+    """REINFORCE's :class:`~jaxrl.agents.on_policy.OnPolicyAgent` (fresh episodes)."""
     _, _, policy, value = _networks(config, env, env_params)
     learner = _Learner(
         policy=policy,
         value=value,
         policy_opt=make_optimizer(config.learning_rate, config.max_grad_norm),
         value_opt=make_optimizer(config.value_learning_rate, config.max_grad_norm),
-        vec_env=make_vec_env(env, config.num_envs),
-        env_params=env_params,
+    )
+    return OnPolicyAgent(
+        init=functools.partial(_init, learner, config),
+        behaviour=functools.partial(_behaviour, learner),
+        learn=functools.partial(reinforce_learn, learner, config),
+        params=reinforce_params,
+        select=functools.partial(_select, policy),
+        carry_type=ReinforceState,
+        num_envs=config.num_envs,
+        rollout_length=config.max_episode_steps,
+        num_updates=config.num_updates,
+        fresh_episodes=True,
+        axis_name=config.pmean_axis,
     )
 
-    def init(key: jax.Array) -> ReinforceState:
-        key_policy, key_value, key_env, key_run = jax.random.split(key, 4)
-        _, obs = reset(key_env, learner.vec_env, env_params)
-        policy_params = policy.init(key_policy, obs[0])
-        value_params = value.init(key_value, obs[0]) if config.baseline else None
-        return ReinforceState(
-            policy_params=policy_params,
-            policy_opt_state=learner.policy_opt.init(policy_params),
-            value_params=value_params,
-            value_opt_state=learner.value_opt.init(value_params) if config.baseline else None,
-            key=replica_key(key_run, config.pmean_axis),
-            update_step=jnp.zeros((), jnp.int32),
-            env_steps=jnp.zeros((), jnp.int32),
-        )
 
-    def update(state: ReinforceState) -> tuple[ReinforceState, dict[str, jax.Array]]:
-        return reinforce_update(state, learner, config)
-
-    return Trainer(
-        init=init, update=update, num_updates=config.num_updates, params=reinforce_params
-    )
+def make_train(config: ReinforceConfig, env: Environment, env_params: Any = None) -> Trainer:
+    """REINFORCE on the base env ``env`` (wrapped with AutoReset/EpisodeStatistics/VecEnv)."""
+    return make_on_policy_train(reinforce_agent, config, env, env_params)
 
 
 def make_policy(config: ReinforceConfig, env: Environment, env_params: Any = None):
@@ -296,18 +296,7 @@ def make_policy(config: ReinforceConfig, env: Environment, env_params: Any = Non
     ``params_or_carry``: the carry, ``Trainer.params(carry)`` (a :class:`ReinforceParams`) or
     the bare policy parameters ``carry.policy_params``.
     """
-    env_params = env.default_params if env_params is None else env_params
-    obs_space, act_space, policy, _ = _networks(config, env, env_params)
-
-    def act(params_or_carry: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
-        if isinstance(params_or_carry, ReinforceState):
-            params_or_carry = reinforce_params(params_or_carry)
-        if isinstance(params_or_carry, ReinforceParams):
-            params_or_carry = params_or_carry.policy
-        dist = policy.apply(params_or_carry, encode_obs(obs_space, obs))
-        return env_action(act_space, dist.mode() if key is None else dist.sample(key))
-
-    return act
+    return make_on_policy_policy(reinforce_agent, config, env, env_params)
 
 
 __all__ = [
@@ -318,6 +307,7 @@ __all__ = [
     "make_policy",
     "make_train",
     "monte_carlo_advantages",
+    "reinforce_agent",
+    "reinforce_learn",
     "reinforce_params",
-    "reinforce_update",
 ]

@@ -1,0 +1,320 @@
+"""The actor-critic agent of A2C and PPO on the shared loop (:mod:`.loop`).
+
+:func:`actor_critic_agent` builds the :class:`~jaxrl.agents.on_policy.loop.OnPolicyAgent`
+both learners run: separate policy and value networks (:func:`build_actor_critic`), the
+policy's samples as the behaviour, and a ``learn`` that evaluates ``V(s_t)`` and
+``V(s'_t)``, computes GAE (:func:`gae_batch`) and hands the flattened :class:`Batch` to the
+learner's update rule (PPO: minibatch epochs of the clipped surrogate; A2C: one step of the
+vanilla policy gradient), both of :func:`actor_critic_loss` with their own policy and value
+terms. Configs share :func:`check_actor_critic_config` and the
+optimizer :func:`actor_critic_optimizer`.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+
+from envs.core import Environment
+from envs.spaces import Discrete, Space
+from jaxrl.agents.on_policy.loop import OnPolicyAgent, OnPolicyState, init_on_policy_state
+from jaxrl.agents.on_policy.rollout import Trajectory, check_spaces, flatten_steps
+from jaxrl.agents.on_policy.sgd import LossFn, gradient_step, sgd_epochs
+from jaxrl.agents.on_policy.targets import gae
+from jaxrl.agents.optim import make_optimizer
+from jaxrl.agents.spaces import encoded_obs_shape
+from jaxrl.config import (
+    check_choice,
+    check_finite_fields,
+    check_hidden_sizes,
+    check_positive_int,
+    check_range,
+)
+from jaxrl.losses import normalize_advantages, value_loss
+from jaxrl.nets import ACTIVATIONS, ActorCritic, actor_critic_for
+
+Metrics = dict[str, jax.Array]
+
+# The carry of A2C and PPO. Trained parameters: ``params`` (with ``obs_stats``).
+ActorCriticState = OnPolicyState
+
+
+class Batch(NamedTuple):
+    """Flattened actor-critic training data; every field is ``[B, ...]`` with ``B = T * N``."""
+
+    obs: jax.Array  # [B, *obs] as the policy saw it (normalised if enabled)
+    action: jax.Array  # [B, *act]
+    log_prob: jax.Array  # [B] behaviour log-probabilities
+    value: jax.Array  # [B] V(s_t) at collection time
+    advantage: jax.Array  # [B] GAE
+    target: jax.Array  # [B] value targets (lambda-returns) = advantage + value
+
+
+# (log_prob [B], advantage [B], batch, config) -> (policy loss [], extra metrics)
+PolicyTerm = Callable[[jax.Array, jax.Array, Batch, Any], tuple[jax.Array, Metrics]]
+# (value [B], batch, config) -> value loss []
+ValueTerm = Callable[[jax.Array, Batch, Any], jax.Array]
+# (params, network, batch, config) -> (loss [], metrics)
+Loss = Callable[[Any, nn.Module, Batch, Any], tuple[jax.Array, Metrics]]
+# (key, params, opt_state, batch, network, optimizer, config) -> (params, opt_state, metrics)
+UpdateRule = Callable[..., tuple[Any, Any, Metrics]]
+
+
+# --------------------------------------------------------------------------- configs
+
+
+def check_actor_critic_config(config: Any) -> None:
+    """``__post_init__`` checks of the fields A2C and PPO configs share (run first)."""
+    check_finite_fields(config)
+    check_positive_int("num_envs", config.num_envs)
+    check_positive_int("unroll_length", config.unroll_length)
+    check_positive_int("total_timesteps", config.total_timesteps)
+    check_range("learning_rate", config.learning_rate, 0.0, low_open=True)
+    check_range("gamma", config.gamma, 0.0, 1.0)
+    check_range("gae_lambda", config.gae_lambda, 0.0, 1.0)
+    check_range("ent_coef", config.ent_coef, 0.0)
+    check_range("vf_coef", config.vf_coef, 0.0)
+    check_range("max_grad_norm", config.max_grad_norm, 0.0, low_open=True)
+    check_range("reward_scaling", config.reward_scaling, 0.0, low_open=True)
+    check_choice("activation", config.activation, tuple(ACTIVATIONS))
+    check_hidden_sizes("hidden_sizes", config.hidden_sizes)
+    if config.pmean_axis is not None and not isinstance(config.pmean_axis, str):
+        raise ValueError(f"pmean_axis must be None or an axis name, got {config.pmean_axis!r}")
+    if config.init_log_std is not None:
+        check_range("init_log_std", config.init_log_std, -20.0, 5.0)
+
+
+def check_actor_critic_env(
+    config: Any, env: Environment, env_params: Any, agent: str
+) -> tuple[Space, Space]:
+    """The env's spaces; ``ValueError`` for unsupported ones and continuous-only settings."""
+    obs_space, act_space = check_spaces(env, env_params, agent)
+    if isinstance(act_space, Discrete) and config.init_log_std is not None:
+        raise ValueError(
+            f"init_log_std is for continuous (Box) action spaces; {env.name} has {act_space!r}"
+        )
+    return obs_space, act_space
+
+
+def build_actor_critic(config: Any, obs_space: Space, act_space: Space) -> ActorCritic:
+    """Separate policy / value MLPs (or CNNs) of ``config.hidden_sizes``."""
+    init_log_std = 0.0 if config.init_log_std is None else config.init_log_std
+    return actor_critic_for(
+        act_space,
+        encoded_obs_shape(obs_space),
+        config.hidden_sizes,
+        config.activation,
+        init_log_std,
+    )
+
+
+def actor_critic_optimizer(config: Any, steps_per_update: int) -> optax.GradientTransformation:
+    """A2C/PPO's :func:`~jaxrl.agents.optim.make_optimizer`: ``clip_by_global_norm(
+    max_grad_norm)`` + Adam (eps 1e-5). With ``anneal_lr`` the rate falls linearly per update
+    (``steps_per_update`` optimizer steps) to 0 after ``num_updates`` (CleanRL's schedule)."""
+    if config.anneal_lr:
+        num_updates = config.num_updates
+
+        def learning_rate(count):
+            done = (count // steps_per_update).astype(jnp.float32)
+            return config.learning_rate * (1.0 - done / num_updates)
+
+    else:
+        learning_rate = config.learning_rate
+    return make_optimizer(learning_rate, config.max_grad_norm, eps=1e-5)
+
+
+# --------------------------------------------------------------------------- losses, rules
+
+
+def actor_critic_loss(
+    policy_term: PolicyTerm,
+    value_term: ValueTerm,
+    params: Any,
+    network: nn.Module,
+    batch: Batch,
+    config: Any,
+) -> tuple[jax.Array, Metrics]:
+    """``policy_term + vf_coef * value_term - ent_coef * mean entropy`` on a (mini)batch
+    ``[B]``; advantages are standardised first with ``config.normalize_advantages``."""
+    dist, value = network.apply(params, batch.obs)
+    log_prob = dist.log_prob(batch.action)
+    advantage = batch.advantage
+    if config.normalize_advantages:
+        advantage = normalize_advantages(advantage, axis_name=config.pmean_axis)
+    pg_loss, aux = policy_term(log_prob, advantage, batch, config)
+    v_loss = value_term(value, batch, config)
+    entropy = jnp.mean(dist.entropy())
+    loss = pg_loss + config.vf_coef * v_loss - config.ent_coef * entropy
+    return loss, {"policy_loss": pg_loss, "value_loss": v_loss, "entropy": entropy, **aux}
+
+
+def squared_value_term(value: jax.Array, batch: Batch, config: Any) -> jax.Array:
+    """``0.5 mean((V(s_t) - G^lambda_t)^2)``."""
+    del config
+    return value_loss(value, batch.target)
+
+
+def _bind(loss: Loss, network: nn.Module, config: Any) -> LossFn:
+    def loss_fn(params: Any, batch: Batch) -> tuple[jax.Array, Metrics]:
+        return loss(params, network, batch, config)
+
+    return loss_fn
+
+
+def whole_batch_rule(loss: Loss) -> UpdateRule:
+    """The update rule of one gradient step of ``loss`` on the whole batch (A2C)."""
+
+    def rule(
+        key: jax.Array,
+        params: Any,
+        opt_state: Any,
+        batch: Batch,
+        network: nn.Module,
+        optimizer: optax.GradientTransformation,
+        config: Any,
+    ) -> tuple[Any, Any, Metrics]:
+        del key
+        loss_fn = _bind(loss, network, config)
+        return gradient_step(loss_fn, optimizer, params, opt_state, batch, config.pmean_axis)
+
+    return rule
+
+
+def minibatch_rule(loss: Loss) -> UpdateRule:
+    """The update rule of ``config.update_epochs`` shuffled passes of
+    ``config.num_minibatches`` gradient steps of ``loss`` each (PPO)."""
+
+    def rule(
+        key: jax.Array,
+        params: Any,
+        opt_state: Any,
+        batch: Batch,
+        network: nn.Module,
+        optimizer: optax.GradientTransformation,
+        config: Any,
+    ) -> tuple[Any, Any, Metrics]:
+        loss_fn, axis = _bind(loss, network, config), config.pmean_axis
+        epochs, minibatches = config.update_epochs, config.num_minibatches
+        return sgd_epochs(
+            key, params, opt_state, batch, loss_fn, optimizer, epochs, minibatches, axis
+        )
+
+    return rule
+
+
+# --------------------------------------------------------------------------- the agent
+
+
+def _policy(network: nn.Module, params: Any, obs: jax.Array) -> Any:
+    return network.apply(params, obs, method=lambda m, o: m.policy(o))
+
+
+def _value(network: nn.Module, params: Any, obs: jax.Array) -> jax.Array:
+    return network.apply(params, obs, method=lambda m, o: m.value(o))
+
+
+def gae_batch(network: nn.Module, params: Any, traj: Trajectory, config: Any) -> Batch:
+    """The flattened :class:`Batch` ``[T * N]`` of a (normalised) trajectory ``[T, N]``:
+    ``V(s_t)``, ``V(s'_t)`` of ``final_obs``, GAE of the scaled rewards and its targets."""
+    value = _value(network, params, traj.obs)  # [T, N]
+    next_value = _value(network, params, traj.final_obs)  # [T, N]
+    advantage = gae(
+        traj.reward * config.reward_scaling,
+        value,
+        next_value,
+        traj.terminated,
+        traj.truncated,
+        config.gamma,
+        config.gae_lambda,
+    )
+    batch = Batch(traj.obs, traj.action, traj.log_prob, value, advantage, advantage + value)
+    return flatten_steps(batch)
+
+
+def _behaviour(network: nn.Module, state: OnPolicyState) -> tuple[Callable, Metrics]:
+    def act(key: jax.Array, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        return _policy(network, state.params, obs).sample_and_log_prob(key)
+
+    return act, {}
+
+
+def _learn(
+    network: nn.Module,
+    optimizer: optax.GradientTransformation,
+    rule: UpdateRule,
+    config: Any,
+    state: OnPolicyState,
+    traj: Trajectory,
+    key: jax.Array,
+) -> tuple[OnPolicyState, Metrics]:
+    batch = gae_batch(network, state.params, traj, config)
+    params, opt_state, metrics = rule(
+        key, state.params, state.opt_state, batch, network, optimizer, config
+    )
+    return state.replace(params=params, opt_state=opt_state), metrics
+
+
+def _select(network: nn.Module, params: Any, obs: jax.Array, key: jax.Array | None) -> jax.Array:
+    dist = _policy(network, params, obs)
+    return dist.mode() if key is None else dist.sample(key)
+
+
+def actor_critic_params(state: OnPolicyState) -> Any:
+    """``Trainer.params`` of A2C/PPO: the policy and value network parameters."""
+    return state.params
+
+
+def actor_critic_agent(
+    config: Any,
+    env: Environment,
+    env_params: Any,
+    name: str,
+    rule: UpdateRule,
+) -> OnPolicyAgent:
+    """A2C/PPO's agent: ``rule`` updates the parameters on each GAE :class:`Batch` with the
+    optimizer of :func:`actor_critic_optimizer` (``config.update_epochs *
+    config.num_minibatches`` steps per update)."""
+    obs_space, act_space = check_actor_critic_env(config, env, env_params, name)
+    network = build_actor_critic(config, obs_space, act_space)
+    optimizer = actor_critic_optimizer(config, config.num_minibatches * config.update_epochs)
+    return OnPolicyAgent(
+        init=functools.partial(init_on_policy_state, network, optimizer, config.pmean_axis),
+        behaviour=functools.partial(_behaviour, network),
+        learn=functools.partial(_learn, network, optimizer, rule, config),
+        params=actor_critic_params,
+        select=functools.partial(_select, network),
+        carry_type=OnPolicyState,
+        num_envs=config.num_envs,
+        rollout_length=config.rollout_length,
+        num_updates=config.num_updates,
+        normalize_observations=config.normalize_observations,
+        axis_name=config.pmean_axis,
+    )
+
+
+__all__ = [
+    "ActorCriticState",
+    "Batch",
+    "Loss",
+    "PolicyTerm",
+    "UpdateRule",
+    "ValueTerm",
+    "actor_critic_agent",
+    "actor_critic_loss",
+    "actor_critic_optimizer",
+    "actor_critic_params",
+    "build_actor_critic",
+    "check_actor_critic_config",
+    "check_actor_critic_env",
+    "gae_batch",
+    "minibatch_rule",
+    "squared_value_term",
+    "whole_batch_rule",
+]
