@@ -1,7 +1,10 @@
-"""Target-network updates: Polyak averaging and periodic (hard) copies.
+"""Bootstrapped TD targets and target-network updates.
 
-Both are pure functions of parameter pytrees; ``tau`` and ``step`` may be traced (a sweep
-can vmap over ``tau``), so there is no Python control flow on them.
+:func:`bootstrap_target` is the one-step target every off-policy agent regresses onto;
+:func:`polyak_update` and :func:`periodic_update` move the target networks that produce its
+next-state values. All are pure functions (of arrays and parameter pytrees); ``gamma``,
+``tau`` and ``step`` may be traced (a sweep can vmap over them), so there is no Python
+control flow on them.
 """
 
 from __future__ import annotations
@@ -10,6 +13,17 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+
+
+def bootstrap_target(
+    r_t: jax.Array, terminated_t: jax.Array, v_t: jax.Array, gamma: jax.Array | float
+) -> jax.Array:
+    """One-step TD target ``r_t + gamma (1 - terminated_t) v_t`` (any matching shapes).
+
+    ``v_t`` is the value of the *next* observation (``final_obs``); truncated steps keep the
+    bootstrap, true terminals drop it.
+    """
+    return r_t + gamma * (1.0 - terminated_t.astype(jnp.float32)) * v_t
 
 
 def polyak_update(target: Any, online: Any, tau: jax.Array | float) -> Any:
@@ -34,4 +48,4 @@ def periodic_update(
     return jax.tree.map(lambda u, t: jnp.where(due, u, t), updated, target)
 
 
-__all__ = ["periodic_update", "polyak_update"]
+__all__ = ["bootstrap_target", "periodic_update", "polyak_update"]

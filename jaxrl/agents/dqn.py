@@ -29,17 +29,15 @@ from jaxrl.agents.exploration import epsilon_greedy
 from jaxrl.agents.off_policy import (
     OffPolicyAgent,
     OffPolicyConfig,
-    bootstrap_target,
-    check_action_space,
     make_act,
     make_off_policy_train,
-    obs_shape,
 )
 from jaxrl.agents.optim import apply_gradients, make_optimizer
+from jaxrl.agents.spaces import check_action_space, obs_shape
 from jaxrl.config import check_choice, check_positive_int, check_range
 from jaxrl.nets.qnets import DiscreteQNetwork
 from jaxrl.replay import Transition
-from jaxrl.targets import periodic_update
+from jaxrl.targets import bootstrap_target, periodic_update
 from jaxrl.training import Trainer
 
 

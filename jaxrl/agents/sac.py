@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Any, NamedTuple
+from typing import Any
 
 import flax.struct
 import jax
@@ -30,23 +30,20 @@ import jax.numpy as jnp
 import optax
 
 from envs.core import Environment
-from envs.spaces import Box
 from jaxrl.agents.off_policy import (
     ActorCriticParams,
     OffPolicyAgent,
     OffPolicyConfig,
-    bootstrap_target,
-    check_action_space,
+    actor_critic,
     make_act,
     make_off_policy_train,
-    obs_shape,
 )
 from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.config import check_positive_int, check_range
 from jaxrl.nets.distributions import TanhGaussian
-from jaxrl.nets.qnets import CriticEnsemble, GaussianActor
+from jaxrl.nets.qnets import GaussianActor
 from jaxrl.replay import Transition
-from jaxrl.targets import periodic_update
+from jaxrl.targets import bootstrap_target, periodic_update
 from jaxrl.training import Trainer
 
 
@@ -83,75 +80,49 @@ class SACState:
     step: jax.Array  # [] int32 gradient updates done
 
 
-class _Nets(NamedTuple):
-    actor: GaussianActor
-    critic: CriticEnsemble
-    actor_opt: optax.GradientTransformation
-    critic_opt: optax.GradientTransformation
-    alpha_opt: optax.GradientTransformation
-
-
-def _nets(config: SACConfig, env: Environment, env_params: Any) -> _Nets:
+def _nets(config: SACConfig, env: Environment, env_params: Any) -> actor_critic.ActorCriticNets:
     """The networks and optimizers of ``make_train`` and ``make_policy`` (built in one place)."""
-    space = check_action_space(env, env_params, "SAC", Box)
-    kw = dict(
-        obs_shape=obs_shape(env, env_params),
-        hidden=config.hidden_sizes,
-        activation=config.activation,
-    )
-    return _Nets(
-        actor=GaussianActor(action_dim=int(space.shape[-1]), **kw),
-        critic=CriticEnsemble(num_critics=config.num_critics, **kw),
-        actor_opt=make_optimizer(config.learning_rate, config.max_grad_norm),
-        critic_opt=make_optimizer(config.learning_rate, config.max_grad_norm),
-        alpha_opt=make_optimizer(config.learning_rate),
-    )
+    return actor_critic.make_nets(config, env, env_params, "SAC", GaussianActor, config.num_critics)
 
 
-def _policy(nets: _Nets, actor_params: Any, obs: jax.Array) -> TanhGaussian:
+def _policy(nets: actor_critic.ActorCriticNets, actor_params: Any, obs: jax.Array) -> TanhGaussian:
     return TanhGaussian(*nets.actor.apply(actor_params, obs))
 
 
-def _params(state: SACState) -> ActorCriticParams:
-    return ActorCriticParams(actor=state.actor_params, critic=state.critic_params)
-
-
-def _init(config: SACConfig, nets: _Nets, key: jax.Array) -> SACState:
-    key_actor, key_critic = jax.random.split(key)
-    obs = jnp.zeros(nets.actor.obs_shape, jnp.float32)
-    action = jnp.zeros((nets.actor.action_dim,), jnp.float32)
-    actor_params = nets.actor.init(key_actor, obs)
-    critic_params = nets.critic.init(key_critic, obs, action)
+def _init(
+    config: SACConfig,
+    nets: actor_critic.ActorCriticNets,
+    alpha_opt: optax.GradientTransformation,
+    key: jax.Array,
+) -> SACState:
+    params = actor_critic.init_params(nets, key)
     log_alpha = jnp.log(jnp.asarray(config.init_alpha, jnp.float32))
     return SACState(
-        actor_params=actor_params,
-        critic_params=critic_params,
-        target_critic_params=critic_params,
+        actor_params=params.actor,
+        critic_params=params.critic,
+        target_critic_params=params.critic,
         log_alpha=log_alpha,
-        actor_opt_state=nets.actor_opt.init(actor_params),
-        critic_opt_state=nets.critic_opt.init(critic_params),
-        alpha_opt_state=nets.alpha_opt.init(log_alpha),
+        actor_opt_state=nets.actor_opt.init(params.actor),
+        critic_opt_state=nets.critic_opt.init(params.critic),
+        alpha_opt_state=alpha_opt.init(log_alpha),
         step=jnp.zeros((), jnp.int32),
     )
 
 
 def _explore(
-    nets: _Nets, state: SACState, obs: jax.Array, key: jax.Array, env_steps: jax.Array
+    nets: actor_critic.ActorCriticNets,
+    state: SACState,
+    obs: jax.Array,
+    key: jax.Array,
+    env_steps: jax.Array,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Samples ``a ~ pi(.|obs)``, ``[N, A]`` in ``(-1, 1)``."""
     del env_steps
     return _policy(nets, state.actor_params, obs).sample(key), {}
 
 
-def _critic_loss(
-    nets: _Nets, critic_params: Any, batch: Transition, target: jax.Array
-) -> tuple[jax.Array, jax.Array]:
-    q = nets.critic.apply(critic_params, batch.obs, batch.action)  # [C, B]
-    return jnp.sum(jnp.mean((q - target[None]) ** 2, axis=-1)), q
-
-
 def _actor_loss(
-    nets: _Nets,
+    nets: actor_critic.ActorCriticNets,
     actor_params: Any,
     critic_params: Any,
     alpha: jax.Array,
@@ -168,7 +139,12 @@ def _alpha_loss(log_alpha: jax.Array, log_prob: jax.Array, target_entropy: jax.A
 
 
 def _learn(
-    config: SACConfig, nets: _Nets, state: SACState, batch: Transition, key: jax.Array
+    config: SACConfig,
+    nets: actor_critic.ActorCriticNets,
+    alpha_opt: optax.GradientTransformation,
+    state: SACState,
+    batch: Transition,
+    key: jax.Array,
 ) -> tuple[SACState, dict[str, jax.Array]]:
     key_next, key_actor = jax.random.split(key)
     alpha = jnp.exp(state.log_alpha)
@@ -182,11 +158,8 @@ def _learn(
     target = jax.lax.stop_gradient(
         bootstrap_target(batch.reward, batch.terminated, v_next, config.gamma)
     )
-    (critic_loss, q), grads = jax.value_and_grad(_critic_loss, argnums=1, has_aux=True)(
-        nets, state.critic_params, batch, target
-    )
-    critic_params, critic_opt_state = apply_gradients(
-        nets.critic_opt, grads, state.critic_opt_state, state.critic_params
+    critic_params, critic_opt_state, critic_loss, q = actor_critic.critic_update(
+        nets, state.critic_params, state.critic_opt_state, batch, target
     )
 
     # Actor, against the updated critics.
@@ -202,7 +175,7 @@ def _learn(
     log_prob = jax.lax.stop_gradient(log_prob)
     alpha_loss, grads = jax.value_and_grad(_alpha_loss)(state.log_alpha, log_prob, target_entropy)
     log_alpha, alpha_opt_state = apply_gradients(
-        nets.alpha_opt, grads, state.alpha_opt_state, state.log_alpha
+        alpha_opt, grads, state.alpha_opt_state, state.log_alpha
     )
     if not config.autotune:
         log_alpha, alpha_opt_state = state.log_alpha, state.alpha_opt_state
@@ -234,11 +207,12 @@ def _learn(
 def make_train(config: SACConfig, env: Environment, env_params: Any) -> Trainer:
     """SAC trainer on the base env ``env`` (``Box`` actions); see :mod:`off_policy`."""
     nets = _nets(config, env, env_params)
+    alpha_opt = make_optimizer(config.learning_rate)
     agent = OffPolicyAgent(
-        init=functools.partial(_init, config, nets),
+        init=functools.partial(_init, config, nets, alpha_opt),
         explore=functools.partial(_explore, nets),
-        learn=functools.partial(_learn, config, nets),
-        params=_params,
+        learn=functools.partial(_learn, config, nets, alpha_opt),
+        params=actor_critic.trainable_params,
     )
     return make_off_policy_train(config, env, env_params, agent)
 
@@ -253,7 +227,7 @@ def make_policy(config: SACConfig, env: Environment, env_params: Any):
         pi = _policy(nets, params.actor, obs)
         return pi.mode() if key is None else pi.sample(key)
 
-    return make_act(config, env, env_params, _params, select)
+    return make_act(config, env, env_params, actor_critic.trainable_params, select)
 
 
 __all__ = ["SACConfig", "SACState", "make_policy", "make_train"]

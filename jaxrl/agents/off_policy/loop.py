@@ -21,11 +21,12 @@ the env, so the buffer, the networks and the policy all see encoded observations
 multiplied by ``reward_scaling`` and observations normalised by running statistics
 (``normalize_observations``, :mod:`jaxrl.running_stats`) when a minibatch is drawn; the
 buffer keeps unnormalised values.
+
+Keys: each iteration splits ``carry.key`` once into all the keys it uses (:class:`_UpdateKeys`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -38,103 +39,13 @@ from envs.core import Environment
 from envs.spaces import Box, Discrete, Space
 from envs.wrappers import AutoReset, EpisodeStatistics, RescaleAction, VecEnv
 from jaxrl.agents.exploration import uniform_actions
-from jaxrl.agents.optim import make_optimizer
-from jaxrl.agents.spaces import check_action_space, encode_obs, obs_shape
-from jaxrl.config import (
-    check_choice,
-    check_finite_fields,
-    check_hidden_sizes,
-    check_positive_int,
-    check_range,
-)
-from jaxrl.nets import ACTIVATIONS
+from jaxrl.agents.off_policy.config import OffPolicyConfig
+from jaxrl.agents.spaces import encode_obs, obs_shape
 from jaxrl.replay import ReplayBuffer, Transition, add_batch, init_buffer, sample
 from jaxrl.running_stats import RunningStats, init_stats, normalize, update_stats
 from jaxrl.training import Trainer
 
 Metrics = dict[str, jax.Array]
-
-
-@dataclasses.dataclass(frozen=True)
-class OffPolicyConfig:
-    """Fields shared by every off-policy agent (agents subclass it and add their own).
-
-    Structural (Python values): ``num_envs``, ``total_timesteps``, ``batch_size``,
-    ``buffer_size``, ``learning_starts``, ``train_frequency``, ``grad_updates_per_step``,
-    ``normalize_observations``, ``hidden_sizes``, ``activation``. Numeric (may be traced in a
-    sweep): ``learning_rate``, ``gamma``, ``tau``, ``reward_scaling``, ``max_grad_norm``.
-    """
-
-    num_envs: int = 1
-    total_timesteps: int = 100_000
-    learning_rate: float = 3e-4
-    gamma: float = 0.99
-    tau: float = 0.005  # Polyak coefficient of target updates (1.0 = hard copy)
-    batch_size: int = 256
-    buffer_size: int = 100_000
-    learning_starts: int = 5_000  # env steps of uniform-random actions before learning
-    train_frequency: int = 1  # vectorised env steps per training iteration
-    grad_updates_per_step: int = 1  # gradient updates per training iteration
-    reward_scaling: float = 1.0
-    normalize_observations: bool = False
-    max_grad_norm: float | None = None  # global-norm gradient clipping (None: off)
-    hidden_sizes: tuple[int, ...] = (256, 256)
-    activation: str = "relu"
-
-    def __post_init__(self):
-        check_finite_fields(self)
-        for name in (
-            "num_envs",
-            "total_timesteps",
-            "batch_size",
-            "buffer_size",
-            "train_frequency",
-            "grad_updates_per_step",
-        ):
-            check_positive_int(name, getattr(self, name))
-        check_positive_int("learning_starts", self.learning_starts, allow_zero=True)
-        if self.buffer_size < self.batch_size:
-            raise ValueError(
-                f"buffer_size ({self.buffer_size}) must be >= batch_size ({self.batch_size})"
-            )
-        if self.buffer_size < self.num_envs:
-            raise ValueError(
-                f"buffer_size ({self.buffer_size}) must be >= num_envs ({self.num_envs}): "
-                "one env step adds num_envs transitions"
-            )
-        if self.total_timesteps < self.steps_per_update:
-            raise ValueError(
-                f"total_timesteps ({self.total_timesteps}) must be >= num_envs * "
-                f"train_frequency ({self.steps_per_update}), the env steps of one update"
-            )
-        if self.num_updates * self.steps_per_update <= self.learning_starts:
-            raise ValueError(
-                f"total_timesteps ({self.total_timesteps}) must exceed learning_starts "
-                f"({self.learning_starts}): the run's {self.num_updates * self.steps_per_update} "
-                "env steps would end before the first gradient update"
-            )
-        check_range("learning_rate", self.learning_rate, 0.0, low_open=True)
-        check_range("gamma", self.gamma, 0.0, 1.0)
-        check_range("tau", self.tau, 0.0, 1.0, low_open=True)
-        check_range("reward_scaling", self.reward_scaling, 0.0, low_open=True)
-        if self.max_grad_norm is not None:
-            check_range("max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
-        if not isinstance(self.normalize_observations, bool):
-            raise ValueError(
-                f"normalize_observations must be a bool, got {self.normalize_observations!r}"
-            )
-        check_hidden_sizes("hidden_sizes", self.hidden_sizes)
-        check_choice("activation", self.activation, tuple(ACTIVATIONS))
-
-    @property
-    def steps_per_update(self) -> int:
-        """Env steps (transitions) collected per training iteration."""
-        return self.num_envs * self.train_frequency
-
-    @property
-    def num_updates(self) -> int:
-        """Training iterations: ``total_timesteps // steps_per_update``."""
-        return self.total_timesteps // self.steps_per_update
 
 
 class OffPolicyAgent(NamedTuple):
@@ -157,13 +68,6 @@ class OffPolicyAgent(NamedTuple):
     explore: Callable[[Any, jax.Array, jax.Array, jax.Array], tuple[jax.Array, Metrics]]
     learn: Callable[[Any, Transition, jax.Array], tuple[Any, Metrics]]
     params: Callable[[Any], Any] | None = None
-
-
-class ActorCriticParams(NamedTuple):
-    """Trainable parameters of the actor-critic agents (DDPG, TD3, SAC)."""
-
-    actor: Any
-    critic: Any  # stacked over the critics
 
 
 @flax.struct.dataclass
@@ -191,17 +95,6 @@ class _Context(NamedTuple):
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def bootstrap_target(
-    r_t: jax.Array, terminated_t: jax.Array, v_t: jax.Array, gamma: jax.Array | float
-) -> jax.Array:
-    """One-step TD target ``r_t + gamma (1 - terminated_t) v_t`` (any matching shapes).
-
-    ``v_t`` is the value of the *next* observation (``final_obs``); truncated steps keep the
-    bootstrap, true terminals drop it.
-    """
-    return r_t + gamma * (1.0 - terminated_t.astype(jnp.float32)) * v_t
 
 
 def wrap_env(env: Environment, num_envs: int) -> VecEnv:
@@ -379,61 +272,4 @@ def _carry_params(agent: OffPolicyAgent, carry: OffPolicyCarry) -> Any:
     return agent.params(carry.learner)
 
 
-# --------------------------------------------------------------------------- evaluation
-
-
-def make_act(
-    config: OffPolicyConfig,
-    env: Environment,
-    env_params: Any,
-    params: Callable[[Any], Any],
-    select: Callable[[Any, jax.Array, jax.Array | None], jax.Array],
-) -> Callable[[Any, jax.Array, jax.Array | None], jax.Array]:
-    """Evaluation policy ``act(params_or_carry, obs, key=None) -> action`` on the base env.
-
-    ``params(learner)`` gives the agent's trainable parameters (as ``OffPolicyAgent.params``);
-    ``select(params, obs, key)`` picks actions from encoded (and normalised) observations;
-    continuous actions in ``[-1, 1]`` are mapped to the base env's ``Box``. Pass the
-    :class:`OffPolicyCarry` (its running statistics normalise ``obs``) or the parameters
-    (``Trainer.params(carry)``; only without ``normalize_observations``). ``obs`` is a raw env
-    observation ``[*obs_shape]`` or a batch ``[B, *obs_shape]``.
-    """
-    space = env.action_space(env_params)
-    obs_space = env.observation_space(env_params)
-
-    def act(params_or_carry: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
-        obs = encode_obs(obs_space, obs)
-        if isinstance(params_or_carry, OffPolicyCarry):
-            trained = params(params_or_carry.learner)
-            if config.normalize_observations:
-                obs = normalize(params_or_carry.obs_stats, obs)
-        elif config.normalize_observations:
-            raise ValueError(
-                "normalize_observations=True: pass the training carry (it holds the running "
-                "observation statistics), not bare params"
-            )
-        else:
-            trained = params_or_carry
-        action = select(trained, obs, key)
-        if isinstance(space, Box):
-            low = jnp.asarray(space.low, jnp.float32)
-            high = jnp.asarray(space.high, jnp.float32)
-            action = low + (jnp.clip(action, -1.0, 1.0) + 1.0) * 0.5 * (high - low)
-        return action
-
-    return act
-
-
-__all__ = [
-    "ActorCriticParams",
-    "OffPolicyAgent",
-    "OffPolicyCarry",
-    "OffPolicyConfig",
-    "bootstrap_target",
-    "check_action_space",
-    "make_act",
-    "make_off_policy_train",
-    "make_optimizer",
-    "obs_shape",
-    "wrap_env",
-]
+__all__ = ["OffPolicyAgent", "OffPolicyCarry", "make_off_policy_train", "wrap_env"]

@@ -1,0 +1,118 @@
+"""What the actor-critic agents (DDPG, TD3, SAC) share: networks, initialisation, critic step.
+
+Each trains an actor (:class:`~jaxrl.nets.qnets.DeterministicActor` or
+:class:`~jaxrl.nets.qnets.GaussianActor`, actions in ``[-1, 1]``) and ``num_critics``
+Q-functions stacked in one :class:`~jaxrl.nets.qnets.CriticEnsemble`, each with its own Adam
+(:func:`~jaxrl.agents.optim.make_optimizer`). The critics regress onto a fixed TD target by
+:func:`critic_update`; the agents differ in the target, the actor loss and the schedules.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+
+from envs.core import Environment
+from envs.spaces import Box
+from jaxrl.agents.off_policy.config import OffPolicyConfig
+from jaxrl.agents.optim import apply_gradients, make_optimizer
+from jaxrl.agents.spaces import check_action_space, obs_shape
+from jaxrl.nets.qnets import CriticEnsemble
+from jaxrl.replay import Transition
+
+
+class ActorCriticParams(NamedTuple):
+    """Trainable parameters of the actor-critic agents (DDPG, TD3, SAC)."""
+
+    actor: Any
+    critic: Any  # stacked over the critics
+
+
+class ActorCriticNets(NamedTuple):
+    """The networks and their optimizers (built once, bound into the agent's functions)."""
+
+    actor: nn.Module  # DeterministicActor | GaussianActor: action_dim, obs_shape fields
+    critic: CriticEnsemble
+    actor_opt: optax.GradientTransformation
+    critic_opt: optax.GradientTransformation
+
+
+def make_nets(
+    config: OffPolicyConfig,
+    env: Environment,
+    env_params: Any,
+    name: str,
+    actor_cls: type[nn.Module],
+    num_critics: int,
+) -> ActorCriticNets:
+    """The nets of agent ``name`` on the base env (``ValueError`` unless its actions are a
+    ``Box``), widths and activation from ``config``; both optimizers clip at
+    ``config.max_grad_norm``."""
+    space = check_action_space(env, env_params, name, Box)
+    kw = dict(
+        obs_shape=obs_shape(env, env_params),
+        hidden=config.hidden_sizes,
+        activation=config.activation,
+    )
+    return ActorCriticNets(
+        actor=actor_cls(action_dim=int(space.shape[-1]), **kw),
+        critic=CriticEnsemble(num_critics=num_critics, **kw),
+        actor_opt=make_optimizer(config.learning_rate, config.max_grad_norm),
+        critic_opt=make_optimizer(config.learning_rate, config.max_grad_norm),
+    )
+
+
+def init_params(nets: ActorCriticNets, key: jax.Array) -> ActorCriticParams:
+    """Fresh actor and critic parameters (independent keys)."""
+    key_actor, key_critic = jax.random.split(key)
+    obs = jnp.zeros(nets.actor.obs_shape, jnp.float32)
+    action = jnp.zeros((nets.actor.action_dim,), jnp.float32)
+    return ActorCriticParams(
+        actor=nets.actor.init(key_actor, obs),
+        critic=nets.critic.init(key_critic, obs, action),
+    )
+
+
+def critic_loss(
+    critic: CriticEnsemble, critic_params: Any, batch: Transition, target: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """``sum_i mean_b (Q_i(s_b, a_b) - target_b)^2`` and ``Q [C, B]``; ``target [B]``."""
+    q = critic.apply(critic_params, batch.obs, batch.action)  # [C, B]
+    return jnp.sum(jnp.mean((q - target[None]) ** 2, axis=-1)), q
+
+
+def critic_update(
+    nets: ActorCriticNets,
+    critic_params: Any,
+    critic_opt_state: Any,
+    batch: Transition,
+    target: jax.Array,
+) -> tuple[Any, Any, jax.Array, jax.Array]:
+    """One Adam step of :func:`critic_loss`: ``(critic_params, critic_opt_state, loss, q)``."""
+    (loss, q), grads = jax.value_and_grad(critic_loss, argnums=1, has_aux=True)(
+        nets.critic, critic_params, batch, target
+    )
+    critic_params, critic_opt_state = apply_gradients(
+        nets.critic_opt, grads, critic_opt_state, critic_params
+    )
+    return critic_params, critic_opt_state, loss, q
+
+
+def trainable_params(state: Any) -> ActorCriticParams:
+    """``Trainer.params`` of a state with ``actor_params`` and ``critic_params`` fields."""
+    return ActorCriticParams(actor=state.actor_params, critic=state.critic_params)
+
+
+__all__ = [
+    "ActorCriticNets",
+    "ActorCriticParams",
+    "make_nets",
+    "trainable_params",
+    "critic_loss",
+    "critic_update",
+    "init_params",
+]
