@@ -80,3 +80,21 @@ def test_every_documented_command_exists():
             seen.add(module)
             assert importlib.util.find_spec(module) is not None, f"{f.name}: {module}"
     assert {"experiments.dp.solve", "experiments.bench.gpu_report"} <= seen
+
+
+def test_tabular_summarize_chunks_agree_with_one_aggregate():
+    """Chunked over configurations (tiny ``max_elems``), the summary equals one ``aggregate``
+    call, scalar fields (``num_diverged``) included."""
+    import numpy as np
+
+    from experiments.tabular.common import summarize
+    from jaxrl.workflow.stats import aggregate
+
+    x = np.random.default_rng(0).normal(size=(6, 5))  # [seeds, configurations]
+    whole = aggregate(x, axis=0, num_resamples=50)
+    for max_elems in (10**9, 100):  # one chunk; chunks of 1 configuration
+        got = summarize(x, axis=0, num_resamples=50, max_elems=max_elems)
+        assert got.mean.shape == got.num_diverged.shape == (5,)
+        np.testing.assert_allclose(got.mean, whole.mean)
+        np.testing.assert_allclose(got.iqm, whole.iqm)
+        np.testing.assert_array_equal(got.num_diverged, 0)

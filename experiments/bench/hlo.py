@@ -9,7 +9,12 @@ computations and walks the entry computation: every instruction that launches wo
 XLA's ``known_trip_count`` when it has one, so "kernels per environment step" is the count
 of the loop whose trip count is the rollout length. Counts are static (an instruction in a
 ``while`` body runs once per iteration; a nested loop counts as one launch in its parent plus
-its own loop entry) and depend on the backend: compare libraries on the same one.
+its own loop entry; a ``conditional`` counts one launch plus its largest branch, and
+:attr:`Loop.branches` lists those largest branches, e.g. an off-policy learner's gradient
+update behind its ``learning_starts`` switch) and depend on the backend: compare libraries on
+the same one. On CPU, XLA lowers every PRNG call (threefry) to a small ``while`` loop of its
+own (about ten launches), where GPUs get it unrolled and fused: PRNG-heavy programs count
+more launches on CPU.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ class Loop(NamedTuple):
     kernels: int  # launches per iteration (a nested loop counts as 1)
     depth: int  # 1 = a loop of the entry computation
     ops: dict[str, int]  # launches by opcode (fusion, copy, ...; every conditional branch)
+    branches: list[int]  # per conditional of the body (in order): its largest branch's kernels
 
 
 def _computations(text: str) -> tuple[dict[str, list[str]], str]:
@@ -54,11 +60,14 @@ def _computations(text: str) -> tuple[dict[str, list[str]], str]:
     return comps, entry
 
 
-def _count(name: str, comps: dict[str, list[str]], depth: int, loops: list[Loop], ops=None) -> int:
+def _count(
+    name: str, comps: dict[str, list[str]], depth: int, loops: list[Loop], ops=None, branches=None
+) -> int:
     """Kernels of computation ``name`` per execution; records the loops inside it (and, in
-    ``ops``, the launches by opcode)."""
+    ``ops``, the launches by opcode; in ``branches``, each conditional's largest branch)."""
     kernels = 0
     ops = {} if ops is None else ops
+    branches = [] if branches is None else branches
     for s in comps.get(name, []):
         m = _INSTR.match(s)
         if not m:
@@ -70,23 +79,25 @@ def _count(name: str, comps: dict[str, list[str]], depth: int, loops: list[Loop]
         ops[op] = ops.get(op, 0) + 1
         if op == "while":
             refs = dict(_REF.findall(rest))
-            body, body_ops = refs.get("body", ""), {}
-            per_iter = _count(body, comps, depth + 1, loops, body_ops) + _count(
-                refs.get("condition", ""), comps, depth + 1, loops, body_ops
+            body, body_ops, body_branches = refs.get("body", ""), {}, []
+            per_iter = _count(body, comps, depth + 1, loops, body_ops, body_branches) + _count(
+                refs.get("condition", ""), comps, depth + 1, loops, body_ops, body_branches
             )
             trip = _TRIP.search(rest)
             trip_count = int(trip.group(1)) if trip else None
-            loops.append(Loop(body, trip_count, per_iter, depth, body_ops))
+            loops.append(Loop(body, trip_count, per_iter, depth, body_ops, body_branches))
         elif op == "conditional":
             names = [n for k, n in _REF.findall(rest) if k.endswith("computation")]
             b = _BRANCHES.search(rest)
             if b:
                 names += [x.strip().lstrip("%") for x in b.group(1).split(",")]
-            kernels += max((_count(n, comps, depth, loops, ops) for n in names), default=0)
+            largest = max((_count(n, comps, depth, loops, ops) for n in names), default=0)
+            branches.append(largest)
+            kernels += largest
         elif op == "call":
             callee = re.search(r"to_apply=%?([\w.\-]+)", rest)
             if callee:
-                kernels += _count(callee.group(1), comps, depth, loops, ops) - 1
+                kernels += _count(callee.group(1), comps, depth, loops, ops, branches) - 1
     return kernels
 
 

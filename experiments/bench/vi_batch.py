@@ -35,8 +35,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import tabular as T
+from experiments.bench import common
 from experiments.bench.common import SectionArgs, have, section_main
-from experiments.bench.common import median_time as _median_time
 from jaxrl import dp
 
 NAME = "vi_batch"
@@ -52,7 +52,7 @@ FULL = dict(copy_mb=2048,
 def median_time(fn, *args, repeats: int = 5) -> float:
     """Median seconds of ``fn(*args)`` after one compile + warm-up call."""
     jax.block_until_ready(fn(*args))
-    return _median_time(lambda: fn(*args), repeats)[0]
+    return common.median_time(lambda: fn(*args), repeats)[0]
 
 
 # --- 1. copy bandwidth -----------------------------------------------------------------------

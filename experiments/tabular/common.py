@@ -69,8 +69,9 @@ def summarize(x: np.ndarray, axis: int = 0, num_resamples: int = 2000, max_elems
         aggregate(flat[i : i + step], axis=-1, num_resamples=num_resamples)
         for i in range(0, len(flat), step)
     ]
-    fields = [
-        np.concatenate([getattr(p, f) for p in parts]).reshape(lead) for f in parts[0]._fields
+    fields = [  # a scalar field (``num_diverged=0``) is broadcast to its chunk's shape
+        np.concatenate([np.broadcast_to(getattr(p, f), p.mean.shape) for p in parts]).reshape(lead)
+        for f in parts[0]._fields
     ]
     return type(parts[0])(*fields)
 
