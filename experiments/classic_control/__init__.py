@@ -1,4 +1,4 @@
-"""The classic-control suite: every deep-RL agent on the classic-control tasks, MountainCarContinuous.
+"""The classic-control suite: every deep-RL agent on the classic-control tasks.
 
 * :mod:`.configs`: the tuned (agent, env) entries, their budgets and targets;
 * ``python -m experiments.classic_control.suite``: trains and evaluates them, many seeds at once;
