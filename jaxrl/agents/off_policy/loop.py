@@ -57,6 +57,8 @@ class OffPolicyAgent(NamedTuple):
     ``init(key) -> learner``: the agent's state (params, targets, optimizer states, counters).
     ``explore(learner, obs [N, *obs_shape], key, env_steps) -> (action [N, ...], metrics)``:
     exploration actions (continuous ones in ``[-1, 1]``); ``env_steps`` drives schedules.
+    Before ``learning_starts`` the loop takes uniform actions drawn from the same ``key``
+    instead (:func:`~jaxrl.agents.exploration.uniform_actions`; one or the other is used).
     ``learn(learner, batch, key) -> (learner, metrics)``: one gradient update on a
     :class:`~jaxrl.replay.Transition` minibatch (leaves ``[batch_size, ...]``, observations
     already normalised, rewards already scaled).
