@@ -236,6 +236,57 @@ def test_first_episode_mask():
     np.testing.assert_array_equal(mask, [[1, 1], [1, 1], [0, 1], [0, 1]])
 
 
+# --------------------------------------------------------------------------- shared loop
+
+
+def test_every_on_policy_learner_runs_the_one_loop():
+    """REINFORCE, A2C, PPO and PQN build their trainers and policies on one path:
+    ``jaxrl.agents.on_policy.make_on_policy_train`` with the shared update."""
+    from jaxrl.agents import pqn
+    from jaxrl.agents.on_policy import loop
+
+    configs = {
+        reinforce: reinforce.ReinforceConfig(num_envs=2, max_episode_steps=8, total_episodes=2),
+        a2c: a2c.A2CConfig(num_envs=2, unroll_length=4, total_timesteps=8),
+        ppo: TINY_PPO,
+        pqn: pqn.PQNConfig(num_envs=2, rollout_len=4, num_minibatches=2, total_timesteps=8),
+    }
+    for module, config in configs.items():
+        trainer = module.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
+        assert trainer.update.func is loop._update, module.__name__
+        assert trainer.num_updates == config.num_updates
+        agent = trainer.update.args[0].agent
+        assert agent.fresh_episodes == (module is reinforce)
+        assert agent.config.rollout_length * agent.config.num_envs == (
+            config.num_envs * config.max_episode_steps if module is reinforce else config.batch_size
+        )
+
+
+def test_a2c_config_is_ppos_one_epoch_one_minibatch_case():
+    config = a2c.A2CConfig(num_envs=3, unroll_length=5, total_timesteps=40)
+    assert (config.update_epochs, config.num_minibatches) == (1, 1)
+    assert config.minibatch_size == config.batch_size == 15 and config.num_updates == 2
+
+
+def test_per_env_targets_equal_column_by_column():
+    from jaxrl.returns import gae_advantages, lambda_returns
+
+    rng = np.random.default_rng(1)
+    T, N = 7, 3
+    reward, value, next_value = (jnp.asarray(rng.normal(size=(T, N)), jnp.float32) for _ in "rvn")
+    terminated = jnp.asarray(rng.random((T, N)) < 0.2)
+    truncated = jnp.asarray(rng.random((T, N)) < 0.2)
+    adv = ro.gae(reward, value, next_value, terminated, truncated, 0.9, 0.8)
+    ret = ro.lambda_targets(reward, next_value, terminated, truncated, 0.9, 0.8)
+    assert adv.shape == ret.shape == (T, N)
+    for n in range(N):
+        col = (reward[:, n], next_value[:, n], terminated[:, n], truncated[:, n])
+        np.testing.assert_allclose(
+            adv[:, n], gae_advantages(col[0], value[:, n], *col[1:], 0.9, 0.8), rtol=1e-6
+        )
+        np.testing.assert_allclose(ret[:, n], lambda_returns(*col, 0.9, 0.8), rtol=1e-6)
+
+
 # --------------------------------------------------------------------------- data parallel
 
 PMEAN_PPO = ppo.PPOConfig(

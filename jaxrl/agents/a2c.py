@@ -7,14 +7,11 @@ from ``V(final_obs)``, terminated ones from nothing) and takes ONE gradient step
     -mean(A_t log pi(a_t|s_t)) + vf_coef * 0.5 mean((V(s_t) - G^lambda_t)^2) - ent_coef * H.
 
 ``gae_lambda = 1`` gives Monte-Carlo advantages within the rollout, ``0`` one-step TD
-advantages. Same networks, spaces, observation normalisation, reward scaling and
-data-parallel ``pmean_axis`` semantics as :mod:`jaxrl.agents.ppo` (whose one-epoch,
-one-minibatch, unclipped special case this is).
-
-The loop is :mod:`jaxrl.agents.on_policy` (:func:`~jaxrl.agents.on_policy.actor_critic_agent`,
-shared with PPO); this module holds the config and the update rule. The carry is an
-:class:`~jaxrl.agents.on_policy.OnPolicyState`; trained parameters are ``carry.params``
-(with ``carry.obs_stats`` when observations are normalised).
+advantages. This is the one-epoch, one-minibatch, unclipped special case of
+:mod:`jaxrl.agents.ppo`, and runs on the same agent
+(:func:`jaxrl.agents.on_policy.actor_critic_agent`): the same networks, spaces,
+observation normalisation, reward scaling, data-parallel ``pmean_axis`` semantics and carry
+(trained parameters ``carry.params``, with ``carry.obs_stats`` when normalising).
 """
 
 from __future__ import annotations
@@ -25,23 +22,13 @@ from typing import Any
 import jax
 
 from envs.core import Environment
-from jaxrl.agents.on_policy import (
-    Batch,
-    RolloutBudget,
-    actor_critic_agent,
-    actor_critic_loss,
-    check_actor_critic_config,
-    make_on_policy_policy,
-    make_on_policy_train,
-    squared_value_term,
-    whole_batch_rule,
-)
+from jaxrl.agents import on_policy
 from jaxrl.losses import policy_gradient_loss
 from jaxrl.training import Trainer
 
 
 @dataclasses.dataclass(frozen=True)
-class A2CConfig(RolloutBudget):
+class A2CConfig(on_policy.RolloutBudget):
     """A2C hyperparameters (defaults learn CartPole-v1 in about 100k steps).
 
     Structural: ``num_envs, unroll_length, total_timesteps, normalize_observations,
@@ -68,12 +55,8 @@ class A2CConfig(RolloutBudget):
     pmean_axis: str | None = None
 
     def __post_init__(self):
-        check_actor_critic_config(self)
-        if self.total_timesteps < self.batch_size:
-            raise ValueError(
-                f"total_timesteps ({self.total_timesteps}) must be at least one update's "
-                f"transitions, num_envs * unroll_length = {self.batch_size}"
-            )
+        on_policy.check_actor_critic_config(self)
+        self.check_budget("num_envs * unroll_length")
 
     @property
     def rollout_length(self) -> int:
@@ -92,7 +75,7 @@ class A2CConfig(RolloutBudget):
 
 
 def a2c_policy_term(
-    log_prob: jax.Array, advantage: jax.Array, batch: Batch, config: A2CConfig
+    log_prob: jax.Array, advantage: jax.Array, batch: on_policy.Batch, config: A2CConfig
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """The vanilla policy-gradient surrogate ``-mean(A_t log pi(a_t|s_t))``."""
     del batch, config
@@ -100,26 +83,30 @@ def a2c_policy_term(
 
 
 def a2c_loss(
-    params: Any, network: Any, batch: Batch, config: A2CConfig
+    params: Any, network: Any, batch: on_policy.Batch, config: A2CConfig
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Policy-gradient + ``vf_coef`` * value loss - ``ent_coef`` * entropy on the batch."""
-    return actor_critic_loss(a2c_policy_term, squared_value_term, params, network, batch, config)
+    return on_policy.actor_critic_loss(
+        a2c_policy_term, on_policy.squared_value_term, params, network, batch, config
+    )
 
 
 def a2c_agent(config: A2CConfig, env: Environment, env_params: Any):
     """A2C's :class:`~jaxrl.agents.on_policy.OnPolicyAgent`."""
-    return actor_critic_agent(config, env, env_params, "A2C", whole_batch_rule(a2c_loss))
+    return on_policy.actor_critic_agent(
+        config, env, env_params, "A2C", on_policy.sgd_rule(a2c_loss, minibatches=False)
+    )
 
 
 def make_train(config: A2CConfig, env: Environment, env_params: Any = None) -> Trainer:
     """A2C on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv)."""
-    return make_on_policy_train(a2c_agent, config, env, env_params)
+    return on_policy.make_on_policy_train(a2c_agent, config, env, env_params)
 
 
 def make_policy(config: A2CConfig, env: Environment, env_params: Any = None):
     """``act(carry_or_params, obs, key=None) -> action``; greedy when ``key`` is None.
     Params: ``Trainer.params(carry)`` = ``carry.params``."""
-    return make_on_policy_policy(a2c_agent, config, env, env_params)
+    return on_policy.make_on_policy_policy(a2c_agent, config, env, env_params)
 
 
 __all__ = ["A2CConfig", "a2c_agent", "a2c_loss", "a2c_policy_term", "make_policy", "make_train"]

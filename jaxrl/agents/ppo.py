@@ -30,17 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from envs.core import Environment
-from jaxrl.agents.on_policy import (
-    Batch,
-    RolloutBudget,
-    actor_critic_agent,
-    actor_critic_loss,
-    check_actor_critic_config,
-    make_on_policy_policy,
-    make_on_policy_train,
-    minibatch_rule,
-    squared_value_term,
-)
+from jaxrl.agents import on_policy
 from jaxrl.config import check_divisible, check_positive_int, check_range
 from jaxrl.losses import ppo_clip_loss
 from jaxrl.training import Trainer
@@ -55,7 +45,7 @@ _BRAX_ALIASES = {
 
 
 @dataclasses.dataclass(frozen=True)
-class PPOConfig(RolloutBudget):
+class PPOConfig(on_policy.RolloutBudget):
     """PPO hyperparameters. Defaults: purejaxrl's CartPole settings, except ``learning_rate``
     1e-3 (purejaxrl: 2.5e-4): CartPole-v1 return 500 on 16 of 16 seeds after 500k steps.
 
@@ -89,7 +79,7 @@ class PPOConfig(RolloutBudget):
     pmean_axis: str | None = None  # data-parallel axis name (see module docstring)
 
     def __post_init__(self):
-        check_actor_critic_config(self)
+        on_policy.check_actor_critic_config(self)
         for name in ("num_unrolls", "num_minibatches", "update_epochs"):
             check_positive_int(name, getattr(self, name))
         check_divisible(
@@ -101,11 +91,7 @@ class PPOConfig(RolloutBudget):
         check_range("clip_eps", self.clip_eps, 0.0, low_open=True)
         if not isinstance(self.clip_value_loss, bool):
             raise ValueError(f"clip_value_loss must be a bool, got {self.clip_value_loss!r}")
-        if self.total_timesteps < self.batch_size:
-            raise ValueError(
-                f"total_timesteps ({self.total_timesteps}) must be at least one update's "
-                f"transitions, num_envs * unroll_length * num_unrolls = {self.batch_size}"
-            )
+        self.check_budget("num_envs * unroll_length * num_unrolls")
 
     @property
     def rollout_length(self) -> int:
@@ -168,46 +154,48 @@ def clipped_value_loss(
 
 
 def ppo_policy_term(
-    log_prob: jax.Array, advantage: jax.Array, batch: Batch, config: PPOConfig
+    log_prob: jax.Array, advantage: jax.Array, batch: on_policy.Batch, config: PPOConfig
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """The clipped surrogate of the probability ratio (Schulman et al. 2017, eq. 7)."""
     return ppo_clip_loss(log_prob, batch.log_prob, advantage, config.clip_eps)
 
 
-def ppo_value_term(value: jax.Array, batch: Batch, config: PPOConfig) -> jax.Array:
+def ppo_value_term(value: jax.Array, batch: on_policy.Batch, config: PPOConfig) -> jax.Array:
     """:func:`clipped_value_loss` with ``clip_value_loss``, else the squared error."""
     if config.clip_value_loss:
         return clipped_value_loss(value, batch.value, batch.target, config.clip_eps)
-    return squared_value_term(value, batch, config)
+    return on_policy.squared_value_term(value, batch, config)
 
 
 def ppo_loss(
-    params: Any, network: Any, batch: Batch, config: PPOConfig
+    params: Any, network: Any, batch: on_policy.Batch, config: PPOConfig
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Clipped surrogate + ``vf_coef`` * value loss - ``ent_coef`` * entropy, on a minibatch."""
-    return actor_critic_loss(ppo_policy_term, ppo_value_term, params, network, batch, config)
+    return on_policy.actor_critic_loss(
+        ppo_policy_term, ppo_value_term, params, network, batch, config
+    )
 
 
 # PPO's update rule, (key, params, opt_state, batch, network, optimizer, config) ->
 # (params, opt_state, metrics): ``update_epochs`` shuffled passes of ``num_minibatches``
 # gradient steps of ppo_loss each (gradients averaged over ``pmean_axis``).
-sgd_epochs = minibatch_rule(ppo_loss)
+sgd_epochs = on_policy.sgd_rule(ppo_loss)
 
 
 def ppo_agent(config: PPOConfig, env: Environment, env_params: Any):
     """PPO's :class:`~jaxrl.agents.on_policy.OnPolicyAgent`."""
-    return actor_critic_agent(config, env, env_params, "PPO", sgd_epochs)
+    return on_policy.actor_critic_agent(config, env, env_params, "PPO", sgd_epochs)
 
 
 def make_train(config: PPOConfig, env: Environment, env_params: Any = None) -> Trainer:
     """PPO on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv)."""
-    return make_on_policy_train(ppo_agent, config, env, env_params)
+    return on_policy.make_on_policy_train(ppo_agent, config, env, env_params)
 
 
 def make_policy(config: PPOConfig, env: Environment, env_params: Any = None):
     """``act(carry_or_params, obs, key=None) -> action``; greedy when ``key`` is None.
     Params: ``Trainer.params(carry)`` = ``carry.params``."""
-    return make_on_policy_policy(ppo_agent, config, env, env_params)
+    return on_policy.make_on_policy_policy(ppo_agent, config, env, env_params)
 
 
 __all__ = [

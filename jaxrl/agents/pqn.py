@@ -16,9 +16,10 @@ The carry is a :class:`PQNState` (the on-policy agents' :class:`~jaxrl.agents.on
 OnPolicyState`); the trained Q-network parameters are ``carry.params``
 (``trainer.params(carry)``), which :func:`make_policy`'s ``act`` accepts in place of it.
 
+    env, env_params = envs.make("CartPole-v1")
     config = PQNConfig(total_timesteps=100_000)
-    trainer = make_train(config, *envs.make("CartPole-v1"))
-    carry, metrics = jax.jit(trainer)(jax.random.key(0))
+    carry, metrics = jax.jit(make_train(config, env, env_params))(jax.random.key(0))
+    action = make_policy(config, env, env_params)(carry, env.reset(jax.random.key(1))[0])
 """
 
 from __future__ import annotations
@@ -35,20 +36,8 @@ import optax
 
 from envs.core import Environment
 from envs.spaces import Discrete, Space
+from jaxrl.agents import on_policy
 from jaxrl.agents.dqn import linear_schedule
-from jaxrl.agents.on_policy import (
-    OnPolicyAgent,
-    OnPolicyState,
-    RolloutBudget,
-    Trajectory,
-    check_spaces,
-    flatten_steps,
-    init_on_policy_state,
-    lambda_targets,
-    make_on_policy_policy,
-    make_on_policy_train,
-    sgd_epochs,
-)
 from jaxrl.agents.optim import make_optimizer as make_adam
 from jaxrl.agents.spaces import check_action_space, encoded_obs_shape
 from jaxrl.config import (
@@ -66,7 +55,7 @@ Metrics = dict[str, jax.Array]
 
 
 @dataclasses.dataclass(frozen=True)
-class PQNConfig(RolloutBudget):
+class PQNConfig(on_policy.RolloutBudget):
     """PQN hyperparameters. Defaults: the paper's CartPole settings (purejaxql's
     ``pqn_cartpole.yaml``: 32 envs x 64 steps, 4 epochs x 16 minibatches, 2 x 256 LayerNorm
     MLP, RAdam lr 1e-4 annealed, rewards x 0.1, lambda 0.95) except epsilon ``1 -> 0.05``
@@ -102,12 +91,7 @@ class PQNConfig(RolloutBudget):
         for name in ("num_envs", "rollout_len", "num_minibatches", "update_epochs"):
             check_positive_int(name, getattr(self, name))
         check_positive_int("total_timesteps", self.total_timesteps)
-        if self.total_timesteps < self.batch_size:
-            raise ValueError(
-                f"total_timesteps ({self.total_timesteps}) must be at least one update's "
-                f"transitions, num_envs * rollout_len = {self.num_envs} * "
-                f"{self.rollout_len} = {self.batch_size}"
-            )
+        self.check_budget(f"num_envs * rollout_len = {self.num_envs} * {self.rollout_len}")
         check_divisible(
             "num_envs * rollout_len / num_minibatches",
             self.batch_size,
@@ -166,7 +150,7 @@ class PQNQNetwork(nn.Module):
 
 def _network(config: PQNConfig, env: Environment, env_params: Any) -> tuple[PQNQNetwork, Space]:
     """The Q-network and the observation space; ``ValueError`` for unsupported envs."""
-    obs_space, _ = check_spaces(env, env_params, "PQN")
+    obs_space, _ = on_policy.check_spaces(env, env_params, "PQN")
     space = check_action_space(env, env_params, "PQN", Discrete)
     qnet = PQNQNetwork(
         num_actions=int(space.n),
@@ -181,7 +165,7 @@ def _network(config: PQNConfig, env: Environment, env_params: Any) -> tuple[PQNQ
 # --------------------------------------------------------------------------- state
 
 # The carry of one run. Trained parameters: ``params`` (Q-network parameters).
-PQNState = OnPolicyState
+PQNState = on_policy.OnPolicyState
 
 
 class QBatch(NamedTuple):
@@ -224,12 +208,12 @@ def epsilon_greedy(key: jax.Array, q: jax.Array, epsilon: jax.Array | float) -> 
 
 
 def q_lambda_targets(
-    qnet: PQNQNetwork, params: Any, traj: Trajectory, config: PQNConfig
+    qnet: PQNQNetwork, params: Any, traj: on_policy.Trajectory, config: PQNConfig
 ) -> jax.Array:
     """Q(lambda) targets ``[T, N]`` of a rollout: :func:`~jaxrl.returns.lambda_returns` of
     the scaled rewards with ``V(s'_t) = max_a Q(final_obs_t, a)`` per env."""
     next_value = jnp.max(qnet.apply(params, traj.final_obs), axis=-1)  # [T, N]
-    target = lambda_targets(
+    target = on_policy.lambda_targets(
         traj.reward * config.reward_scaling,
         next_value,
         traj.terminated,
@@ -270,28 +254,13 @@ def _behaviour(
     return act, {"epsilon": jnp.asarray(epsilon, jnp.float32)}
 
 
-def _learn(
-    qnet: PQNQNetwork,
-    optimizer: optax.GradientTransformation,
-    config: PQNConfig,
-    state: PQNState,
-    traj: Trajectory,
-    key: jax.Array,
-) -> tuple[PQNState, Metrics]:
-    """Q(lambda) targets of the rollout, then the minibatch epochs of :func:`q_loss`."""
-    target = q_lambda_targets(qnet, state.params, traj, config)
-    batch = flatten_steps(QBatch(traj.obs, traj.action.astype(jnp.int32), target))
-    params, opt_state, metrics = sgd_epochs(
-        key,
-        state.params,
-        state.opt_state,
-        batch,
-        lambda params, minibatch: q_loss(params, qnet, minibatch),
-        optimizer,
-        config.update_epochs,
-        config.num_minibatches,
-    )
-    return state.replace(params=params, opt_state=opt_state), metrics
+def q_batch(
+    qnet: PQNQNetwork, config: PQNConfig, params: Any, traj: on_policy.Trajectory
+) -> QBatch:
+    """The flattened :class:`QBatch` ``[T * N]`` of a rollout ``[T, N]`` with its Q(lambda)
+    targets."""
+    target = q_lambda_targets(qnet, params, traj, config)
+    return on_policy.flatten_steps(QBatch(traj.obs, traj.action.astype(jnp.int32), target))
 
 
 def _select(
@@ -303,32 +272,32 @@ def _select(
     return epsilon_greedy(key, q, end_e)
 
 
-def pqn_params(state: PQNState) -> Any:
-    """``Trainer.params`` of PQN: the Q-network parameters."""
-    return state.params
-
-
-def pqn_agent(config: PQNConfig, env: Environment, env_params: Any) -> OnPolicyAgent:
+def pqn_agent(config: PQNConfig, env: Environment, env_params: Any) -> on_policy.OnPolicyAgent:
     """PQN's :class:`~jaxrl.agents.on_policy.OnPolicyAgent`."""
     qnet, _ = _network(config, env, env_params)
     optimizer = make_optimizer(config)
-    return OnPolicyAgent(
-        init=functools.partial(init_on_policy_state, qnet, optimizer, None),
+    update = functools.partial(  # the minibatch epochs of q_loss
+        on_policy.sgd_epochs,
+        loss_fn=lambda params, minibatch: q_loss(params, qnet, minibatch),
+        optimizer=optimizer,
+        epochs=config.update_epochs,
+        num_minibatches=config.num_minibatches,
+    )
+    return on_policy.OnPolicyAgent(
+        init=functools.partial(on_policy.init_on_policy_state, qnet, optimizer, None),
         behaviour=functools.partial(_behaviour, qnet, config),
-        learn=functools.partial(_learn, qnet, optimizer, config),
-        params=pqn_params,
+        learn=functools.partial(
+            on_policy.learn_from_batch, functools.partial(q_batch, qnet, config), update
+        ),
         select=functools.partial(_select, qnet, config.end_e),
-        carry_type=PQNState,
-        num_envs=config.num_envs,
-        rollout_length=config.rollout_len,
-        num_updates=config.num_updates,
+        config=config,
     )
 
 
 def make_train(config: PQNConfig, env: Environment, env_params: Any = None) -> Trainer:
     """PQN on the base env ``env`` (discrete actions; wrapped here with
     AutoReset/EpisodeStatistics/VecEnv)."""
-    return make_on_policy_train(pqn_agent, config, env, env_params)
+    return on_policy.make_on_policy_train(pqn_agent, config, env, env_params)
 
 
 def make_policy(
@@ -337,7 +306,7 @@ def make_policy(
     """``act(carry_or_params, obs, key=None) -> action``: greedy when ``key`` is None, else
     epsilon-greedy with ``end_e``. ``obs`` is a raw observation, batched or not; pass the
     :class:`PQNState` or its ``params``."""
-    return make_on_policy_policy(pqn_agent, config, env, env_params)
+    return on_policy.make_on_policy_policy(pqn_agent, config, env, env_params)
 
 
 __all__ = [
@@ -350,8 +319,7 @@ __all__ = [
     "make_policy",
     "make_train",
     "pqn_agent",
-    "pqn_params",
+    "q_batch",
     "q_lambda_targets",
     "q_loss",
-    "sgd_epochs",
 ]

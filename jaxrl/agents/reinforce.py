@@ -38,18 +38,8 @@ import optax
 from envs.core import Environment
 from envs.spaces import Discrete
 from envs.wrappers import VecEnv
-from jaxrl.agents.on_policy import (
-    OnPolicyAgent,
-    Trajectory,
-    check_spaces,
-    first_episode_mask,
-    gradient_step,
-    make_on_policy_policy,
-    make_on_policy_train,
-    monte_carlo_returns,
-    replica_key,
-    reset,
-)
+from jaxrl.agents import on_policy
+from jaxrl.agents.on_policy import first_episode_mask
 from jaxrl.agents.optim import make_optimizer
 from jaxrl.agents.spaces import encoded_obs_shape
 from jaxrl.config import (
@@ -117,6 +107,11 @@ class ReinforceConfig:
             check_range("init_log_std", self.init_log_std, -20.0, 5.0)
 
     @property
+    def rollout_length(self) -> int:
+        """Steps simulated per env per update: ``max_episode_steps``."""
+        return self.max_episode_steps
+
+    @property
     def num_updates(self) -> int:
         return self.total_episodes // self.num_envs
 
@@ -142,7 +137,7 @@ class ReinforceState:
 def _networks(config: ReinforceConfig, env: Environment, env_params: Any):
     """``(obs_space, act_space, policy, value)``: ``make_train`` and ``make_policy`` both
     build their networks here."""
-    obs_space, act_space = check_spaces(env, env_params, "REINFORCE")
+    obs_space, act_space = on_policy.check_spaces(env, env_params, "REINFORCE")
     if config.init_log_std is not None and isinstance(act_space, Discrete):
         raise ValueError(
             f"init_log_std is for continuous (Box) action spaces; {env.name} has {act_space!r}"
@@ -170,11 +165,11 @@ class _Learner(NamedTuple):
 
 
 def monte_carlo_advantages(
-    traj: Trajectory, baseline: jax.Array, next_value: jax.Array, config: ReinforceConfig
+    traj: on_policy.Trajectory, baseline: jax.Array, next_value: jax.Array, config: ReinforceConfig
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``(alive [T, N], returns G_t [T, N], advantages gamma^t (G_t - b(S_t)) [T, N])``."""
     alive = first_episode_mask(traj.done)
-    returns = monte_carlo_returns(
+    returns = on_policy.monte_carlo_returns(
         traj.reward, next_value, traj.terminated, traj.truncated, config.gamma
     )
     advantage = returns - baseline
@@ -190,7 +185,7 @@ def _init(
     learner: _Learner, config: ReinforceConfig, key: jax.Array, vec_env: VecEnv, env_params: Any
 ) -> ReinforceState:
     key_policy, key_value, key_env, key_run = jax.random.split(key, 4)
-    _, obs = reset(key_env, vec_env, env_params)
+    _, obs = on_policy.reset(key_env, vec_env, env_params)
     policy_params = learner.policy.init(key_policy, obs[0])
     value_params = learner.value.init(key_value, obs[0]) if config.baseline else None
     return ReinforceState(
@@ -198,7 +193,7 @@ def _init(
         policy_opt_state=learner.policy_opt.init(policy_params),
         value_params=value_params,
         value_opt_state=learner.value_opt.init(value_params) if config.baseline else None,
-        key=replica_key(key_run, config.pmean_axis),
+        key=on_policy.replica_key(key_run, config.pmean_axis),
         update_step=jnp.zeros((), jnp.int32),
         env_steps=jnp.zeros((), jnp.int32),
     )
@@ -215,7 +210,7 @@ def reinforce_learn(
     learner: _Learner,
     config: ReinforceConfig,
     state: ReinforceState,
-    traj: Trajectory,
+    traj: on_policy.Trajectory,
     key: None = None,
 ) -> tuple[ReinforceState, Metrics]:
     """One update on ``num_envs`` fresh episodes ``traj [T, N]``: one gradient step for the
@@ -229,23 +224,23 @@ def reinforce_learn(
         baseline = next_value = jnp.zeros_like(traj.reward)
     alive, returns, advantage = monte_carlo_advantages(traj, baseline, next_value, config)
 
-    def policy_loss(params: Any, traj: Trajectory) -> tuple[jax.Array, Metrics]:
+    def policy_loss(params: Any, traj: on_policy.Trajectory) -> tuple[jax.Array, Metrics]:
         dist = policy.apply(params, traj.obs)
         pg = policy_gradient_loss(dist.log_prob(traj.action), advantage, alive)
         entropy = -entropy_loss(dist.entropy(), alive)
         return pg - config.ent_coef * entropy, {"policy_loss": pg, "entropy": entropy}
 
-    policy_params, policy_opt_state, metrics = gradient_step(
+    policy_params, policy_opt_state, metrics = on_policy.gradient_step(
         policy_loss, learner.policy_opt, state.policy_params, state.policy_opt_state, traj, axis
     )
     state = state.replace(policy_params=policy_params, policy_opt_state=policy_opt_state)
     if config.baseline:
 
-        def baseline_loss(params: Any, traj: Trajectory) -> tuple[jax.Array, Metrics]:
+        def baseline_loss(params: Any, traj: on_policy.Trajectory) -> tuple[jax.Array, Metrics]:
             loss = value_loss(value.apply(params, traj.obs), returns, alive)
             return loss, {"value_loss": loss}
 
-        value_params, value_opt_state, value_metrics = gradient_step(
+        value_params, value_opt_state, value_metrics = on_policy.gradient_step(
             baseline_loss, learner.value_opt, state.value_params, state.value_opt_state, traj, axis
         )
         state = state.replace(value_params=value_params, value_opt_state=value_opt_state)
@@ -261,7 +256,9 @@ def _select(policy: nn.Module, params: Any, obs: jax.Array, key: jax.Array | Non
     return dist.mode() if key is None else dist.sample(key)
 
 
-def reinforce_agent(config: ReinforceConfig, env: Environment, env_params: Any) -> OnPolicyAgent:
+def reinforce_agent(
+    config: ReinforceConfig, env: Environment, env_params: Any
+) -> on_policy.OnPolicyAgent:
     """REINFORCE's :class:`~jaxrl.agents.on_policy.OnPolicyAgent` (fresh episodes)."""
     _, _, policy, value = _networks(config, env, env_params)
     learner = _Learner(
@@ -270,16 +267,14 @@ def reinforce_agent(config: ReinforceConfig, env: Environment, env_params: Any) 
         policy_opt=make_optimizer(config.learning_rate, config.max_grad_norm),
         value_opt=make_optimizer(config.value_learning_rate, config.max_grad_norm),
     )
-    return OnPolicyAgent(
+    return on_policy.OnPolicyAgent(
         init=functools.partial(_init, learner, config),
         behaviour=functools.partial(_behaviour, learner),
         learn=functools.partial(reinforce_learn, learner, config),
-        params=reinforce_params,
         select=functools.partial(_select, policy),
+        config=config,
+        params=reinforce_params,
         carry_type=ReinforceState,
-        num_envs=config.num_envs,
-        rollout_length=config.max_episode_steps,
-        num_updates=config.num_updates,
         fresh_episodes=True,
         axis_name=config.pmean_axis,
     )
@@ -287,7 +282,7 @@ def reinforce_agent(config: ReinforceConfig, env: Environment, env_params: Any) 
 
 def make_train(config: ReinforceConfig, env: Environment, env_params: Any = None) -> Trainer:
     """REINFORCE on the base env ``env`` (wrapped with AutoReset/EpisodeStatistics/VecEnv)."""
-    return make_on_policy_train(reinforce_agent, config, env, env_params)
+    return on_policy.make_on_policy_train(reinforce_agent, config, env, env_params)
 
 
 def make_policy(config: ReinforceConfig, env: Environment, env_params: Any = None):
@@ -296,7 +291,7 @@ def make_policy(config: ReinforceConfig, env: Environment, env_params: Any = Non
     ``params_or_carry``: the carry, ``Trainer.params(carry)`` (a :class:`ReinforceParams`) or
     the bare policy parameters ``carry.policy_params``.
     """
-    return make_on_policy_policy(reinforce_agent, config, env, env_params)
+    return on_policy.make_on_policy_policy(reinforce_agent, config, env, env_params)
 
 
 __all__ = [

@@ -23,9 +23,14 @@ import optax
 
 from envs.core import Environment
 from envs.spaces import Discrete, Space
-from jaxrl.agents.on_policy.loop import OnPolicyAgent, OnPolicyState, init_on_policy_state
+from jaxrl.agents.on_policy.loop import (
+    OnPolicyAgent,
+    OnPolicyState,
+    init_on_policy_state,
+    learn_from_batch,
+)
 from jaxrl.agents.on_policy.rollout import Trajectory, check_spaces, flatten_steps
-from jaxrl.agents.on_policy.sgd import LossFn, gradient_step, sgd_epochs
+from jaxrl.agents.on_policy.sgd import gradient_step, sgd_epochs
 from jaxrl.agents.on_policy.targets import gae
 from jaxrl.agents.optim import make_optimizer
 from jaxrl.agents.spaces import encoded_obs_shape
@@ -161,15 +166,11 @@ def squared_value_term(value: jax.Array, batch: Batch, config: Any) -> jax.Array
     return value_loss(value, batch.target)
 
 
-def _bind(loss: Loss, network: nn.Module, config: Any) -> LossFn:
-    def loss_fn(params: Any, batch: Batch) -> tuple[jax.Array, Metrics]:
-        return loss(params, network, batch, config)
-
-    return loss_fn
-
-
-def whole_batch_rule(loss: Loss) -> UpdateRule:
-    """The update rule of one gradient step of ``loss`` on the whole batch (A2C)."""
+def sgd_rule(loss: Loss, minibatches: bool = True) -> UpdateRule:
+    """The update rule of ``loss``: ``config.update_epochs`` shuffled passes of
+    ``config.num_minibatches`` gradient steps each (PPO), or with ``minibatches=False`` one
+    gradient step on the whole batch in its order (A2C). Gradients are averaged over
+    ``config.pmean_axis``."""
 
     def rule(
         key: jax.Array,
@@ -180,30 +181,15 @@ def whole_batch_rule(loss: Loss) -> UpdateRule:
         optimizer: optax.GradientTransformation,
         config: Any,
     ) -> tuple[Any, Any, Metrics]:
-        del key
-        loss_fn = _bind(loss, network, config)
-        return gradient_step(loss_fn, optimizer, params, opt_state, batch, config.pmean_axis)
+        def loss_fn(params: Any, batch: Batch) -> tuple[jax.Array, Metrics]:
+            return loss(params, network, batch, config)
 
-    return rule
-
-
-def minibatch_rule(loss: Loss) -> UpdateRule:
-    """The update rule of ``config.update_epochs`` shuffled passes of
-    ``config.num_minibatches`` gradient steps of ``loss`` each (PPO)."""
-
-    def rule(
-        key: jax.Array,
-        params: Any,
-        opt_state: Any,
-        batch: Batch,
-        network: nn.Module,
-        optimizer: optax.GradientTransformation,
-        config: Any,
-    ) -> tuple[Any, Any, Metrics]:
-        loss_fn, axis = _bind(loss, network, config), config.pmean_axis
-        epochs, minibatches = config.update_epochs, config.num_minibatches
+        axis = config.pmean_axis
+        if not minibatches:
+            return gradient_step(loss_fn, optimizer, params, opt_state, batch, axis)
+        epochs, num_minibatches = config.update_epochs, config.num_minibatches
         return sgd_epochs(
-            key, params, opt_state, batch, loss_fn, optimizer, epochs, minibatches, axis
+            key, params, opt_state, batch, loss_fn, optimizer, epochs, num_minibatches, axis
         )
 
     return rule
@@ -220,7 +206,7 @@ def _value(network: nn.Module, params: Any, obs: jax.Array) -> jax.Array:
     return network.apply(params, obs, method=lambda m, o: m.value(o))
 
 
-def gae_batch(network: nn.Module, params: Any, traj: Trajectory, config: Any) -> Batch:
+def gae_batch(network: nn.Module, config: Any, params: Any, traj: Trajectory) -> Batch:
     """The flattened :class:`Batch` ``[T * N]`` of a (normalised) trajectory ``[T, N]``:
     ``V(s_t)``, ``V(s'_t)`` of ``final_obs``, GAE of the scaled rewards and its targets."""
     value = _value(network, params, traj.obs)  # [T, N]
@@ -245,30 +231,9 @@ def _behaviour(network: nn.Module, state: OnPolicyState) -> tuple[Callable, Metr
     return act, {}
 
 
-def _learn(
-    network: nn.Module,
-    optimizer: optax.GradientTransformation,
-    rule: UpdateRule,
-    config: Any,
-    state: OnPolicyState,
-    traj: Trajectory,
-    key: jax.Array,
-) -> tuple[OnPolicyState, Metrics]:
-    batch = gae_batch(network, state.params, traj, config)
-    params, opt_state, metrics = rule(
-        key, state.params, state.opt_state, batch, network, optimizer, config
-    )
-    return state.replace(params=params, opt_state=opt_state), metrics
-
-
 def _select(network: nn.Module, params: Any, obs: jax.Array, key: jax.Array | None) -> jax.Array:
     dist = _policy(network, params, obs)
     return dist.mode() if key is None else dist.sample(key)
-
-
-def actor_critic_params(state: OnPolicyState) -> Any:
-    """``Trainer.params`` of A2C/PPO: the policy and value network parameters."""
-    return state.params
 
 
 def actor_critic_agent(
@@ -284,16 +249,15 @@ def actor_critic_agent(
     obs_space, act_space = check_actor_critic_env(config, env, env_params, name)
     network = build_actor_critic(config, obs_space, act_space)
     optimizer = actor_critic_optimizer(config, config.num_minibatches * config.update_epochs)
+    update = functools.partial(rule, network=network, optimizer=optimizer, config=config)
     return OnPolicyAgent(
         init=functools.partial(init_on_policy_state, network, optimizer, config.pmean_axis),
         behaviour=functools.partial(_behaviour, network),
-        learn=functools.partial(_learn, network, optimizer, rule, config),
-        params=actor_critic_params,
+        learn=functools.partial(
+            learn_from_batch, functools.partial(gae_batch, network, config), update
+        ),
         select=functools.partial(_select, network),
-        carry_type=OnPolicyState,
-        num_envs=config.num_envs,
-        rollout_length=config.rollout_length,
-        num_updates=config.num_updates,
+        config=config,
         normalize_observations=config.normalize_observations,
         axis_name=config.pmean_axis,
     )
@@ -309,12 +273,10 @@ __all__ = [
     "actor_critic_agent",
     "actor_critic_loss",
     "actor_critic_optimizer",
-    "actor_critic_params",
     "build_actor_critic",
     "check_actor_critic_config",
     "check_actor_critic_env",
     "gae_batch",
-    "minibatch_rule",
+    "sgd_rule",
     "squared_value_term",
-    "whole_batch_rule",
 ]

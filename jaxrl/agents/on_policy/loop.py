@@ -1,7 +1,7 @@
 """The rollout-and-learn loop shared by every on-policy agent (REINFORCE, A2C, PPO, PQN).
 
 An agent supplies an :class:`OnPolicyAgent` (pure functions ``init``, ``behaviour``,
-``learn``, ``params``, ``select`` plus the loop's static sizes); :func:`make_on_policy_train`
+``learn``, ``select``, ``params`` and the config that sizes the loop); :func:`make_on_policy_train`
 wraps the env (:func:`~jaxrl.agents.on_policy.rollout.make_vec_env`) and returns a
 :class:`~jaxrl.training.Trainer` whose ``update`` is one training iteration:
 
@@ -69,6 +69,14 @@ class RolloutBudget:
     def num_updates(self) -> int:
         return self.total_timesteps // self.batch_size
 
+    def check_budget(self, batch_size_formula: str) -> None:
+        """``ValueError`` unless ``total_timesteps`` covers one update (``__post_init__``)."""
+        if self.total_timesteps < self.batch_size:
+            raise ValueError(
+                f"total_timesteps ({self.total_timesteps}) must be at least one update's "
+                f"transitions, {batch_size_formula} = {self.batch_size}"
+            )
+
 
 @flax.struct.dataclass
 class OnPolicyState:
@@ -109,30 +117,51 @@ def init_on_policy_state(
     )
 
 
+def state_params(state: OnPolicyState) -> Any:
+    """``Trainer.params`` of an :class:`OnPolicyState` carry: its network parameters."""
+    return state.params
+
+
+def learn_from_batch(
+    to_batch: Callable[[Any, Trajectory], Any],
+    update: Callable[[jax.Array, Any, Any, Any], tuple[Any, Any, Metrics]],
+    state: OnPolicyState,
+    traj: Trajectory,
+    key: jax.Array,
+) -> tuple[OnPolicyState, Metrics]:
+    """The ``learn`` of an :class:`OnPolicyState` agent: ``batch = to_batch(params, traj)``
+    (targets, flattened to ``[T * N]``), then ``update(key, params, opt_state, batch) ->
+    (params, opt_state, metrics)``."""
+    batch = to_batch(state.params, traj)
+    params, opt_state, metrics = update(key, state.params, state.opt_state, batch)
+    return state.replace(params=params, opt_state=opt_state), metrics
+
+
 class OnPolicyAgent(NamedTuple):
     """What an on-policy agent plugs into the shared loop (functions pure and jittable).
 
     ``init(key, vec_env, env_params) -> carry``: a fresh carry with fields ``key``,
     ``update_step``, ``env_steps`` (plus ``env_state``, ``obs`` unless ``fresh_episodes``,
-    ``obs_stats`` when ``normalize_observations``).
+    ``obs_stats`` when ``normalize_observations``), by default an :class:`OnPolicyState`
+    (:func:`init_on_policy_state`).
     ``behaviour(carry) -> (act, metrics)``: the acting policy of this update,
     ``act(key, obs [N, *obs]) -> (action [N, ...], log_prob [N])``, and per-update metrics.
     ``learn(carry, trajectory [T, N], key) -> (carry, metrics)``: the parameter update
-    (``key`` is ``None`` for fresh-episode agents).
-    ``params(carry) -> params``: ``Trainer.params`` and what ``select`` takes.
+    (``key`` is ``None`` for fresh-episode agents), e.g. :func:`learn_from_batch`.
     ``select(params, obs [..., *obs], key) -> action``: the evaluation policy on encoded
     (normalised) observations, greedy when ``key`` is None.
+    ``config``: the run's sizes, ``num_envs``, ``rollout_length`` (steps per env per
+    update) and ``num_updates``.
+    ``params(carry) -> params``: ``Trainer.params`` and what ``select`` takes.
     """
 
     init: Callable[[jax.Array, VecEnv, Any], Any]
     behaviour: Callable[[Any], tuple[ActFn, Metrics]]
     learn: Callable[[Any, Trajectory, jax.Array | None], tuple[Any, Metrics]]
-    params: Callable[[Any], Any]
     select: Callable[[Any, jax.Array, jax.Array | None], jax.Array]
-    carry_type: type  # the class of the carries ``init`` returns
-    num_envs: int
-    rollout_length: int  # steps per env per update
-    num_updates: int
+    config: Any
+    params: Callable[[Any], Any] = state_params
+    carry_type: type = OnPolicyState  # the class of the carries ``init`` returns
     fresh_episodes: bool = False  # reset every env each update, learn from first episodes
     normalize_observations: bool = False
     axis_name: str | None = None  # data-parallel axis (see jaxrl.agents.ppo)
@@ -174,7 +203,7 @@ def _update(ctx: _Context, carry: Any) -> tuple[Any, Metrics]:
         env_state,
         obs,
         act_normalised,
-        agent.rollout_length,
+        agent.config.rollout_length,
     )
     learned = traj._replace(obs=norm(traj.obs), final_obs=norm(traj.final_obs))
     carry, learn_metrics = agent.learn(carry, learned, key_learn)
@@ -186,7 +215,7 @@ def _update(ctx: _Context, carry: Any) -> tuple[Any, Metrics]:
         done = jnp.logical_and(traj.done, alive)
     else:
         carry = carry.replace(env_state=env_state, obs=obs)
-        steps = psum(agent.num_envs * agent.rollout_length, axis)
+        steps = psum(agent.config.num_envs * agent.config.rollout_length, axis)
         done = traj.done
     carry = carry.replace(
         key=key, update_step=carry.update_step + 1, env_steps=carry.env_steps + steps
@@ -210,11 +239,11 @@ def make_on_policy_train(
     env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv)."""
     env_params = env.default_params if env_params is None else env_params
     agent = build(config, env, env_params)
-    vec_env = make_vec_env(env, agent.num_envs)
+    vec_env = make_vec_env(env, agent.config.num_envs)
     return Trainer(
         init=functools.partial(agent.init, vec_env=vec_env, env_params=env_params),
         update=functools.partial(_update, _Context(agent, vec_env, env_params)),
-        num_updates=agent.num_updates,
+        num_updates=agent.config.num_updates,
         params=agent.params,
     )
 
@@ -256,6 +285,8 @@ __all__ = [
     "OnPolicyState",
     "RolloutBudget",
     "init_on_policy_state",
+    "learn_from_batch",
     "make_on_policy_policy",
     "make_on_policy_train",
+    "state_params",
 ]

@@ -23,44 +23,19 @@ def over_envs(fn: Callable[..., jax.Array], num_arrays: int, num_scalars: int) -
     return jax.vmap(fn, in_axes=in_axes, out_axes=1)
 
 
-def gae(
-    reward: jax.Array,  # [T, N]
-    value: jax.Array,  # [T, N] V(s_t)
-    next_value: jax.Array,  # [T, N] V(s'_t) of final_obs
-    terminated: jax.Array,  # [T, N] bool
-    truncated: jax.Array,  # [T, N] bool
-    gamma: float | jax.Array,
-    gae_lambda: float | jax.Array,
-) -> jax.Array:
-    """GAE advantages ``[T, N]`` (Schulman et al. 2016, eq. 16); value targets are
-    ``advantage + value`` (the lambda-returns)."""
-    fn = over_envs(gae_advantages, 5, 2)
-    return fn(reward, value, next_value, terminated, truncated, gamma, gae_lambda)
+# GAE advantages (Schulman et al. 2016, eq. 16) per env: ``gae(reward, value, next_value,
+# terminated, truncated, gamma, gae_lambda)``, arrays [T, N] -> [T, N]; value targets are
+# ``advantage + value`` (the lambda-returns).
+gae = over_envs(gae_advantages, 5, 2)
 
+# Lambda-returns (Sutton & Barto eq. 12.18, recursive form) per env: ``lambda_targets(reward,
+# next_value, terminated, truncated, gamma, lambda_)``, arrays [T, N] -> [T, N].
+lambda_targets = over_envs(lambda_returns, 4, 2)
 
-def lambda_targets(
-    reward: jax.Array,  # [T, N]
-    next_value: jax.Array,  # [T, N] V(s'_t) of final_obs
-    terminated: jax.Array,  # [T, N] bool
-    truncated: jax.Array,  # [T, N] bool
-    gamma: float | jax.Array,
-    lambda_: float | jax.Array,
-) -> jax.Array:
-    """Lambda-returns ``[T, N]`` (Sutton & Barto eq. 12.18, recursive form)."""
-    fn = over_envs(lambda_returns, 4, 2)
-    return fn(reward, next_value, terminated, truncated, gamma, lambda_)
-
-
-def monte_carlo_returns(
-    reward: jax.Array,  # [T, N]
-    next_value: jax.Array,  # [T, N] V(s'_t), used only where truncated or at the end
-    terminated: jax.Array,  # [T, N] bool
-    truncated: jax.Array,  # [T, N] bool
-    gamma: float | jax.Array,
-) -> jax.Array:
-    """Discounted Monte-Carlo returns ``G_t`` ``[T, N]`` to each episode's end."""
-    fn = over_envs(discounted_returns, 4, 1)
-    return fn(reward, next_value, terminated, truncated, gamma)
+# Discounted Monte-Carlo returns to each episode's end per env: ``monte_carlo_returns(
+# reward, next_value, terminated, truncated, gamma)``, arrays [T, N] -> [T, N]
+# (``next_value`` used only where truncated and at the segment's end).
+monte_carlo_returns = over_envs(discounted_returns, 4, 1)
 
 
 def first_episode_mask(done: jax.Array) -> jax.Array:
