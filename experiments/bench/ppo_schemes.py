@@ -68,9 +68,9 @@ def lecun_hidden() -> contextlib.AbstractContextManager:
 
 def per_network_clip() -> contextlib.AbstractContextManager:
     """PPO's optimiser (global-norm clip + Adam) applied to each network on its own."""
-    from jaxrl.agents import ppo
+    from jaxrl.agents.on_policy import actor_critic
 
-    build = ppo.actor_critic_optimizer
+    build = actor_critic.actor_critic_optimizer
 
     def labels(params):
         def label(path, _):
@@ -82,7 +82,7 @@ def per_network_clip() -> contextlib.AbstractContextManager:
         one = build(config, steps_per_update)
         return optax.multi_transform({"policy": one, "value": one}, labels)
 
-    return swapped(ppo, "actor_critic_optimizer", optimizer)
+    return swapped(actor_critic, "actor_critic_optimizer", optimizer)
 
 
 VARIANTS: dict[str, tuple[dict, Callable[[], contextlib.AbstractContextManager]]] = {

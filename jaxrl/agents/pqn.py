@@ -40,15 +40,8 @@ from jaxrl.agents import on_policy
 from jaxrl.agents.dqn import linear_schedule
 from jaxrl.agents.optim import make_optimizer as make_adam
 from jaxrl.agents.spaces import check_action_space, encoded_obs_shape
-from jaxrl.config import (
-    check_choice,
-    check_divisible,
-    check_finite_fields,
-    check_hidden_sizes,
-    check_positive_int,
-    check_range,
-)
-from jaxrl.nets import ACTIVATIONS, MLP, orthogonal, torso_for
+from jaxrl.config import check_choice, check_divisible, check_range
+from jaxrl.nets import MLP, orthogonal, torso_for
 from jaxrl.training import Trainer
 
 Metrics = dict[str, jax.Array]
@@ -87,10 +80,8 @@ class PQNConfig(on_policy.RolloutBudget):
     layer_norm: bool = True  # LayerNorm after every hidden Dense layer (the paper's)
 
     def __post_init__(self):
-        check_finite_fields(self)
-        for name in ("num_envs", "rollout_len", "num_minibatches", "update_epochs"):
-            check_positive_int(name, getattr(self, name))
-        check_positive_int("total_timesteps", self.total_timesteps)
+        positive_ints = ("num_envs", "rollout_len", "num_minibatches", "update_epochs")
+        on_policy.check_common_fields(self, positive_ints + ("total_timesteps",))
         self.check_budget(f"num_envs * rollout_len = {self.num_envs} * {self.rollout_len}")
         check_divisible(
             "num_envs * rollout_len / num_minibatches",
@@ -98,22 +89,17 @@ class PQNConfig(on_policy.RolloutBudget):
             self.num_minibatches,
             "transitions per update (num_envs * rollout_len)",
         )
-        # (check_range skips traced sweep values; sweeps validate grid points concretely)
-        check_range("learning_rate", self.learning_rate, 0.0, low_open=True)
         if self.max_grad_norm is not None:
             check_range("max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
         check_range("reward_scaling", self.reward_scaling, 0.0, low_open=True)
-        check_range("gamma", self.gamma, 0.0, 1.0)
         check_range("q_lambda", self.q_lambda, 0.0, 1.0)
         check_range("start_e", self.start_e, 0.0, 1.0)
         check_range("end_e", self.end_e, 0.0, 1.0)
         check_range("exploration_fraction", self.exploration_fraction, 0.0, 1.0, low_open=True)
-        check_choice("activation", self.activation, tuple(ACTIVATIONS))
         check_choice("optimizer", self.optimizer, ("radam", "adam"))
         for name in ("anneal_lr", "layer_norm"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
-        check_hidden_sizes("hidden_sizes", self.hidden_sizes)
 
     @property
     def rollout_length(self) -> int:

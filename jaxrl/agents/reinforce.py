@@ -36,26 +36,19 @@ import jax.numpy as jnp
 import optax
 
 from envs.core import Environment
-from envs.spaces import Discrete
 from envs.wrappers import VecEnv
 from jaxrl.agents import on_policy
 from jaxrl.agents.on_policy import first_episode_mask
 from jaxrl.agents.optim import make_optimizer
 from jaxrl.agents.spaces import encoded_obs_shape
-from jaxrl.config import (
-    check_choice,
-    check_finite_fields,
-    check_hidden_sizes,
-    check_positive_int,
-    check_range,
-)
+from jaxrl.config import check_range
 from jaxrl.losses import (
     entropy_loss,
     normalize_advantages,
     policy_gradient_loss,
     value_loss,
 )
-from jaxrl.nets import ACTIVATIONS, ValueNet, policy_for, torso_for
+from jaxrl.nets import ValueNet, policy_for, torso_for
 from jaxrl.training import Trainer
 
 Metrics = dict[str, jax.Array]
@@ -87,24 +80,17 @@ class ReinforceConfig:
     pmean_axis: str | None = None  # data-parallel axis (see jaxrl.agents.ppo)
 
     def __post_init__(self):
-        check_finite_fields(self)
-        check_positive_int("num_envs", self.num_envs)
-        check_positive_int("max_episode_steps", self.max_episode_steps)
-        check_positive_int("total_episodes", self.total_episodes)
+        positive_ints = ("num_envs", "max_episode_steps", "total_episodes")
+        on_policy.check_common_fields(self, positive_ints)
         if self.total_episodes < self.num_envs:
             raise ValueError(
                 f"total_episodes ({self.total_episodes}) must be at least num_envs "
                 f"({self.num_envs}), the episodes of one update"
             )
-        check_range("learning_rate", self.learning_rate, 0.0, low_open=True)
         check_range("value_learning_rate", self.value_learning_rate, 0.0, low_open=True)
-        check_range("gamma", self.gamma, 0.0, 1.0)
         check_range("ent_coef", self.ent_coef, 0.0)
         check_range("max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
-        check_choice("activation", self.activation, tuple(ACTIVATIONS))
-        check_hidden_sizes("hidden_sizes", self.hidden_sizes)
-        if self.init_log_std is not None:
-            check_range("init_log_std", self.init_log_std, -20.0, 5.0)
+        on_policy.check_init_log_std(self)
 
     @property
     def rollout_length(self) -> int:
@@ -137,11 +123,7 @@ class ReinforceState:
 def _networks(config: ReinforceConfig, env: Environment, env_params: Any):
     """``(obs_space, act_space, policy, value)``: ``make_train`` and ``make_policy`` both
     build their networks here."""
-    obs_space, act_space = on_policy.check_spaces(env, env_params, "REINFORCE")
-    if config.init_log_std is not None and isinstance(act_space, Discrete):
-        raise ValueError(
-            f"init_log_std is for continuous (Box) action spaces; {env.name} has {act_space!r}"
-        )
+    obs_space, act_space = on_policy.check_policy_env(config, env, env_params, "REINFORCE")
     shape = encoded_obs_shape(obs_space)
     act = config.activation
     init_log_std = 0.0 if config.init_log_std is None else config.init_log_std

@@ -6,6 +6,7 @@
 * :mod:`.targets`: advantages and returns of a trajectory per env (GAE, lambda-returns,
   Monte-Carlo returns), ``[T, N]``;
 * :mod:`.sgd`: one :func:`gradient_step`, and :func:`sgd_epochs` of shuffled minibatches;
+* :mod:`.config`: the configs' derived sizes (:class:`RolloutBudget`) and shared checks;
 * :mod:`.parallel`: data-parallel helpers (``pmean``/``psum`` over a named axis);
 * :mod:`.loop`: the plug-in, :class:`OnPolicyAgent`, and the one rollout-and-learn loop
   (:func:`make_on_policy_train`) and evaluation policy (:func:`make_on_policy_policy`);
@@ -25,15 +26,19 @@ from jaxrl.agents.on_policy.actor_critic import (
     actor_critic_optimizer,
     build_actor_critic,
     check_actor_critic_config,
-    check_actor_critic_env,
     gae_batch,
     sgd_rule,
     squared_value_term,
 )
+from jaxrl.agents.on_policy.config import (
+    RolloutBudget,
+    check_common_fields,
+    check_init_log_std,
+    check_policy_env,
+)
 from jaxrl.agents.on_policy.loop import (
     OnPolicyAgent,
     OnPolicyState,
-    RolloutBudget,
     init_on_policy_state,
     learn_from_batch,
     make_on_policy_policy,
@@ -78,7 +83,9 @@ __all__ = [
     "actor_critic_optimizer",
     "build_actor_critic",
     "check_actor_critic_config",
-    "check_actor_critic_env",
+    "check_common_fields",
+    "check_init_log_std",
+    "check_policy_env",
     "check_spaces",
     "episode_return_mean",
     "first_episode_mask",

@@ -22,27 +22,22 @@ import jax.numpy as jnp
 import optax
 
 from envs.core import Environment
-from envs.spaces import Discrete, Space
+from envs.spaces import Space
+from jaxrl.agents.on_policy.config import check_common_fields, check_init_log_std, check_policy_env
 from jaxrl.agents.on_policy.loop import (
     OnPolicyAgent,
     OnPolicyState,
     init_on_policy_state,
     learn_from_batch,
 )
-from jaxrl.agents.on_policy.rollout import Trajectory, check_spaces, flatten_steps
+from jaxrl.agents.on_policy.rollout import Trajectory, flatten_steps
 from jaxrl.agents.on_policy.sgd import gradient_step, sgd_epochs
 from jaxrl.agents.on_policy.targets import gae
 from jaxrl.agents.optim import make_optimizer
 from jaxrl.agents.spaces import encoded_obs_shape
-from jaxrl.config import (
-    check_choice,
-    check_finite_fields,
-    check_hidden_sizes,
-    check_positive_int,
-    check_range,
-)
+from jaxrl.config import check_range
 from jaxrl.losses import normalize_advantages, value_loss
-from jaxrl.nets import ACTIVATIONS, ActorCritic, actor_critic_for
+from jaxrl.nets import ActorCritic, actor_critic_for
 
 Metrics = dict[str, jax.Array]
 
@@ -76,35 +71,15 @@ UpdateRule = Callable[..., tuple[Any, Any, Metrics]]
 
 def check_actor_critic_config(config: Any) -> None:
     """``__post_init__`` checks of the fields A2C and PPO configs share (run first)."""
-    check_finite_fields(config)
-    check_positive_int("num_envs", config.num_envs)
-    check_positive_int("unroll_length", config.unroll_length)
-    check_positive_int("total_timesteps", config.total_timesteps)
-    check_range("learning_rate", config.learning_rate, 0.0, low_open=True)
-    check_range("gamma", config.gamma, 0.0, 1.0)
+    check_common_fields(config, ("num_envs", "unroll_length", "total_timesteps"))
     check_range("gae_lambda", config.gae_lambda, 0.0, 1.0)
     check_range("ent_coef", config.ent_coef, 0.0)
     check_range("vf_coef", config.vf_coef, 0.0)
     check_range("max_grad_norm", config.max_grad_norm, 0.0, low_open=True)
     check_range("reward_scaling", config.reward_scaling, 0.0, low_open=True)
-    check_choice("activation", config.activation, tuple(ACTIVATIONS))
-    check_hidden_sizes("hidden_sizes", config.hidden_sizes)
     if config.pmean_axis is not None and not isinstance(config.pmean_axis, str):
         raise ValueError(f"pmean_axis must be None or an axis name, got {config.pmean_axis!r}")
-    if config.init_log_std is not None:
-        check_range("init_log_std", config.init_log_std, -20.0, 5.0)
-
-
-def check_actor_critic_env(
-    config: Any, env: Environment, env_params: Any, agent: str
-) -> tuple[Space, Space]:
-    """The env's spaces; ``ValueError`` for unsupported ones and continuous-only settings."""
-    obs_space, act_space = check_spaces(env, env_params, agent)
-    if isinstance(act_space, Discrete) and config.init_log_std is not None:
-        raise ValueError(
-            f"init_log_std is for continuous (Box) action spaces; {env.name} has {act_space!r}"
-        )
-    return obs_space, act_space
+    check_init_log_std(config)
 
 
 def build_actor_critic(config: Any, obs_space: Space, act_space: Space) -> ActorCritic:
@@ -246,7 +221,7 @@ def actor_critic_agent(
     """A2C/PPO's agent: ``rule`` updates the parameters on each GAE :class:`Batch` with the
     optimizer of :func:`actor_critic_optimizer` (``config.update_epochs *
     config.num_minibatches`` steps per update)."""
-    obs_space, act_space = check_actor_critic_env(config, env, env_params, name)
+    obs_space, act_space = check_policy_env(config, env, env_params, name)
     network = build_actor_critic(config, obs_space, act_space)
     optimizer = actor_critic_optimizer(config, config.num_minibatches * config.update_epochs)
     update = functools.partial(rule, network=network, optimizer=optimizer, config=config)
@@ -275,7 +250,6 @@ __all__ = [
     "actor_critic_optimizer",
     "build_actor_critic",
     "check_actor_critic_config",
-    "check_actor_critic_env",
     "gae_batch",
     "sgd_rule",
     "squared_value_term",

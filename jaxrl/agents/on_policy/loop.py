@@ -52,32 +52,6 @@ from jaxrl.training import Trainer
 Metrics = dict[str, jax.Array]
 
 
-class RolloutBudget:
-    """Derived sizes of an on-policy config with ``num_envs``, ``rollout_length``,
-    ``total_timesteps`` and ``num_minibatches`` (a mixin of the frozen config dataclasses)."""
-
-    @property
-    def batch_size(self) -> int:
-        """Transitions per update (per replica): ``num_envs * rollout_length``."""
-        return self.num_envs * self.rollout_length
-
-    @property
-    def minibatch_size(self) -> int:
-        return self.batch_size // self.num_minibatches
-
-    @property
-    def num_updates(self) -> int:
-        return self.total_timesteps // self.batch_size
-
-    def check_budget(self, batch_size_formula: str) -> None:
-        """``ValueError`` unless ``total_timesteps`` covers one update (``__post_init__``)."""
-        if self.total_timesteps < self.batch_size:
-            raise ValueError(
-                f"total_timesteps ({self.total_timesteps}) must be at least one update's "
-                f"transitions, {batch_size_formula} = {self.batch_size}"
-            )
-
-
 @flax.struct.dataclass
 class OnPolicyState:
     """The carry of the streaming agents (A2C, PPO, PQN). Trained parameters: ``params``
@@ -283,7 +257,6 @@ def make_on_policy_policy(
 __all__ = [
     "OnPolicyAgent",
     "OnPolicyState",
-    "RolloutBudget",
     "init_on_policy_state",
     "learn_from_batch",
     "make_on_policy_policy",

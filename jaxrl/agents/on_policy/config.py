@@ -1,0 +1,85 @@
+"""Config pieces every on-policy learner shares.
+
+:class:`RolloutBudget` derives the sizes of a run (``batch_size``, ``minibatch_size``,
+``num_updates``) for the frozen config dataclasses; :func:`check_common_fields` is the start
+of their ``__post_init__``; :func:`check_policy_env` checks an env against a policy-gradient
+config (REINFORCE, A2C, PPO).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from envs.core import Environment
+from envs.spaces import Discrete, Space
+from jaxrl.agents.on_policy.rollout import check_spaces
+from jaxrl.config import (
+    check_choice,
+    check_finite_fields,
+    check_hidden_sizes,
+    check_positive_int,
+    check_range,
+)
+from jaxrl.nets import ACTIVATIONS
+
+
+class RolloutBudget:
+    """Derived sizes of an on-policy config with ``num_envs``, ``rollout_length``,
+    ``total_timesteps`` and ``num_minibatches`` (a mixin of the frozen config dataclasses)."""
+
+    @property
+    def batch_size(self) -> int:
+        """Transitions per update (per replica): ``num_envs * rollout_length``."""
+        return self.num_envs * self.rollout_length
+
+    @property
+    def minibatch_size(self) -> int:
+        return self.batch_size // self.num_minibatches
+
+    @property
+    def num_updates(self) -> int:
+        return self.total_timesteps // self.batch_size
+
+    def check_budget(self, batch_size_formula: str) -> None:
+        """``ValueError`` unless ``total_timesteps`` covers one update (``__post_init__``)."""
+        if self.total_timesteps < self.batch_size:
+            raise ValueError(
+                f"total_timesteps ({self.total_timesteps}) must be at least one update's "
+                f"transitions, {batch_size_formula} = {self.batch_size}"
+            )
+
+
+def check_common_fields(config: Any, positive_ints: tuple[str, ...]) -> None:
+    """The ``__post_init__`` checks every on-policy config starts with: finite numbers, the
+    positive ints ``positive_ints``, ``learning_rate > 0``, ``0 <= gamma <= 1``, a known
+    ``activation`` and a tuple of ``hidden_sizes`` (traced sweep values are skipped; sweeps
+    validate grid points concretely)."""
+    check_finite_fields(config)
+    for name in positive_ints:
+        check_positive_int(name, getattr(config, name))
+    check_range("learning_rate", config.learning_rate, 0.0, low_open=True)
+    check_range("gamma", config.gamma, 0.0, 1.0)
+    check_choice("activation", config.activation, tuple(ACTIVATIONS))
+    check_hidden_sizes("hidden_sizes", config.hidden_sizes)
+
+
+def check_init_log_std(config: Any) -> None:
+    """``init_log_std`` (the Gaussian policy's initial log-std) is ``None`` or in [-20, 5]."""
+    if config.init_log_std is not None:
+        check_range("init_log_std", config.init_log_std, -20.0, 5.0)
+
+
+def check_policy_env(
+    config: Any, env: Environment, env_params: Any, agent: str
+) -> tuple[Space, Space]:
+    """The env's ``(observation_space, action_space)`` for a policy-gradient ``config``;
+    ``ValueError`` for unsupported spaces and for ``init_log_std`` with discrete actions."""
+    obs_space, act_space = check_spaces(env, env_params, agent)
+    if isinstance(act_space, Discrete) and config.init_log_std is not None:
+        raise ValueError(
+            f"init_log_std is for continuous (Box) action spaces; {env.name} has {act_space!r}"
+        )
+    return obs_space, act_space
+
+
+__all__ = ["RolloutBudget", "check_common_fields", "check_init_log_std", "check_policy_env"]
