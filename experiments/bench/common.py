@@ -169,6 +169,15 @@ def meta(name: str, quick: bool, elapsed_s: float) -> dict[str, Any]:
     }
 
 
+def write_partial(args: SectionArgs, name: str, result: dict) -> None:
+    """Write what a section has measured so far as ``DIR/<name>.json`` with ``complete:
+    false``: a section killed at its time cap keeps its finished rows (the report reruns an
+    incomplete section on its next call; the tables show the rows with the device named)."""
+    write_json(
+        args.out / f"{name}.json", {**meta(name, args.quick, None), **result, "complete": False}
+    )
+
+
 def section_main(name: str, run: Callable[[SectionArgs], dict], argv: list[str] | None = None):
     """Command line of a section: ``--out DIR [--quick]``; writes ``DIR/<name>.json``."""
     spec = getattr(sys.modules.get("__main__"), "__spec__", None)  # run as ``python -m``
@@ -208,6 +217,7 @@ __all__ = [
     "read_json",
     "require",
     "section_main",
+    "write_partial",
     "slugify",
     "target",
     "write_json",

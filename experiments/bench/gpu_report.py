@@ -56,9 +56,9 @@ class Section:
 
 
 SECTIONS: tuple[Section, ...] = (
-    Section("rejax_ppo", "experiments.bench.vs_rejax_ppo", 170, 1,
+    Section("rejax_ppo", "experiments.bench.vs_rejax_ppo", 235, 1,
             "PPO 500k steps on CartPole-v1 vs rejax at 1/16/256/1024 seeds; kernel counts"),
-    Section("rejax_dqn", "experiments.bench.vs_rejax_dqn", 130, 1,
+    Section("rejax_dqn", "experiments.bench.vs_rejax_dqn", 420, 2,
             "DQN 100k steps on CartPole-v1 vs rejax at 1/16/256/1024 seeds; kernel counts"),
     Section("pqn", "experiments.bench.pqn", 60, 1,
             "PQN vs DQN vs PPO: wall-clock to a greedy 475 on CartPole-v1, 16 seeds"),
@@ -68,21 +68,21 @@ SECTIONS: tuple[Section, ...] = (
             "segments + progress overhead vs the fused program; compile-cache relaunch",
             # it launches `jaxrl train` processes while holding the device itself
             env=(("XLA_PYTHON_CLIENT_PREALLOCATE", "false"),)),
-    Section("mjx_ppo_ant", "experiments.bench.mjx_ppo_ant", 300, 2,
+    Section("mjx_ppo_ant", "experiments.bench.mjx_ppo_ant", 300, 3,
             "PPO Ant vs brax's trainer, 3 seeds: speed, compile, first epoch, return"),
-    Section("mjx_seeds", "experiments.bench.mjx_seeds", 100, 2,
+    Section("mjx_seeds", "experiments.bench.mjx_seeds", 100, 3,
             "8 seeds of Ant PPO in one program vs 1 seed (wall-clock)"),
-    Section("vi_unroll", "experiments.bench.vi_unroll", 30, 2,
+    Section("vi_unroll", "experiments.bench.vi_unroll", 30, 1,
             "value iteration with unroll: one large dense MDP vs NumPy"),
-    Section("mjx_ppo_humanoid", "experiments.bench.mjx_ppo_humanoid", 300, 3,
+    Section("mjx_ppo_humanoid", "experiments.bench.mjx_ppo_humanoid", 300, 4,
             "PPO Humanoid vs brax's trainer, 3 seeds: speed, compile, first epoch, return"),
-    Section("mjx_sac", "experiments.bench.mjx_sac", 150, 3,
+    Section("mjx_sac", "experiments.bench.mjx_sac", 150, 4,
             "SAC Hopper vs brax's trainer, 2 seeds"),
-    Section("dp_solvers", "experiments.bench.dp_solvers", 180, 4,
+    Section("dp_solvers", "experiments.bench.dp_solvers", 180, 5,
             "DP solvers to an eps-optimal policy; S = 2^24; sparse vs dense with unroll"),
-    Section("suite", "experiments.bench.suite", 300, 4,
+    Section("suite", "experiments.bench.suite", 300, 5,
             "classic-control suite, every agent, 16 seeds"),
-    Section("mjx_env", "experiments.bench.mjx_env", 180, 5,
+    Section("mjx_env", "experiments.bench.mjx_env", 180, 6,
             "raw and wrapped MJX env steps/s at 4096 envs, Ant and Humanoid, vs brax"),
 )  # fmt: skip
 BY_NAME = {s.name: s for s in SECTIONS}

@@ -38,6 +38,7 @@ from experiments.bench.common import (
     import_rejax,
     median_time,
     target,
+    write_partial,
 )
 from experiments.bench.hlo import kernels_per_iteration, loop_kernels
 from jaxrl.agents import dqn, ppo
@@ -210,6 +211,11 @@ def compare(algo: str, args: SectionArgs) -> dict:
                   f"{row['run_s']:7.3f}s greedy {row['greedy_return_mean']:.1f}", flush=True)  # fmt: skip
             if n == seeds[0]:
                 kernels[lib] = kernel_counts(algo, compiled)
+            done = sorted({r["seeds"] for r in rows if r["lib"] == "jaxrl"})
+            write_partial(args, f"rejax_{algo}", {
+                "algo": algo, "env": "CartPole-v1", "steps_per_seed": steps,
+                "eval_episodes": episodes, "rows": rows, "kernels": kernels,
+                "targets": targets(algo, rows, done)})  # fmt: skip
     if algo == "ppo":
         n = QUICK["variant_seeds"] if args.quick else VARIANT_SEEDS
         for overrides in ppo_variants():
