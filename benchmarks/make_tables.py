@@ -78,6 +78,7 @@ EXPECTED_TARGETS: dict[str, list[tuple[str, str, str]]] = {
     "workflow": [
         ("workflow_overhead", "workflow vs the fused program, steady state", "<= 3%"),
         ("workflow_relaunch", "relaunch with the compilation cache", ">= 5x"),
+        ("workflow_checkpoints", "a checkpoint every segment, % of the fused run", "reported"),
     ],
     "vi_unroll": [("dp_large_dense_numpy", "single large dense MDP vs NumPy", ">= 50x")],
     "dp_solvers": [
@@ -290,9 +291,17 @@ def render_tabular(js: dict) -> str:
 
 
 def render_workflow(js: dict) -> str:
-    text = table(["mode", "compile s", "run s", "env steps/s", "overhead"],
+    text = table(["mode", "compile s", "run s", "env steps/s", "overhead",
+                  "overhead w/o the final checkpoint"],
                  [[r["mode"], r["compile_s"], r["run_s"], r["env_steps_per_s"],
-                   f"{r['overhead_pct']:+.1f}%"] for r in js.get("steady_state", [])])  # fmt: skip
+                   f"{r['overhead_pct']:+.1f}%",
+                   f"{r['overhead_no_ckpt_pct']:+.1f}%" if "overhead_no_ckpt_pct" in r else "-"]
+                  for r in js.get("steady_state", [])])  # fmt: skip
+    ck = js.get("checkpoints")
+    if ck and ck.get("per_checkpoint_s") is not None:
+        text += (f"\n\nA checkpoint after every segment: {fmt(ck['checkpoints_written'])} written "
+                 f"in {ck['segments']} segments, {fmt(ck['per_checkpoint_s'])} s each, "
+                 f"{ck['pct_of_fused']:+.1f}% of the fused run.")  # fmt: skip
     la = js.get("launches")
     if la:
         text += "\n\n" + table(

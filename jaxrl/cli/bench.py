@@ -51,7 +51,7 @@ def time_workflow(req: TrainRequest, repeats: int = 3, **overrides: Any) -> dict
     from jaxrl.cli.train import Driver
 
     opts = dataclasses.replace(req.options, plots=False, overwrite=True, **overrides)
-    times, ckpt, compile_s, steps, summary, sweep = [], [], [], 0.0, {}, None
+    times, ckpt, written, compile_s, steps, summary, sweep = [], [], [], [], 0.0, {}, None
     with tempfile.TemporaryDirectory(prefix="jaxrl-bench-") as tmp:
         for i in range(repeats):
             run = dataclasses.replace(req, options=opts, run_dir=Path(tmp) / f"r{i}", resume=False)
@@ -59,6 +59,7 @@ def time_workflow(req: TrainRequest, repeats: int = 3, **overrides: Any) -> dict
             summary, sweep = driver.run(), driver.seg
             times.append(summary["timing"]["train_s"])
             ckpt.append(summary["timing"]["checkpoint_s"])
+            written.append(summary["timing"]["checkpoints_written"])
             compile_s.append(summary["timing"]["compile_total_s"])
             steps = summary["env_steps"]
     k = summary.get("segment_updates")
@@ -67,6 +68,7 @@ def time_workflow(req: TrainRequest, repeats: int = 3, **overrides: Any) -> dict
         name += f" progress/{summary.get('progress_interval') or 'segment'}"
     row = _row(name, compile_s[0], times, steps)
     row["checkpoint_s"] = statistics.median(ckpt)
+    row["checkpoint_s_all"], row["checkpoints_written"] = ckpt, statistics.median(written)
     return row
 
 

@@ -3,8 +3,9 @@
 Each chunk of the seeds x grid batch (:class:`~jaxrl.workflow.sweep.SegmentedSweep`; a chunk never
 mixes two structural groups) is trained ``segment_updates`` updates per jitted call. Calls
 are pipelined: the next segment is dispatched before the host fetches the previous one's
-metrics, appends them to ``metrics.csv``, reports progress and checkpoints its carry, so the
-host work overlaps device work. A finished chunk leaves its metrics (``chunks/chunk_NNNN.npz``)
+metrics (one ``jax.device_get``), appends them to ``metrics.csv``, reports progress and
+checkpoints its carry (the save runs on a worker thread; a due checkpoint is skipped while the
+previous one is still being written), so the host work overlaps device work. A finished chunk leaves its metrics (``chunks/chunk_NNNN.npz``)
 and final carry (``final/chunk_NNNN``); a resumed run skips finished chunks, restores the
 chunk in progress from its latest readable checkpoint, cuts ``metrics.csv`` back to what that
 checkpoint had committed, then runs the same compiled programs on the same inputs: on the
@@ -45,6 +46,35 @@ try:  # the clock starts when the process does (imports included), where psutil 
     PROCESS_START = psutil.Process().create_time()
 except Exception:  # pragma: no cover
     PROCESS_START = time.time()
+
+
+def fetch(metrics: dict[str, Any]) -> dict[str, np.ndarray]:
+    """A segment's metrics on the host in one ``jax.device_get`` (every copy starts before any
+    is waited on); arrays spread over several processes go through ``to_host``."""
+    import jax
+
+    from jaxrl.workflow.sweep import to_host
+
+    def local(x):
+        return (
+            isinstance(x, jax.Array)
+            and x.is_fully_addressable
+            and not (jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key))
+        )
+
+    if all(map(local, metrics.values())):
+        return {k: np.asarray(v) for k, v in jax.device_get(dict(metrics)).items()}
+    return {k: to_host(v) for k, v in metrics.items()}
+
+
+def _import_in_background(name: str) -> None:
+    """Start importing module ``name`` on a thread (overlapping device work); whoever imports
+    it next waits for that import to finish."""
+    import importlib
+    import threading
+
+    if name not in sys.modules:
+        threading.Thread(target=importlib.import_module, args=(name,), daemon=True).start()
 
 
 class _Stopped(Exception):
@@ -336,7 +366,6 @@ class Driver:
 
         from jaxrl.workflow.checkpoint import save_tree
         from jaxrl.workflow.runs import save_npz
-        from jaxrl.workflow.sweep import to_host
 
         seg = self.seg
         inputs = seg.inputs(c)
@@ -352,7 +381,7 @@ class Driver:
                 self.log.truncate(self.committed)
             carry, metrics = seg.run_fused(inputs)
             self._mark_train_start()
-            history = {k: to_host(v)[:n] for k, v in metrics.items()}
+            history = {k: v[:n] for k, v in fetch(metrics).items()}
             self.committed = self._append(c, history, 0, seg.chunk_num_updates(c))
             if self.tb:
                 self.tb.log(history, self.config_ids, 0)
@@ -414,6 +443,8 @@ class Driver:
         for s in range(start, u, k):
             length = min(k, u - s)
             new_carry, metrics = seg.run(carry, inputs, s, length)  # dispatched, not waited on
+            if pending is None:  # the checkpoints' library, while the device works
+                _import_in_background("orbax.checkpoint")
             self._mark_train_start()
             if pending is not None:
                 self._after_segment(c, inputs, history, *pending)
@@ -423,10 +454,8 @@ class Driver:
         return carry
 
     def _after_segment(self, c, inputs, history, s, length, carry, metrics):
-        from jaxrl.workflow.sweep import to_host
-
         n, u = inputs.num_valid, self.seg.chunk_num_updates(c)
-        host = {k: to_host(v)[:n] for k, v in metrics.items()}
+        host = {k: v[:n] for k, v in fetch(metrics).items()}  # (waits for segment s)
         for k, v in host.items():
             history[k] = np.concatenate([history[k], v], axis=1) if k in history else v
         done = s + length
@@ -483,6 +512,7 @@ def train(req: TrainRequest, stream=None) -> dict[str, Any]:
 __all__ = [
     "Driver",
     "auto_segment_updates",
+    "fetch",
     "base_config",
     "build_sweep",
     "compile_cache_dir",

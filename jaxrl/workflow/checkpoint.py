@@ -20,15 +20,23 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
-import orbax.checkpoint as ocp
 
 for _name in ("absl", "orbax"):  # orbax logs every save at INFO
     logging.getLogger(_name).setLevel(logging.WARNING)
+
+
+def _ocp():
+    """``orbax.checkpoint``, imported on first use: the key helpers below do not need it, and
+    its import (about 0.3 s) is kept out of the time to a run's start."""
+    import orbax.checkpoint as ocp
+
+    return ocp
 
 
 _FORMAT = "_jaxrl_history_format"
@@ -91,14 +99,20 @@ def _describe(exc: BaseException) -> str:
 class Checkpointer:
     """Numbered checkpoints of ``(carry, history, meta)`` in ``directory``.
 
-    With ``asynchronous=True``, :meth:`save` returns once the arrays are copied to the host
-    and the files are written by a background thread (the next save, :meth:`wait` and
-    :meth:`close` wait for it); a process killed meanwhile loses only that checkpoint.
+    With ``asynchronous=True``, :meth:`save` returns at once: in a single process the whole
+    save (orbax's blocking part too: copying the arrays to the host, creating the step's
+    temporary folder) runs on a worker thread, and orbax writes the files on its own
+    background thread (with several processes orbax's blocking part runs in the caller, as
+    its collectives need). The next save, :meth:`wait`, :meth:`close` and every read wait for
+    the one in flight (and raise its error, if any); a process killed meanwhile loses only
+    that checkpoint. The saved ``carry`` must not be donated or changed in place until then
+    (jax arrays are immutable); ``history`` is copied when :meth:`save` is called.
     """
 
     def __init__(
         self, directory: str | os.PathLike, max_to_keep: int | None = 3, asynchronous: bool = False
     ):
+        ocp = _ocp()
         if max_to_keep is not None and max_to_keep < 1:
             raise ValueError(f"max_to_keep must be >= 1 (or None: keep all), got {max_to_keep}")
         self.directory = Path(directory)
@@ -107,8 +121,12 @@ class Checkpointer:
             max_to_keep=max_to_keep, enable_async_checkpointing=asynchronous, create=True
         )
         self._manager = ocp.CheckpointManager(self.directory.absolute(), options=options)
+        self._threaded = asynchronous and jax.process_count() == 1
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
 
     def steps(self) -> list[int]:
+        self._join()
         self._manager.reload()
         return sorted(self._manager.all_steps())
 
@@ -117,29 +135,56 @@ class Checkpointer:
         return steps[-1] if steps else None
 
     def save(self, step: int, carry: Any, history: dict[str, np.ndarray], meta: dict) -> None:
-        """Write step ``step`` (synchronous: returns once it is complete on disk)."""
+        """Write step ``step`` (synchronous: returns once it is complete on disk; asynchronous:
+        see the class docstring)."""
+        ocp = _ocp()
+        self._join()
         args = ocp.args.Composite(
             carry=ocp.args.StandardSave(to_storable(carry)),
             # (orbax refuses empty trees: a format tag keeps even an empty history storable)
             history=ocp.args.StandardSave(
                 {_FORMAT: np.int32(1), **{k: np.asarray(v) for k, v in history.items()}}
             ),
-            meta=ocp.args.JsonSave(meta),
+            meta=ocp.args.JsonSave(dict(meta)),
         )
+        if self._threaded:
+            self._thread = threading.Thread(
+                target=self._save_in_thread, args=(step, args), name="jaxrl-checkpoint"
+            )
+            self._thread.start()
+            return
         self._manager.save(step, args=args, force=True)
         if not self.asynchronous:
             self._manager.wait_until_finished()
 
+    def _save_in_thread(self, step: int, args: Any) -> None:
+        try:
+            self._manager.save(step, args=args, force=True)
+        except BaseException as exc:  # raised in the caller by the next _join
+            self._error = exc
+
+    def _join(self) -> None:
+        """Wait for the worker thread of a save in flight; raise its error."""
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        if self._error is not None:
+            exc, self._error = self._error, None
+            raise exc
+
     def busy(self) -> bool:
         """Whether an asynchronous save is still being written."""
-        return self._manager.is_saving_in_progress()
+        alive = self._thread is not None and self._thread.is_alive()
+        return alive or self._manager.is_saving_in_progress()
 
     def wait(self) -> None:
         """Block until an asynchronous save is complete on disk."""
+        self._join()
         self._manager.wait_until_finished()
 
     def read_meta(self, step: int | None = None) -> dict:
-        step = self._step(step)
+        ocp = _ocp()
+        step = self._step(step)  # (waits for a save in flight)
         try:
             return dict(
                 self._manager.restore(
@@ -154,6 +199,7 @@ class Checkpointer:
     ) -> tuple[Any, dict[str, np.ndarray], dict]:
         """``(carry, history, meta)`` of ``step`` (default: latest), carry as ``abstract_carry``
         (shapes, dtypes, shardings; e.g. :meth:`SegmentedSweep.abstract_carry`)."""
+        ocp = _ocp()
         step = self._step(step)
         target = storable_target(abstract_carry)
         args = ocp.args.Composite(
@@ -195,6 +241,7 @@ class Checkpointer:
         step (and a new save of that step can take its place); returns the new path."""
         import time
 
+        self._join()
         src = self.directory / str(step)
         dst = self.directory / f"damaged-{step}-{time.strftime('%Y%m%d-%H%M%S')}"
         src.rename(dst)
@@ -202,12 +249,15 @@ class Checkpointer:
         return dst
 
     def close(self) -> None:
-        self._manager.wait_until_finished()
-        self._manager.close()
+        try:
+            self.wait()
+        finally:
+            self._manager.close()
 
 
 def save_tree(path: str | os.PathLike, tree: Any) -> None:
     """Save a pytree (typed keys allowed) to ``path`` (a new folder), atomically."""
+    ocp = _ocp()
     with ocp.StandardCheckpointer() as ckptr:
         ckptr.save(Path(path).absolute(), to_storable(tree), force=True)
         ckptr.wait_until_finished()
@@ -217,6 +267,7 @@ def load_tree(path: str | os.PathLike, abstract: Any | None = None) -> Any:
     """Load a pytree saved by :func:`save_tree` as ``abstract`` (shapes, dtypes, shardings;
     needed to get typed keys back), or by default as nested dicts on one local device, whatever
     the device topology it was saved from (keys then come back as ``uint32`` key data)."""
+    ocp = _ocp()
     path = Path(path).absolute()
     if not path.exists():
         raise CheckpointError(f"No saved tree at {path}")
