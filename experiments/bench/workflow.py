@@ -213,13 +213,13 @@ def print_steady(result: dict) -> None:
     print(f"\nSteady state ({result['device']}; {args['algo']} on {args['env']}, "
           f"{args['num_seeds']} seeds, {rows[0]['num_updates']} updates, segments of "
           f"{rows[0]['segment_updates']}):")  # fmt: skip
-    print("| mode | compile s | run s | run s w/o final ckpt | env steps/s | overhead |")
+    print("| mode | compile s | run s | env steps/s | overhead | w/o the final checkpoint |")
     print("|---|---|---|---|---|---|")
     for r in rows:
-        alone = r.get("run_s_no_ckpt_s")
+        alone = r.get("overhead_no_ckpt_pct")
         print(f"| {r['mode']} | {r['compile_s']:.2f} | {r['run_s']:.3f} | "
-              f"{'-' if alone is None else f'{alone:.3f}'} | {r['env_steps_per_s']:.4g} | "
-              f"{r.get('overhead_no_ckpt_pct', r['overhead_pct']):+.1f}% |")  # fmt: skip
+              f"{r['env_steps_per_s']:.4g} | {r['overhead_pct']:+.1f}% | "
+              f"{'-' if alone is None else f'{alone:+.1f}%'} |")  # fmt: skip
     ck = result.get("checkpoints")
     if ck:
         print(f"checkpoint every segment: {ck['checkpoints_written']} written of "
@@ -294,8 +294,12 @@ def measure(args: Settings, save=None) -> dict:
             save(result)
 
     if args.launches:
-        result["launches"] = launches(args)
-        print_launches(result["launches"])
+        try:
+            result["launches"] = launches(args)
+            print_launches(result["launches"])
+        except RuntimeError as exc:  # a failed launch: recorded, the steady state still runs
+            result["launches_error"] = str(exc)[-3000:]
+            print(f"launches failed: {exc}", file=sys.stderr)
         step()
 
     def on_row(rows):

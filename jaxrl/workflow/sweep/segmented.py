@@ -253,7 +253,8 @@ class SegmentedSweep:
             return self._compile(group, "fused", self._fused, *args)
         length = min(segment_updates, self.group_num_updates[group])
         fn = functools.partial(self._scan, length=length)
-        carry = self.abstract_carry(inputs)
+        self._compile(group, "init", self._init, inputs.seeds, inputs.hparams)  # (run needs it)
+        carry = self.abstract_carry(inputs)  # (from the init program: no second trace)
         args = (carry, inputs.hparams, inputs.valid, jax.ShapeDtypeStruct((), jnp.int32))
         return self._compile(group, f"segment{length}", fn, *args)
 
@@ -326,9 +327,14 @@ class SegmentedSweep:
         return self._call(inputs.group, "finalize", self._finalize, *args)
 
     def abstract_carry(self, inputs: ChunkInputs) -> Any:
-        """Shapes, dtypes and shardings of the chunk's carry (e.g. a restore target)."""
-        init = functools.partial(self._init, group=inputs.group)
-        shapes = jax.eval_shape(init, inputs.seeds, inputs.hparams)
+        """Shapes, dtypes and shardings of the chunk's carry (e.g. a restore target): the
+        outputs of the compiled init program when there is one, else ``jax.eval_shape``."""
+        compiled = self._compiled.get((inputs.group, "init"))
+        if compiled is not None:
+            shapes = compiled.out_info
+        else:
+            init = functools.partial(self._init, group=inputs.group)
+            shapes = jax.eval_shape(init, inputs.seeds, inputs.hparams)
         return jax.tree.map(
             lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=self.sharding), shapes
         )
