@@ -1,6 +1,7 @@
 """The driver's host work behind the device: threaded checkpoint saves, one fetch per segment,
 orbax kept out of start-up; the ``workflow`` benchmark's bookkeeping."""
 
+import dataclasses
 import subprocess
 import sys
 import time
@@ -132,3 +133,40 @@ def test_measure_saves_the_launches_before_the_steady_state(monkeypatch):
     assert saved[0]["launches"] is la
     assert saved[0]["targets"]["workflow_relaunch"]["status"] == "met"
     assert saved[0]["targets"]["workflow_overhead"]["status"] == "pending"
+
+
+def test_abstract_carry_comes_from_the_compiled_init_program():
+    from jaxrl.training import Trainer
+    from jaxrl.workflow.sweep import SegmentedSweep
+
+    traces = []
+
+    @dataclasses.dataclass(frozen=True)
+    class Config:
+        rate: float = 0.5
+        num_updates: int = 4
+
+    def make(config):
+        def init(key):
+            traces.append(1)  # runs once per trace of init
+            return {"x": jnp.zeros(()), "key": key}
+
+        def update(c):
+            key, sub = jax.random.split(c["key"])
+            x = (1 - config.rate) * c["x"] + jax.random.normal(sub)
+            return {"x": x, "key": key}, {"x": x}
+
+        return Trainer(init, update, config.num_updates)
+
+    seg = SegmentedSweep(make, Config(), {"rate": [0.1, 0.9]}, num_seeds=2, chunk_size=4)
+    seg.fit_chunk_size(2)  # compiles init and the 2-update segment
+    inputs = seg.inputs(0)
+    before = len(traces)
+    got = seg.abstract_carry(inputs)
+    carry = seg.init(inputs)
+    assert len(traces) == before  # neither traced init again
+    want = jax.eval_shape(lambda: carry)
+    assert jax.tree.map(lambda a: (a.shape, a.dtype), got) == jax.tree.map(
+        lambda a: (a.shape, a.dtype), want
+    )
+    assert all(a.sharding == seg.sharding for a in jax.tree.leaves(got))
