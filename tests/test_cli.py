@@ -283,8 +283,11 @@ def test_mismatched_and_damaged_checkpoints(sweep_run, tmp_path, capsys):
 
 
 def _env(**extra) -> dict[str, str]:
+    """The test process's environment; ``XLA_FLAGS``: the suite's compiler flags (conftest)
+    plus ``extra``'s, so a subprocess compiles as the test process does."""
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    return {**env, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", **extra}
+    flags = f"{os.environ.get('JAXRL_TEST_XLA_FLAGS', '')} {extra.pop('XLA_FLAGS', '')}".strip()
+    return {**env, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", "XLA_FLAGS": flags, **extra}
 
 
 def _jaxrl(*args, env=None, timeout=240) -> subprocess.CompletedProcess:

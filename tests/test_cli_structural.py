@@ -85,8 +85,11 @@ def test_tuple_fields_in_the_grid():
 
 @pytest.mark.slow
 def test_a2c_structural_and_numeric_grid_equals_points_alone(tmp_path):
-    """num_envs=4,8 x learning_rate=1e-3,3e-4, 2 seeds: each point's metrics equal the point
-    run alone to 1e-5 (vmapped matmuls: about 1e-6 apart)."""
+    """num_envs=4,8 x learning_rate=1e-3,3e-4, 2 seeds: each point's metrics equal the same
+    point of a `train` run with only the numeric grid (one program per num_envs, as the sweep
+    compiles one per group) to 1e-5 (vmapped matmuls: about 1e-6 apart). That a numeric grid
+    point equals the point run alone is test_sweep_learners'
+    test_structural_and_numeric_grid_equals_each_point_alone."""
     a2c = [
         "--algo",
         "a2c",
@@ -111,11 +114,13 @@ def test_a2c_structural_and_numeric_grid_equals_points_alone(tmp_path):
     m = table(d)
     assert set(np.unique(m["num_envs"])) == {4, 8}
     for n in (4, 8):
+        alone_dir = tmp_path / f"{n}"
+        args = [*a2c, "--num-envs", str(n), "--grid", "learning_rate=1e-3,3e-4"]
+        assert main(["train", *args, "--run-dir", str(alone_dir)]) == 0
+        numeric = table(alone_dir)
         for lr in (1e-3, 3e-4):
-            alone_dir = tmp_path / f"{n}-{lr}"
-            args = [*a2c, "--num-envs", str(n), "--grid", f"learning_rate={lr}"]
-            assert main(["train", *args, "--run-dir", str(alone_dir)]) == 0
-            alone, sel = table(alone_dir), rows(m, num_envs=n, learning_rate=lr)
+            alone = {k: v[rows(numeric, learning_rate=lr)] for k, v in numeric.items()}
+            sel = rows(m, num_envs=n, learning_rate=lr)
             assert sel.sum() == len(alone["update"]) == 2 * 256 // (8 * n)
             for k in alone:
                 if k in ("config", "num_envs", "learning_rate"):

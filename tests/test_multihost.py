@@ -30,8 +30,12 @@ def _port() -> int:
 
 def _launch(args, run_dir: Path, logs: Path, timeout: int) -> list[subprocess.Popen]:
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    env.update(PYTHONPATH=str(ROOT), JAX_PLATFORMS="cpu",
-               XLA_FLAGS="--xla_force_host_platform_device_count=1")  # fmt: skip
+    env.update(
+        PYTHONPATH=str(ROOT),
+        JAX_PLATFORMS="cpu",
+        XLA_FLAGS=f"{os.environ.get('JAXRL_TEST_XLA_FLAGS', '')} "
+        "--xla_force_host_platform_device_count=1",
+    )  # XLA_FLAGS: conftest's flags too
     port = _port()
     procs = []
     for i in range(2):

@@ -62,13 +62,23 @@ CASES = {
 TOL = 0.15  # on the mean over 8 seeds (per-seed errors are about 0.05-0.25)
 
 
+class _Trained(dict):
+    """``name -> the 8-seed batch of CASES[name]``, trained on first use: a worker of
+    ``pytest -n 2`` trains only the learners of the tests it runs."""
+
+    def __init__(self, env):
+        super().__init__()
+        self.env = env
+
+    def __missing__(self, name):
+        trainer = make_train(CASES[name][0], self.env, self.env.default_params)
+        self[name] = jax.jit(jax.vmap(trainer))(KEYS)
+        return self[name]
+
+
 @pytest.fixture(scope="module")
 def trained(problem):
-    env = problem[0]
-    return {
-        name: jax.jit(jax.vmap(make_train(cfg, env, env.default_params)))(KEYS)
-        for name, (cfg, _) in CASES.items()
-    }
+    return _Trained(problem[0])
 
 
 @pytest.mark.slow
