@@ -1,4 +1,4 @@
-"""Wrappers (envs/wrappers.py) and the gymnax adapter (envs/gymnax_adapter.py)."""
+"""Wrappers (envs/wrappers/) and the gymnax adapter (envs/gymnax_adapter.py)."""
 
 from __future__ import annotations
 
