@@ -4,6 +4,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -52,12 +54,22 @@ def test_tabular_make_train_takes_config_first():
         tabular.make_train(env, params, tabular.TabularConfig())
 
 
+# Small networks and buffers (fields a config lacks are ignored): what is checked is the
+# call signatures and the params/carry equivalence, not the default sizes.
+SMALL = dict(hidden_sizes=(8,), buffer_size=64, batch_size=8, num_envs=2, learning_starts=16)
+
+
+def _small(config_cls):
+    fields = {f.name for f in dataclasses.fields(config_cls)}
+    return config_cls(**{k: v for k, v in SMALL.items() if k in fields})
+
+
 @pytest.mark.parametrize("name", list(LEARNERS))
 def test_policy_acts_with_carry_or_trainer_params(name):
     env_name, kwargs = LEARNERS[name]
     env, params = envs.make(env_name, **kwargs)
     alg = get_algorithm(name)
-    config = alg.config_cls()
+    config = _small(alg.config_cls)
     trainer = alg.make_train(config, env, params)
     carry = jax.jit(trainer.init)(jax.random.key(0))
     trained = trainer.params(carry)
