@@ -27,6 +27,9 @@ updates in 10 segments of 24; ``--quick``: tabular Q-learning on cliff walking, 
      checkpoint written and as % of the fused run are reported apart (``checkpoints``).
    * the same with the in-program progress callback every ``progress_interval`` updates
      (``lax.cond`` + ``jax.debug.callback``, once per update for the whole batch).
+   * the driver with one call per chunk (``--fused``: the segment program's shape, metrics
+     fetched and written at the end, no checkpoints): against it, the cost of segmenting
+     alone; against the fused ceiling, the cost of the driver's program and its outputs.
 
 On a GPU the section takes about 80 s: the modes run in this order, the launches first.
 
@@ -93,6 +96,8 @@ def workflow_modes(args: Settings) -> list[tuple[str, dict]]:
          {**base, "checkpoint_every": 1}),
         ("segments_progress_in_program", f"segments + in-program progress/{n}",
          {**base, "progress_interval": n}),
+        ("driver_fused", "driver, one call per chunk (--fused)",
+         {"progress": True, "progress_interval": 0, "fused": True}),
     ]  # fmt: skip
 
 
@@ -118,11 +123,15 @@ def steady_state(args: Settings, on_row=None) -> list[dict]:
         if overrides is None:
             row = time_fused(req, args.repeats)
         else:
-            row = time_workflow(req, args.repeats, **overrides)
-            row["mode"] = f"{label} (K={k})"
+            fused = overrides.get("fused", False)
+            spec = dataclasses.replace(req.spec, fused=True, segment_updates=None)
+            run_req = dataclasses.replace(req, spec=spec) if fused else req
+            row = time_workflow(run_req, args.repeats, **overrides)
+            row["mode"] = label if fused else f"{label} (K={k})"
             if key != "segments_progress_checkpoints":  # the final checkpoint's time apart
                 row["run_s_no_ckpt_s"] = row["run_s"] - row["checkpoint_s"]
-        row["key"], row["num_updates"], row["segment_updates"] = key, num_updates, k
+        row["key"], row["num_updates"] = key, num_updates
+        row["segment_updates"] = None if key == "driver_fused" else k
         rows.append(row)
         _overheads(rows)
         if on_row is not None:
