@@ -129,7 +129,7 @@ def test_measure_saves_the_launches_before_the_steady_state(monkeypatch):
     saved = []
     with pytest.raises(TimeoutError):
         workflow.measure(workflow.QUICK, lambda r: saved.append(dict(r)))
-    assert len(saved) == 1 and saved[0]["partial"]
+    assert len(saved) == 1 and saved[0]["partial"] and saved[0]["complete"] is False
     assert saved[0]["launches"] is la
     assert saved[0]["targets"]["workflow_relaunch"]["status"] == "met"
     assert saved[0]["targets"]["workflow_overhead"]["status"] == "pending"

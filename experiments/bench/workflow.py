@@ -33,8 +33,9 @@ updates in 10 segments of 24; ``--quick``: tabular Q-learning on cliff walking, 
 
 On a GPU the section takes about 80 s: the modes run in this order, the launches first.
 
-``DIR/workflow.json`` is rewritten after every measurement (``"partial": true`` until the end),
-so a run cut short keeps what it measured. Also writes ``DIR/workflow.png``.
+``DIR/workflow.json`` is rewritten after every measurement (``"partial": true, "complete":
+false`` until the end), so a run cut short keeps what it measured. Also writes
+``DIR/workflow.png``.
 """
 
 from __future__ import annotations
@@ -295,7 +296,9 @@ def measure(args: Settings, save=None) -> dict:
     import jax
 
     device = f"{jax.devices()[0].device_kind} x{jax.device_count()}"
-    result = {"device": device, "args": dataclasses.asdict(args), "partial": True}
+    # ("complete": False makes gpu_report run the section again on its next call)
+    result = {"device": device, "args": dataclasses.asdict(args), "partial": True,
+              "complete": False}  # fmt: skip
 
     def step():
         result["targets"] = targets(result)
@@ -318,7 +321,7 @@ def measure(args: Settings, save=None) -> dict:
 
     steady_state(args, on_row)
     print_steady(result)
-    result["partial"] = False
+    result["partial"], result["complete"] = False, True
     step()
     return result
 
