@@ -6,8 +6,12 @@ compute GAE advantages over that whole sequence (bootstrapping truncated steps f
 ``num_minibatches`` shuffled minibatches of the clipped surrogate + value loss - entropy
 bonus, with per-minibatch advantage normalisation, global-norm gradient clipping and Adam
 (optionally with a linearly annealed learning rate). Discrete action spaces get a
-categorical policy, 1-D ``Box`` ones a Gaussian with state-independent log-std whose
-samples are clipped to the bounds when stepping the env.
+categorical policy. 1-D ``Box`` ones get, with ``policy_distribution="gaussian"`` (default),
+a Gaussian with state-independent log-std whose samples are clipped to the bounds when
+stepping the env, or with ``"tanh_normal"`` brax PPO's policy: a Normal with a
+state-dependent scale ``softplus(.) + 0.001`` whose pre-tanh sample ``u`` is learned from
+(``log_prob`` with the tanh correction, entropy estimated at one sample per minibatch) while
+the env gets ``tanh(u)`` in ``(-1, 1)``, then clipped to the bounds.
 
 Data parallelism: with ``pmean_axis="d"`` the trainer expects to run under a
 ``vmap``/``shard_map`` axis ``"d"`` in which every replica gets the *same* key and steps its
@@ -51,8 +55,8 @@ class PPOConfig(on_policy.RolloutBudget):
 
     Structural: ``num_envs, unroll_length, num_unrolls, num_minibatches, update_epochs,
     total_timesteps, normalize_observations, hidden_sizes, activation, anneal_lr,
-    normalize_advantages, clip_value_loss, pmean_axis``. Numeric (may be traced for sweeps):
-    the rest.
+    normalize_advantages, clip_value_loss, policy_distribution, pmean_axis``. Numeric (may be
+    traced for sweeps): the rest.
     """
 
     num_envs: int = 4
@@ -76,6 +80,7 @@ class PPOConfig(on_policy.RolloutBudget):
     normalize_advantages: bool = True  # per minibatch
     clip_value_loss: bool = False  # clip V to clip_eps around the rollout's V (CleanRL clip_vloss)
     init_log_std: float | None = None  # Gaussian policies only (default 0.0)
+    policy_distribution: str = "gaussian"  # Box actions: "gaussian" or "tanh_normal" (brax's)
     pmean_axis: str | None = None  # data-parallel axis name (see module docstring)
 
     def __post_init__(self):
@@ -88,6 +93,7 @@ class PPOConfig(on_policy.RolloutBudget):
             self.num_minibatches,
             "transitions per update (num_envs * unroll_length * num_unrolls)",
         )
+        on_policy.check_policy_distribution(self)
         check_range("clip_eps", self.clip_eps, 0.0, low_open=True)
         if not isinstance(self.clip_value_loss, bool):
             raise ValueError(f"clip_value_loss must be a bool, got {self.clip_value_loss!r}")
@@ -168,11 +174,16 @@ def ppo_value_term(value: jax.Array, batch: on_policy.Batch, config: PPOConfig) 
 
 
 def ppo_loss(
-    params: Any, network: Any, batch: on_policy.Batch, config: PPOConfig
+    params: Any,
+    network: Any,
+    batch: on_policy.Batch,
+    config: PPOConfig,
+    key: jax.Array | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """Clipped surrogate + ``vf_coef`` * value loss - ``ent_coef`` * entropy, on a minibatch."""
+    """Clipped surrogate + ``vf_coef`` * value loss - ``ent_coef`` * entropy, on a minibatch
+    (``key``: the entropy estimate's sample, ``policy_distribution="tanh_normal"`` only)."""
     return on_policy.actor_critic_loss(
-        ppo_policy_term, ppo_value_term, params, network, batch, config
+        ppo_policy_term, ppo_value_term, params, network, batch, config, key
     )
 
 

@@ -7,11 +7,19 @@
 * :mod:`jaxrl.nets.distributions`: the action distributions the heads return.
 """
 
-from jaxrl.nets.distributions import Categorical, DiagGaussian, Distribution, TanhGaussian
+from jaxrl.nets.distributions import (
+    Categorical,
+    DiagGaussian,
+    Distribution,
+    SoftplusTanhNormal,
+    TanhGaussian,
+)
 from jaxrl.nets.heads import (
+    POLICY_DISTRIBUTIONS,
     ActorCritic,
     CategoricalPolicy,
     GaussianPolicy,
+    TanhNormalPolicy,
     ValueNet,
     actor_critic_for,
     policy_for,
@@ -37,6 +45,7 @@ __all__ = [
     "ACTIVATIONS",
     "CNN",
     "MLP",
+    "POLICY_DISTRIBUTIONS",
     "Activation",
     "ActorCritic",
     "Categorical",
@@ -49,7 +58,9 @@ __all__ = [
     "Distribution",
     "GaussianActor",
     "GaussianPolicy",
+    "SoftplusTanhNormal",
     "TanhGaussian",
+    "TanhNormalPolicy",
     "ValueNet",
     "activation_fn",
     "actor_critic_for",

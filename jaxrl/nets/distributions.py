@@ -5,7 +5,14 @@
   (PPO's Gaussian policy; ``log_std`` may be state-independent and broadcast);
 * :class:`TanhGaussian` -- ``a = tanh(u)``, ``u ~ N(mean, std)``: actions in ``(-1, 1)``
   with the change-of-variables correction of SAC (Haarnoja et al. 2018, appendix C):
-  ``log pi(a) = log N(u) - sum_i log(1 - tanh(u_i)^2)``.
+  ``log pi(a) = log N(u) - sum_i log(1 - tanh(u_i)^2)``;
+* :class:`SoftplusTanhNormal` -- brax PPO's ``NormalTanhDistribution``: a state-dependent
+  scale ``softplus(raw_scale) + 0.001`` and a tanh *postprocess*; it works on the
+  pre-tanh sample ``u`` (stored by the learner, squashed only when sent to the env).
+
+The on-policy learners use ``sample``, ``log_prob``, ``entropy(key)``, ``mode`` and
+``postprocess`` (the map from a sample to the env's action; identity except for
+:class:`SoftplusTanhNormal`). ``mode`` is already postprocessed.
 
 Every method works on arbitrary leading batch shapes; ``sample(key)`` draws one
 independent sample per batch element from a single key. Log-probabilities and entropies
@@ -21,6 +28,7 @@ import jax
 import jax.numpy as jnp
 
 _LOG_2PI = math.log(2.0 * math.pi)
+MIN_SCALE = 0.001  # SoftplusTanhNormal's smallest scale (brax's min_std)
 
 
 class Categorical(NamedTuple):
@@ -38,8 +46,9 @@ class Categorical(NamedTuple):
         idx = jnp.asarray(action, jnp.int32)[..., None]
         return jnp.take_along_axis(logp, idx, axis=-1)[..., 0]
 
-    def entropy(self) -> jax.Array:
-        """``-sum_a p(a) log p(a)``, ``[...]``."""
+    def entropy(self, key: jax.Array | None = None) -> jax.Array:
+        """``-sum_a p(a) log p(a)``, ``[...]`` (exact; ``key`` is ignored)."""
+        del key
         logp = jax.nn.log_softmax(self.logits, axis=-1)
         return -jnp.sum(jnp.exp(logp) * logp, axis=-1)
 
@@ -50,6 +59,11 @@ class Categorical(NamedTuple):
     def sample_and_log_prob(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
         action = self.sample(key)
         return action, self.log_prob(action)
+
+    @staticmethod
+    def postprocess(action: jax.Array) -> jax.Array:
+        """The env's action of a sample: the sample itself."""
+        return action
 
 
 class DiagGaussian(NamedTuple):
@@ -68,8 +82,9 @@ class DiagGaussian(NamedTuple):
         z = (action - self.mean) * jnp.exp(-self.log_std)
         return jnp.sum(-0.5 * (z**2 + _LOG_2PI) - self.log_std, axis=-1)
 
-    def entropy(self) -> jax.Array:
-        """``sum_i (0.5 log(2 pi e) + log std_i)``, ``[...]``."""
+    def entropy(self, key: jax.Array | None = None) -> jax.Array:
+        """``sum_i (0.5 log(2 pi e) + log std_i)``, ``[...]`` (exact; ``key`` is ignored)."""
+        del key
         log_std = jnp.broadcast_to(self.log_std, jnp.shape(self.mean))
         return jnp.sum(0.5 * (1.0 + _LOG_2PI) + log_std, axis=-1)
 
@@ -80,6 +95,11 @@ class DiagGaussian(NamedTuple):
     def sample_and_log_prob(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
         action = self.sample(key)
         return action, self.log_prob(action)
+
+    @staticmethod
+    def postprocess(action: jax.Array) -> jax.Array:
+        """The env's action of a sample: the sample itself."""
+        return action
 
 
 def _log1m_tanh_sq(u: jax.Array) -> jax.Array:
@@ -123,6 +143,55 @@ class TanhGaussian(NamedTuple):
         return jnp.tanh(self.mean)
 
 
-Distribution = Categorical | DiagGaussian | TanhGaussian
+class SoftplusTanhNormal(NamedTuple):
+    """brax PPO's policy distribution (``brax.training.distribution.NormalTanhDistribution``):
+    ``u ~ N(loc, scale^2)`` with ``scale = softplus(raw_scale) + MIN_SCALE`` (brax's
+    ``min_std``), action ``tanh(u)``.
 
-__all__ = ["Categorical", "DiagGaussian", "Distribution", "TanhGaussian"]
+    Unlike :class:`TanhGaussian` its samples and log-probabilities are those of the
+    *pre-tanh* ``u``, which the learner stores; :meth:`postprocess` squashes ``u`` into
+    ``(-1, 1)`` for the env. ``log_prob(u) = log N(u) - sum_i log(1 - tanh(u_i)^2)``;
+    the entropy has no closed form and is estimated as brax does, the Gaussian entropy
+    plus the log-Jacobian ``sum_i log(1 - tanh(u_i)^2)`` at one sample ``u``.
+    """
+
+    loc: jax.Array  # [..., d] pre-tanh mean
+    raw_scale: jax.Array  # [..., d] pre-softplus scale (network output)
+
+    @property
+    def base(self) -> DiagGaussian:
+        """``N(loc, scale^2)`` of the pre-tanh ``u``."""
+        return DiagGaussian(self.loc, jnp.log(jax.nn.softplus(self.raw_scale) + MIN_SCALE))
+
+    def sample(self, key: jax.Array) -> jax.Array:
+        """Pre-tanh ``u``, ``[..., d]`` (the env gets :meth:`postprocess` of it)."""
+        return self.base.sample(key)
+
+    def log_prob(self, u: jax.Array) -> jax.Array:
+        """``log pi(tanh(u))`` of a pre-tanh ``u [..., d]``, ``[...]``."""
+        return self.base.log_prob(u) - jnp.sum(_log1m_tanh_sq(u), axis=-1)
+
+    def sample_and_log_prob(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """``(u, log_prob(u))``, ``[..., d]`` and ``[...]``."""
+        u = self.sample(key)
+        return u, self.log_prob(u)
+
+    def entropy(self, key: jax.Array) -> jax.Array:
+        """One-sample estimate ``H(N(loc, scale)) + sum_i log(1 - tanh(u_i)^2)``, ``u`` drawn
+        with ``key`` (reparametrised, so gradients flow through it), ``[...]``."""
+        u = self.sample(key)
+        return self.base.entropy() + jnp.sum(_log1m_tanh_sq(u), axis=-1)
+
+    def mode(self) -> jax.Array:
+        """``tanh(loc)`` (deterministic action, already postprocessed), ``[..., d]``."""
+        return jnp.tanh(self.loc)
+
+    @staticmethod
+    def postprocess(u: jax.Array) -> jax.Array:
+        """The env's action of a sample: ``tanh(u)`` in ``(-1, 1)``."""
+        return jnp.tanh(u)
+
+
+Distribution = Categorical | DiagGaussian | TanhGaussian | SoftplusTanhNormal
+
+__all__ = ["Categorical", "DiagGaussian", "Distribution", "SoftplusTanhNormal", "TanhGaussian"]

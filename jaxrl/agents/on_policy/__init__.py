@@ -34,7 +34,9 @@ from jaxrl.agents.on_policy.config import (
     RolloutBudget,
     check_common_fields,
     check_init_log_std,
+    check_policy_distribution,
     check_policy_env,
+    policy_distribution,
 )
 from jaxrl.agents.on_policy.loop import (
     OnPolicyAgent,
@@ -85,6 +87,7 @@ __all__ = [
     "check_actor_critic_config",
     "check_common_fields",
     "check_init_log_std",
+    "check_policy_distribution",
     "check_policy_env",
     "check_spaces",
     "episode_return_mean",
@@ -101,6 +104,7 @@ __all__ = [
     "make_vec_env",
     "monte_carlo_returns",
     "over_envs",
+    "policy_distribution",
     "pmean",
     "psum",
     "replica_key",

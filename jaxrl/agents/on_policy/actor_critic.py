@@ -8,6 +8,11 @@ learner's update rule (PPO: minibatch epochs of the clipped surrogate; A2C: one 
 vanilla policy gradient), both of :func:`actor_critic_loss` with their own policy and value
 terms. Configs share :func:`check_actor_critic_config` and the
 optimizer :func:`actor_critic_optimizer`.
+
+With ``policy_distribution="tanh_normal"`` (PPO) the policy is brax's
+:class:`~jaxrl.nets.SoftplusTanhNormal`: the trajectory and the batch hold the pre-tanh
+sample ``u``, the env gets ``tanh(u)`` (the agent's ``postprocess``), and every minibatch
+step gets its own key for the sampled entropy estimate.
 """
 
 from __future__ import annotations
@@ -23,7 +28,12 @@ import optax
 
 from envs.core import Environment
 from envs.spaces import Space
-from jaxrl.agents.on_policy.config import check_common_fields, check_init_log_std, check_policy_env
+from jaxrl.agents.on_policy.config import (
+    check_common_fields,
+    check_init_log_std,
+    check_policy_env,
+    policy_distribution,
+)
 from jaxrl.agents.on_policy.loop import (
     OnPolicyAgent,
     OnPolicyState,
@@ -60,8 +70,9 @@ class Batch(NamedTuple):
 PolicyTerm = Callable[[jax.Array, jax.Array, Batch, Any], tuple[jax.Array, Metrics]]
 # (value [B], batch, config) -> value loss []
 ValueTerm = Callable[[jax.Array, Batch, Any], jax.Array]
-# (params, network, batch, config) -> (loss [], metrics)
-Loss = Callable[[Any, nn.Module, Batch, Any], tuple[jax.Array, Metrics]]
+# (params, network, batch, config[, key]) -> (loss [], metrics); the key (of the sampled
+# entropy estimate) is passed only when the config's policy_distribution is "tanh_normal".
+Loss = Callable[..., tuple[jax.Array, Metrics]]
 # (key, params, opt_state, batch, network, optimizer, config) -> (params, opt_state, metrics)
 UpdateRule = Callable[..., tuple[Any, Any, Metrics]]
 
@@ -91,6 +102,7 @@ def build_actor_critic(config: Any, obs_space: Space, act_space: Space) -> Actor
         config.hidden_sizes,
         config.activation,
         init_log_std,
+        policy_distribution(config),
     )
 
 
@@ -120,9 +132,12 @@ def actor_critic_loss(
     network: nn.Module,
     batch: Batch,
     config: Any,
+    key: jax.Array | None = None,
 ) -> tuple[jax.Array, Metrics]:
     """``policy_term + vf_coef * value_term - ent_coef * mean entropy`` on a (mini)batch
-    ``[B]``; advantages are standardised first with ``config.normalize_advantages``."""
+    ``[B]``; advantages are standardised first with ``config.normalize_advantages``. ``key``
+    draws the sample of a sampled entropy estimate (tanh-normal policies; exact entropies
+    ignore it)."""
     dist, value = network.apply(params, batch.obs)
     log_prob = dist.log_prob(batch.action)
     advantage = batch.advantage
@@ -130,7 +145,7 @@ def actor_critic_loss(
         advantage = normalize_advantages(advantage, axis_name=config.pmean_axis)
     pg_loss, aux = policy_term(log_prob, advantage, batch, config)
     v_loss = value_term(value, batch, config)
-    entropy = jnp.mean(dist.entropy())
+    entropy = jnp.mean(dist.entropy(key))
     loss = pg_loss + config.vf_coef * v_loss - config.ent_coef * entropy
     return loss, {"policy_loss": pg_loss, "value_loss": v_loss, "entropy": entropy, **aux}
 
@@ -145,7 +160,8 @@ def sgd_rule(loss: Loss, minibatches: bool = True) -> UpdateRule:
     """The update rule of ``loss``: ``config.update_epochs`` shuffled passes of
     ``config.num_minibatches`` gradient steps each (PPO), or with ``minibatches=False`` one
     gradient step on the whole batch in its order (A2C). Gradients are averaged over
-    ``config.pmean_axis``."""
+    ``config.pmean_axis``. With ``policy_distribution="tanh_normal"`` each step's
+    ``loss`` also gets a key (split from ``key``; other configs' keys are used as before)."""
 
     def rule(
         key: jax.Array,
@@ -156,15 +172,30 @@ def sgd_rule(loss: Loss, minibatches: bool = True) -> UpdateRule:
         optimizer: optax.GradientTransformation,
         config: Any,
     ) -> tuple[Any, Any, Metrics]:
-        def loss_fn(params: Any, batch: Batch) -> tuple[jax.Array, Metrics]:
-            return loss(params, network, batch, config)
+        keyed = policy_distribution(config) == "tanh_normal"
+
+        def loss_fn(params: Any, data: Any) -> tuple[jax.Array, Metrics]:
+            if not keyed:
+                return loss(params, network, data, config)
+            minibatch, loss_key = data
+            return loss(params, network, minibatch, config, loss_key)
 
         axis = config.pmean_axis
         if not minibatches:
-            return gradient_step(loss_fn, optimizer, params, opt_state, batch, axis)
+            data = (batch, key) if keyed else batch
+            return gradient_step(loss_fn, optimizer, params, opt_state, data, axis)
         epochs, num_minibatches = config.update_epochs, config.num_minibatches
         return sgd_epochs(
-            key, params, opt_state, batch, loss_fn, optimizer, epochs, num_minibatches, axis
+            key,
+            params,
+            opt_state,
+            batch,
+            loss_fn,
+            optimizer,
+            epochs,
+            num_minibatches,
+            axis,
+            minibatch_keys=keyed,
         )
 
     return rule
@@ -208,7 +239,7 @@ def _behaviour(network: nn.Module, state: OnPolicyState) -> tuple[Callable, Metr
 
 def _select(network: nn.Module, params: Any, obs: jax.Array, key: jax.Array | None) -> jax.Array:
     dist = _policy(network, params, obs)
-    return dist.mode() if key is None else dist.sample(key)
+    return dist.mode() if key is None else dist.postprocess(dist.sample(key))
 
 
 def actor_critic_agent(
@@ -232,6 +263,7 @@ def actor_critic_agent(
             learn_from_batch, functools.partial(gae_batch, network, config), update
         ),
         select=functools.partial(_select, network),
+        postprocess=network.policy.distribution.postprocess,
         config=config,
         normalize_observations=config.normalize_observations,
         axis_name=config.pmean_axis,

@@ -3,7 +3,8 @@
 :class:`RolloutBudget` derives the sizes of a run (``batch_size``, ``minibatch_size``,
 ``num_updates``) for the frozen config dataclasses; :func:`check_common_fields` is the start
 of their ``__post_init__``; :func:`check_policy_env` checks an env against a policy-gradient
-config (REINFORCE, A2C, PPO).
+config (REINFORCE, A2C, PPO); :func:`policy_distribution` reads a config's continuous policy
+(``"gaussian"`` unless it has a ``policy_distribution`` field, which only PPO has).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from jaxrl.config import (
     check_positive_int,
     check_range,
 )
-from jaxrl.nets import ACTIVATIONS
+from jaxrl.nets import ACTIVATIONS, POLICY_DISTRIBUTIONS
 
 
 class RolloutBudget:
@@ -69,17 +70,47 @@ def check_init_log_std(config: Any) -> None:
         check_range("init_log_std", config.init_log_std, -20.0, 5.0)
 
 
+def policy_distribution(config: Any) -> str:
+    """``config.policy_distribution``; ``"gaussian"`` for configs without the field."""
+    return getattr(config, "policy_distribution", "gaussian")
+
+
+def check_policy_distribution(config: Any) -> None:
+    """``policy_distribution`` is one of :data:`~jaxrl.nets.POLICY_DISTRIBUTIONS`;
+    ``"tanh_normal"`` (state-dependent scale) takes no ``init_log_std``."""
+    check_choice("policy_distribution", config.policy_distribution, POLICY_DISTRIBUTIONS)
+    if config.policy_distribution == "tanh_normal" and config.init_log_std is not None:
+        raise ValueError(
+            "init_log_std is for policy_distribution='gaussian'; 'tanh_normal' has a "
+            "state-dependent scale (leave init_log_std None)"
+        )
+
+
 def check_policy_env(
     config: Any, env: Environment, env_params: Any, agent: str
 ) -> tuple[Space, Space]:
     """The env's ``(observation_space, action_space)`` for a policy-gradient ``config``;
-    ``ValueError`` for unsupported spaces and for ``init_log_std`` with discrete actions."""
+    ``ValueError`` for unsupported spaces and for ``init_log_std`` or a non-Gaussian
+    ``policy_distribution`` with discrete actions."""
     obs_space, act_space = check_spaces(env, env_params, agent)
     if isinstance(act_space, Discrete) and config.init_log_std is not None:
         raise ValueError(
             f"init_log_std is for continuous (Box) action spaces; {env.name} has {act_space!r}"
         )
+    distribution = policy_distribution(config)
+    if isinstance(act_space, Discrete) and distribution != "gaussian":
+        raise ValueError(
+            f"policy_distribution={distribution!r} is for continuous (Box) action spaces; "
+            f"{env.name} has {act_space!r}"
+        )
     return obs_space, act_space
 
 
-__all__ = ["RolloutBudget", "check_common_fields", "check_init_log_std", "check_policy_env"]
+__all__ = [
+    "RolloutBudget",
+    "check_common_fields",
+    "check_init_log_std",
+    "check_policy_distribution",
+    "check_policy_env",
+    "policy_distribution",
+]

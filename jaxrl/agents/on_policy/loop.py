@@ -11,7 +11,8 @@ wraps the env (:func:`~jaxrl.agents.on_policy.rollout.make_vec_env`) and returns
    ``key_1``, roll out with ``key_2`` and learn only from each env's first episode.
 2. :func:`~jaxrl.agents.on_policy.rollout.rollout` of ``rollout_length`` steps with the
    ``act`` that ``behaviour(carry)`` returns, on observations normalised by
-   ``carry.obs_stats`` when ``normalize_observations``.
+   ``carry.obs_stats`` when ``normalize_observations``; the env gets the agent's
+   ``postprocess`` of each action (the trajectory keeps the action as sampled).
 3. ``learn(carry, trajectory, key_2)`` on the trajectory ``[T, N]`` (observations
    normalised with the statistics the policy acted with); the statistics are updated
    afterwards.
@@ -123,7 +124,10 @@ class OnPolicyAgent(NamedTuple):
     ``learn(carry, trajectory [T, N], key) -> (carry, metrics)``: the parameter update
     (``key`` is ``None`` for fresh-episode agents), e.g. :func:`learn_from_batch`.
     ``select(params, obs [..., *obs], key) -> action``: the evaluation policy on encoded
-    (normalised) observations, greedy when ``key`` is None.
+    (normalised) observations, greedy when ``key`` is None; its actions are postprocessed.
+    ``postprocess(action) -> env action``: applied to ``act``'s actions before the env
+    (and the Box clip) sees them, e.g. ``tanh`` of a tanh-normal policy's pre-tanh sample;
+    ``None``: the identity.
     ``config``: the run's sizes, ``num_envs``, ``rollout_length`` (steps per env per
     update) and ``num_updates``.
     ``params(carry) -> params``: ``Trainer.params`` and what ``select`` takes.
@@ -135,6 +139,7 @@ class OnPolicyAgent(NamedTuple):
     select: Callable[[Any, jax.Array, jax.Array | None], jax.Array]
     config: Any
     params: Callable[[Any], Any] = state_params
+    postprocess: Callable[[jax.Array], jax.Array] | None = None
     carry_type: type = OnPolicyState  # the class of the carries ``init`` returns
     fresh_episodes: bool = False  # reset every env each update, learn from first episodes
     normalize_observations: bool = False
@@ -178,6 +183,7 @@ def _update(ctx: _Context, carry: Any) -> tuple[Any, Metrics]:
         obs,
         act_normalised,
         agent.config.rollout_length,
+        agent.postprocess,
     )
     learned = traj._replace(obs=norm(traj.obs), final_obs=norm(traj.final_obs))
     carry, learn_metrics = agent.learn(carry, learned, key_learn)

@@ -5,7 +5,9 @@
 * :func:`rollout` runs a policy for ``T`` steps in all ``N`` envs (``lax.scan``) and
   returns a :class:`Trajectory` ``[T, N]`` that keeps ``terminated`` and ``truncated``
   apart and stores ``final_obs`` (the observation reached *before* the auto-reset), so
-  learners bootstrap truncated steps from ``V(final_obs)``;
+  learners bootstrap truncated steps from ``V(final_obs)``; it stores actions as the
+  policy sampled them (a tanh-normal policy's pre-tanh ``u``) and steps the env with their
+  ``postprocess`` (``tanh(u)``), clipped to a ``Box``;
 * :func:`episode_return_mean` is the ``episode_return`` metric of a rollout.
 
 Observations are encoded by :func:`jaxrl.agents.spaces.encode_obs` (one-hot for ``Discrete``
@@ -44,7 +46,7 @@ class Trajectory(NamedTuple):
     """``T`` steps of ``N`` envs; every field is ``[T, N, ...]``."""
 
     obs: jax.Array  # [T, N, *obs] encoded s_t (not normalised)
-    action: jax.Array  # [T, N, *act] a_t as sampled (before clipping to the Box)
+    action: jax.Array  # [T, N, *act] a_t as sampled (before postprocess and the Box clip)
     log_prob: jax.Array  # [T, N] log pi(a_t | s_t) of the acting policy
     reward: jax.Array  # [T, N] float32
     terminated: jax.Array  # [T, N] bool: s'_t is terminal (no bootstrap)
@@ -76,9 +78,12 @@ def rollout(
     obs: jax.Array,
     act_fn: ActFn,
     length: int,
+    postprocess: Callable[[jax.Array], jax.Array] | None = None,
 ) -> tuple[Any, jax.Array, Trajectory]:
     """Run ``act_fn(key, obs [N, *obs]) -> (action [N, ...], log_prob [N])`` for ``length``
-    steps; returns ``(env_state, obs [N, *obs], trajectory [length, N])``."""
+    steps, the env stepped with ``postprocess(action)`` (``None``: the action) clipped to a
+    Box; returns ``(env_state, obs [N, *obs], trajectory [length, N])`` holding the actions
+    as ``act_fn`` returned them."""
     obs_space = vec_env.observation_space(env_params)
     act_space = vec_env.action_space(env_params)
 
@@ -86,8 +91,9 @@ def rollout(
         env_state, obs = carry
         key_act, key_env = jax.random.split(key)
         action, log_prob = act_fn(key_act, obs)
+        sent = action if postprocess is None else postprocess(action)
         next_obs, env_state, reward, terminated, truncated, info = vec_env.step(
-            key_env, env_state, env_action(act_space, action), env_params
+            key_env, env_state, env_action(act_space, sent), env_params
         )
         transition = Trajectory(
             obs=obs,

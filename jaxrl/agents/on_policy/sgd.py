@@ -49,10 +49,13 @@ def sgd_epochs(
     epochs: int,
     num_minibatches: int,
     axis_name: str | None = None,
+    minibatch_keys: bool = False,
 ) -> tuple[Any, Any, Metrics]:
     """``epochs`` passes over ``batch`` (leaves ``[B, ...]``), each a fresh permutation cut
     into ``num_minibatches`` gradient steps of ``loss_fn(params, minibatch)`` (leaves
-    ``[B / num_minibatches, ...]``); metrics averaged over all steps."""
+    ``[B / num_minibatches, ...]``); metrics averaged over all steps. With
+    ``minibatch_keys`` every step gets a fresh key too, ``loss_fn(params, (minibatch, key))``
+    (brax's per-minibatch loss key), split from the epoch's key beside the permutation's."""
     size = jax.tree.leaves(batch)[0].shape[0]
 
     def minibatch_step(carry, minibatch):
@@ -60,9 +63,13 @@ def sgd_epochs(
         return (params, opt_state), metrics
 
     def epoch(carry, key):
+        if minibatch_keys:
+            key, key_steps = jax.random.split(key)
         perm = jax.random.permutation(key, size)
         shape = (num_minibatches, size // num_minibatches)
         minibatches = jax.tree.map(lambda x: x[perm].reshape(shape + x.shape[1:]), batch)
+        if minibatch_keys:
+            minibatches = (minibatches, jax.random.split(key_steps, num_minibatches))
         return jax.lax.scan(minibatch_step, carry, minibatches)
 
     keys = jax.random.split(key, epochs)
