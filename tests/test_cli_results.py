@@ -97,10 +97,15 @@ def test_all_seeds_are_counted_and_finished_is_its_own_column():
     assert row["num_seeds"] == 2 and row["finished"] == 0 and math.isnan(row["mean"])
 
 
-@pytest.mark.slow
+@pytest.mark.heavy
 def test_ppo_on_cliff_walking_reports_every_seed(tmp_path, capsys):
     """PPO never finishes a cliff-walking episode within this budget: all seeds are listed,
-    none finished (the table said `| 0 | 0 | nan |` before)."""
+    none finished (the table said `| 0 | 0 | nan |` before).
+
+    heavy (`make test-all`): the default tier proves the same on the summary itself,
+    test_all_seeds_are_counted_and_finished_is_its_own_column above (seeds without a finished
+    episode counted, `finished` apart) and test_runs.py's
+    test_summary_counts_every_seed_and_excludes_diverged (the printed table's columns)."""
     args = ["--algo", "ppo", "--env", "cliff_walking", "--no-compile-cache", "--no-progress",
             "--no-plots", "--total-timesteps", "128", "--unroll-length", "16", "--num-envs", "2",
             "--num-minibatches", "1", "--update-epochs", "1", "--hidden-sizes", "8",

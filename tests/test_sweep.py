@@ -53,9 +53,9 @@ def test_axes_shapes_and_seed_alone():
     assert res.values.shape == (3, 2, 4, 5)
     np.testing.assert_allclose(res.coords["rate"], [0.1, 0.5, 0.9])
     # Seed k at point (rate 0.5, scale 2) equals that seed trained alone.
+    run_alone = jax.jit(make_toy(NoisyConfig(rate=0.5, scale=2.0)))  # one compile, 4 seeds
     for k in range(4):
-        key = jax.random.fold_in(jax.random.key(3), k)
-        alone = jax.jit(make_toy(NoisyConfig(rate=0.5, scale=2.0)))(key)
+        alone = run_alone(jax.random.fold_in(jax.random.key(3), k))
         np.testing.assert_array_equal(res.values[1, 1, k], np.asarray(alone))
     np.testing.assert_array_equal(res.select(rate=0.5, scale=2.0), res.values[1, 1])
     # Common random numbers: the same seed sees the same noise at every point.

@@ -2,6 +2,7 @@
 across groups, padding and mask, exact ``select``, typed keys in outputs, divergence."""
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -52,8 +53,14 @@ def make_shape_toy(config: ShapeConfig) -> Trainer:
     return Trainer(init, update, config.num_updates, params=lambda c: c["x"])
 
 
+@functools.cache
+def _jitted(config: ShapeConfig):
+    """One compiled program per configuration (its seeds reuse it)."""
+    return jax.jit(make_shape_toy(config))
+
+
 def alone(config: ShapeConfig, k: int, base_seed: int = 0):
-    return jax.jit(make_shape_toy(config))(jax.random.fold_in(jax.random.key(base_seed), k))
+    return _jitted(config)(jax.random.fold_in(jax.random.key(base_seed), k))
 
 
 FN = config_fn(make_shape_toy, ShapeConfig())
