@@ -16,7 +16,7 @@ The end of the segment is treated like a truncation: every function bootstraps t
 without a critic); ``gamma`` and ``lambda_`` may be traced arrays.
 
 :func:`discounted_sum` is the plain backward recursion ``G_t = r_t + discount_t G_{t+1}`` on
-per-step discounts (what tabular Monte Carlo uses). Inputs are checked with ``chex`` (rank
+per-step discounts (what tabular Monte Carlo and :func:`gae_advantages` use). Inputs are checked with ``chex`` (rank
 1, equal shapes) before tracing.
 """
 
@@ -90,14 +90,7 @@ def gae_advantages(
     _check_trajectory(reward_t, value_t, next_value_t, terminated_t, truncated_t)
     delta = td_errors(reward_t, value_t, next_value_t, terminated_t, gamma)
     cont = (1.0 - _f32(terminated_t)) * (1.0 - _f32(truncated_t))
-
-    def step(adv_next, x):
-        delta, cont = x
-        adv = delta + gamma * lambda_ * cont * adv_next
-        return adv, adv
-
-    _, adv = jax.lax.scan(step, jnp.zeros_like(delta[0]), (delta, cont), reverse=True)
-    return adv
+    return discounted_sum(delta, gamma * lambda_ * cont, 0.0)
 
 
 def lambda_returns(

@@ -32,8 +32,7 @@ import jax.numpy as jnp
 
 from jaxrl.config import check_positive_int, check_range
 from jaxrl.dp.backup import HIGHEST, Model, mask_terminal
-from jaxrl.dp.evaluation import initial_values
-from jaxrl.dp.gpi import DPResult, check_common, gpi, span
+from jaxrl.dp.gpi import DPResult, check_solver, gpi, span
 
 
 def anchor_weight(gamma: jax.Array, k: jax.Array) -> jax.Array:
@@ -74,9 +73,7 @@ def anchored_value_iteration(
 
     Arguments and result as in :func:`jaxrl.dp.value_iteration`.
     """
-    check_common(model, tol, max_iters, stop, "anchored_value_iteration")
-    check_positive_int("unroll", unroll)
-    v0 = initial_values(model, v0)
+    v0 = check_solver(model, v0, tol, max_iters, stop, unroll, "anchored_value_iteration")
     return _anchored_value_iteration(model, v0, tol, max_iters, stop, unroll)
 
 
@@ -178,10 +175,9 @@ def anderson_value_iteration(
       rejected extrapolations.
     """
     check_positive_int("memory", memory)
-    check_common(model, tol, max_iters, stop, "anderson_value_iteration", memory=memory)
-    check_positive_int("unroll", unroll)
     check_range("regularization", regularization, 0.0)
-    v0 = initial_values(model, v0)
+    name = "anderson_value_iteration"
+    v0 = check_solver(model, v0, tol, max_iters, stop, unroll, name, memory=memory)
     reg = jnp.asarray(regularization, v0.dtype)
     return _anderson_value_iteration(model, v0, memory, reg, tol, max_iters, stop, unroll)
 

@@ -33,8 +33,8 @@ from jaxrl.dp.backup import (
     policy_chain,
     uniform_policy,
 )
-from jaxrl.dp.evaluation import initial_values, iterate_chain, solve_chain
-from jaxrl.dp.gpi import DPResult, check_common, gpi
+from jaxrl.dp.evaluation import iterate_chain, solve_chain
+from jaxrl.dp.gpi import DPResult, check_solver, gpi
 from jaxrl.dp.memory import check_model_memory
 from jaxrl.dp.stopping import check_loop_args
 
@@ -78,9 +78,8 @@ def value_iteration(
       :class:`DPResult`; ``policy`` is greedy w.r.t. the last backed-up values, so
       ``error_bound`` bounds its suboptimality.
     """
-    check_common(model, tol, max_iters, stop, "value_iteration")
-    check_positive_int("unroll", unroll)
-    return _value_iteration(model, initial_values(model, v0), tol, max_iters, stop, unroll)
+    v0 = check_solver(model, v0, tol, max_iters, stop, unroll, "value_iteration")
+    return _value_iteration(model, v0, tol, max_iters, stop, unroll)
 
 
 # --- modified policy iteration --------------------------------------------------------------
@@ -125,9 +124,7 @@ def modified_policy_iteration(
     is close to 1. Arguments and result as in :func:`value_iteration`.
     """
     check_positive_int("m", m)
-    check_positive_int("unroll", unroll)
-    check_common(model, tol, max_iters, stop, "modified_policy_iteration")
-    v0 = initial_values(model, v0)
+    v0 = check_solver(model, v0, tol, max_iters, stop, unroll, "modified_policy_iteration")
     return _modified_policy_iteration(model, v0, m, tol, max_iters, stop, unroll)
 
 

@@ -31,7 +31,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxrl.config import check_choice, is_concrete
+from jaxrl.config import check_choice, check_positive_int, is_concrete
 from jaxrl.dp.backup import (
     Model,
     check_model,
@@ -40,6 +40,7 @@ from jaxrl.dp.backup import (
     mask_terminal,
     q_from,
 )
+from jaxrl.dp.evaluation import initial_values
 from jaxrl.dp.memory import check_model_memory
 from jaxrl.dp.stopping import (
     STALL_ULPS,
@@ -185,4 +186,23 @@ def check_common(model: Model, tol, max_iters: int, stop: str, solver: str, **me
         )
 
 
-__all__ = ["DPResult", "STOPS", "Update", "check_common", "error_bound", "gpi", "span"]
+def check_solver(
+    model: Model, v0, tol, max_iters: int, stop: str, unroll: int, solver: str, **memory
+) -> jax.Array:
+    """The checks of a :func:`gpi` solver's public wrapper, before tracing: :func:`check_common`,
+    ``unroll`` and ``v0``. Returns the initial values ``[S]`` (zeros when ``v0`` is None)."""
+    check_common(model, tol, max_iters, stop, solver, **memory)
+    check_positive_int("unroll", unroll)
+    return initial_values(model, v0)
+
+
+__all__ = [
+    "DPResult",
+    "STOPS",
+    "Update",
+    "check_common",
+    "check_solver",
+    "error_bound",
+    "gpi",
+    "span",
+]

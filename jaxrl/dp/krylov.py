@@ -29,8 +29,7 @@ import jax.numpy as jnp
 
 from jaxrl.config import check_choice, check_positive_int, check_range
 from jaxrl.dp.backup import HIGHEST, Model, chain_apply, mask_terminal, policy_chain
-from jaxrl.dp.evaluation import initial_values
-from jaxrl.dp.gpi import DPResult, check_common, gpi
+from jaxrl.dp.gpi import DPResult, check_solver, gpi
 
 KRYLOV = ("gmres", "bicgstab")
 
@@ -225,11 +224,10 @@ def inexact_policy_iteration(
     """
     check_choice("krylov", krylov, KRYLOV)
     check_positive_int("restart", restart)
-    check_common(model, tol, max_iters, stop, "inexact_policy_iteration", restart=restart)
     check_range("forcing", forcing, 0.0, 1.0, low_open=True, high_open=True)
     check_positive_int("inner_max_iters", inner_max_iters)
-    check_positive_int("unroll", unroll)
-    v0 = initial_values(model, v0)
+    name = "inexact_policy_iteration"
+    v0 = check_solver(model, v0, tol, max_iters, stop, unroll, name, restart=restart)
     forcing = jnp.asarray(forcing, v0.dtype)
     return _inexact_policy_iteration(
         model, v0, forcing, tol, krylov, inner_max_iters, restart, max_iters, stop, unroll
