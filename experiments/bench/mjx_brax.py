@@ -14,10 +14,12 @@ chunks of ``k`` updates). Reported per run:
   training (brax: its own evaluator, ``deterministic_eval=True``; jaxrl:
   ``jaxrl.evaluate`` on the greedy policy).
 
-Algorithms differ in details neither library lets you switch (brax PPO: tanh-Gaussian
-policy with learned std, GAE per unroll; jaxrl PPO: Gaussian with state-independent
-log-std clipped to the bounds, GAE over all unrolls of an update); networks are the same
-sizes (``hidden_sizes`` for policy and value in both).
+Both PPOs use brax's policy distribution (a tanh-squashed Normal whose scale the network
+outputs per state; jaxrl: ``policy_distribution="tanh_normal"``, set by
+:mod:`experiments.mjx.configs`). They still differ in details neither library lets you
+switch (brax: GAE per unroll; jaxrl: GAE over all unrolls of an update, minibatches of
+shuffled transitions); networks are the same sizes (``hidden_sizes`` for policy and value
+in both).
 
 brax 0.14.2's trainers call ``jax.device_put_replicated`` / ``jax.device_put_sharded``,
 removed in jax 0.11: :func:`patch_jax_for_brax` puts equivalents (stack, then an identity

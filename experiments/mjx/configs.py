@@ -11,7 +11,10 @@ numbers drive both ``brax.training.agents.*.train`` (``.brax_kwargs()``) and jax
 
 Differences kept on purpose: brax's PPO has separate policy (4x32) and value (5x256)
 networks; jaxrl's ``PPOConfig`` has one ``hidden_sizes`` for both, so both libraries get
-``hidden_sizes`` (benchmarks pass it to brax's ``network_factory``). brax does not clip
+``hidden_sizes`` (benchmarks pass it to brax's ``network_factory``). jaxrl's PPO gets
+brax's policy distribution, ``policy_distribution="tanh_normal"`` (brax's
+``NormalTanhDistribution``: state-dependent scale, tanh-squashed actions; not a brax
+argument, so ``brax_kwargs`` drops it as it does ``hidden_sizes``). brax does not clip
 gradients by default (``max_grad_norm=None``): jaxrl gets ``1e10`` (configs reject
 ``inf``; no gradient norm comes near it, so nothing is clipped). Neither anneals the
 learning rate. ``num_timesteps`` is the published budget; scripts take a smaller one.
@@ -47,6 +50,7 @@ class BraxPPO:
     gae_lambda: float = 0.95
     hidden_sizes: tuple[int, ...] = (128, 128, 128, 128)  # policy and value (see above)
     activation: str = "swish"  # brax's default
+    policy_distribution: str = "tanh_normal"  # brax's NormalTanhDistribution (jaxrl only)
 
     @property
     def steps_per_update(self) -> int:
@@ -56,7 +60,7 @@ class BraxPPO:
     def brax_kwargs(self, **overrides: Any) -> dict[str, Any]:
         """Keyword arguments for brax's PPO ``train`` (networks: pass ``network_factory``)."""
         kwargs = dataclasses.asdict(self)
-        for name in ("hidden_sizes", "activation"):
+        for name in ("hidden_sizes", "activation", "policy_distribution"):
             del kwargs[name]
         return {**kwargs, **overrides}
 
@@ -75,6 +79,7 @@ class BraxPPO:
             normalize_observations=self.normalize_observations,
             hidden_sizes=self.hidden_sizes,
             activation=self.activation,
+            policy_distribution=self.policy_distribution,
             vf_coef=0.5,  # brax's vf_loss_coefficient
             max_grad_norm=1e10,  # brax: no clipping (configs reject inf)
             anneal_lr=False,
