@@ -8,7 +8,6 @@ and no test noticed.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import pytest
@@ -69,8 +68,8 @@ def test_config_yaml_of_a_run_round_trips(tmp_path):
 
     on_disk = RunDir(run_dir).read_spec()
     assert on_disk["config"] == req.spec.config
-    assert set(on_disk["config"]) == {f.name for f in dataclasses.fields(req.config)}
     cls = get_algorithm("tabular").config_cls
+    assert list(on_disk["config"]) == list(config_fields(cls))
     assert config_from_dict(cls, on_disk["config"], "config.yaml") == req.config
     again = parse_train(["--config", str(RunDir(run_dir).config), "--run-dir", str(tmp_path / "b")])
     assert again.config == req.config and again.spec.config == req.spec.config
