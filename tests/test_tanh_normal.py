@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import envs
+from envs.wrappers import RescaleAction
 from jaxrl.agents import on_policy as ro
 from jaxrl.agents import ppo
 from jaxrl.evaluate import evaluate
@@ -19,6 +20,7 @@ from jaxrl.nets import SoftplusTanhNormal, TanhNormalPolicy, policy_for
 from jaxrl.nets.layers import torso_for
 
 PENDULUM, PENDULUM_PARAMS = envs.make("Pendulum-v1")
+UNIT_PENDULUM = RescaleAction(PENDULUM)  # torque in [-2, 2] reached from actions in [-1, 1]
 CARTPOLE, CARTPOLE_PARAMS = envs.make("CartPole-v1")
 TINY = dict(num_envs=4, unroll_length=16, num_minibatches=2, update_epochs=2, total_timesteps=128)
 
@@ -128,14 +130,16 @@ def test_rollout_stores_the_sample_and_steps_the_env_with_its_postprocess():
 
 def test_ppo_tanh_normal_trains_and_acts_within_bounds():
     config = ppo.PPOConfig(policy_distribution="tanh_normal", **TINY)
-    carry, metrics = jax.jit(ppo.make_train(config, PENDULUM, PENDULUM_PARAMS))(jax.random.key(0))
+    carry, metrics = jax.jit(ppo.make_train(config, UNIT_PENDULUM, PENDULUM_PARAMS))(
+        jax.random.key(0)
+    )
     leaves = jax.tree.leaves(carry.params)
     assert all(np.all(np.isfinite(x)) for x in leaves)
     policy_kernel = carry.params["params"]["policy"]["Dense_0"]["kernel"]
     assert policy_kernel.shape == (64, 2)  # loc and raw scale of the 1-D action
     assert metrics["entropy"].shape == (config.num_updates,)
     assert np.all(np.isfinite(metrics["policy_loss"]))
-    act = ppo.make_policy(config, PENDULUM, PENDULUM_PARAMS)
+    act = ppo.make_policy(config, UNIT_PENDULUM, PENDULUM_PARAMS)
     obs = jax.random.uniform(jax.random.key(1), (32, 3), minval=-1.0, maxval=1.0)
     greedy = act(carry, obs)
     network = ro.build_actor_critic(config, *_spaces())
@@ -191,6 +195,8 @@ def test_config_errors():
         policy_for(CARTPOLE.action_space(CARTPOLE_PARAMS), (4,), distribution="tanh_normal")
     with pytest.raises(ValueError, match="distribution"):
         policy_for(PENDULUM.action_space(PENDULUM_PARAMS), (3,), distribution="beta")
+    with pytest.raises(ValueError, match="RescaleAction"):
+        ppo.make_train(config, PENDULUM, PENDULUM_PARAMS)  # torque in [-2, 2]: not silently capped
 
 
 def test_brax_settings_use_tanh_normal_and_keep_it_out_of_brax_kwargs():
@@ -204,7 +210,7 @@ def test_brax_settings_use_tanh_normal_and_keep_it_out_of_brax_kwargs():
 
 def test_ppo_tanh_normal_learns_pendulum():
     """100k steps: the greedy return rises far above a random or zero-torque policy's
-    (about -1170 and -1140 on these 16 episodes; tanh caps the torque at 1 of Pendulum's 2)."""
+    (about -1170 and -1140 on these 16 episodes), on Pendulum rescaled to actions in [-1, 1]."""
     config = ppo.PPOConfig(
         num_envs=16,
         unroll_length=64,
@@ -218,12 +224,12 @@ def test_ppo_tanh_normal_learns_pendulum():
         total_timesteps=100_000,
         policy_distribution="tanh_normal",
     )
-    trainer = ppo.make_train(config, PENDULUM, PENDULUM_PARAMS)
-    act = ppo.make_policy(config, PENDULUM, PENDULUM_PARAMS)
+    trainer = ppo.make_train(config, UNIT_PENDULUM, PENDULUM_PARAMS)
+    act = ppo.make_policy(config, UNIT_PENDULUM, PENDULUM_PARAMS)
 
     def train_and_evaluate(key):
         carry, _ = trainer(key)
-        greedy = evaluate(lambda o, k: act(carry, o), PENDULUM, PENDULUM_PARAMS, key, 16, 200)
+        greedy = evaluate(lambda o, k: act(carry, o), UNIT_PENDULUM, PENDULUM_PARAMS, key, 16, 200)
         return jnp.mean(greedy.returns)
 
     greedy_return = float(jax.jit(train_and_evaluate)(jax.random.key(0)))

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from envs.core import Environment
 from envs.spaces import Discrete, Space
 from jaxrl.agents.on_policy.rollout import check_spaces
@@ -103,7 +105,18 @@ def check_policy_env(
             f"policy_distribution={distribution!r} is for continuous (Box) action spaces; "
             f"{env.name} has {act_space!r}"
         )
+    if distribution == "tanh_normal" and not _unit_box(act_space):
+        raise ValueError(
+            f"policy_distribution='tanh_normal' acts in [-1, 1]; {env.name}'s actions are in "
+            f"[{np.min(act_space.low)}, {np.max(act_space.high)}]: wrap the env in "
+            "envs.wrappers.RescaleAction (or use policy_distribution='gaussian')"
+        )
     return obs_space, act_space
+
+
+def _unit_box(space: Space) -> bool:
+    """Every bound of the Box ``space`` is exactly -1 (low) and 1 (high)."""
+    return bool(np.all(np.asarray(space.low) == -1.0) and np.all(np.asarray(space.high) == 1.0))
 
 
 __all__ = [
