@@ -120,7 +120,9 @@ def test_loop_kernel_counts_find_loops_by_trip_count():
     assert next(lp for lp in counts["loops"] if lp["trip_count"] == 4)["ops"]["while"] == 1
 
 
-LIGHT = "rejax_ppo,rejax_dqn,pqn,tabular,workflow,vi_unroll,dp_solvers,suite"
+# Every light section but dp_solvers (tests/test_dp_bench.py runs it and checks its JSON),
+# in two halves so that the two test workers share them.
+LIGHT = ("rejax_ppo,rejax_dqn,pqn", "tabular,workflow,vi_unroll,suite")
 MJX = "mjx_ppo_ant,mjx_seeds,mjx_ppo_humanoid,mjx_sac,mjx_env"
 
 
@@ -151,9 +153,15 @@ def _tail(folder: Path, name: str) -> str:
 
 
 @pytest.mark.slow
-def test_quick_report_runs_every_light_section_on_cpu(tmp_path):
-    log = _quick(tmp_path, LIGHT)
-    assert [e["section"] for e in log] == LIGHT.split(",")
+@pytest.mark.parametrize("sections", LIGHT)
+def test_quick_report_runs_every_light_section_on_cpu(tmp_path, sections):
+    log = _quick(tmp_path, sections)
+    assert [e["section"] for e in log] == sections.split(",")
+
+
+def test_light_halves_and_mjx_cover_every_section():
+    covered = ",".join(LIGHT).split(",") + MJX.split(",") + ["dp_solvers"]
+    assert sorted(covered) == sorted(s.name for s in gr.SECTIONS)
 
 
 @pytest.mark.heavy
