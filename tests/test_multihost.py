@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 
 from jaxrl.cli import main
@@ -95,5 +96,31 @@ def test_a_killed_process_is_reported_by_the_other(tmp_path):
                 p.wait()
     log = (tmp_path / "log0.txt").read_text()
     assert code == 4, log[-3000:]
-    assert "made no progress for 10s" in log and "another process has probably died" in log
+    # Either the watchdog (a collective that hangs) or the failed collective itself (gloo's
+    # "Connection reset by peer") ends the survivor, the same way: one line, exit status 4.
+    assert "another process has probably died" in log
+    assert "made no progress for 10s" in log or "a collective failed" in log
     assert waited < timeout + 30
+
+
+def test_a_failed_collective_exits_like_the_watchdog(monkeypatch, capsys):
+    """gloo may report the dead peer before the watchdog fires: the same one line and exit
+    status 4, through ``os._exit`` (the interpreter's ``jax.distributed`` shutdown barrier
+    would wait for the dead peer and abort); unrelated errors and one-process runs return."""
+    import jax
+
+    from jaxrl.cli import multihost
+
+    def fake_exit(code):
+        raise SystemExit(code)
+
+    monkeypatch.setattr(multihost.os, "_exit", fake_exit)
+    lost = RuntimeError("UNKNOWN: Gloo AllGather failed: Read error: Connection reset by peer")
+    multihost.exit_if_peer_lost(lost)  # one process: nothing to report
+    monkeypatch.setattr(jax, "process_count", lambda: 2)
+    multihost.exit_if_peer_lost(ValueError("learning_rate must be > 0"))  # not a peer
+    with pytest.raises(SystemExit) as exc:
+        multihost.exit_if_peer_lost(lost)
+    assert exc.value.code == multihost.EXIT_PEER_LOST == 4
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a collective failed (UNKNOWN: Gloo" in err

@@ -106,7 +106,13 @@ def _train(argv: Sequence[str], command: str) -> int:
     from jaxrl.cli.train import train
 
     setup_jax(req.options)
-    summary = train(req)
+    try:
+        summary = train(req)
+    except Exception as exc:
+        from jaxrl.cli.multihost import exit_if_peer_lost
+
+        exit_if_peer_lost(exc)  # several processes, a peer died: exit status 4
+        raise
     warning = divergence_warning(summary)
     if warning is None:
         return 0

@@ -17,6 +17,7 @@ heartbeats (set longer so that the watchdog's message comes first).
 from __future__ import annotations
 
 import os
+import re
 import sys
 import threading
 import time
@@ -97,6 +98,31 @@ class Watchdog:
         self._stop.set()
 
 
+_COLLECTIVE_FAILURE = re.compile(r"gloo|nccl|collective|connection reset|heartbeat", re.I)
+
+
+def exit_if_peer_lost(exc: BaseException, stream=None) -> None:
+    """In a run of several processes, a collective that failed because a peer died (gloo's
+    "Connection reset by peer", NCCL errors) ends this process the watchdog's way: one line,
+    exit status 4. ``os._exit`` skips the interpreter's exit handlers, whose
+    ``jax.distributed`` shutdown barrier would wait for the dead peer and then abort the
+    process. Any other exception returns (the caller re-raises it)."""
+    import jax
+
+    if jax.process_count() < 2 or not _COLLECTIVE_FAILURE.search(str(exc)):
+        return
+    first = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
+    print(
+        f"jaxrl: error: process {jax.process_index()} of {jax.process_count()}: a collective "
+        f"failed ({first}); another process has probably died. Exiting; resume with "
+        "--resume once all processes can run again",
+        file=stream or sys.stderr,
+        flush=True,
+    )
+    sys.stdout.flush()
+    os._exit(EXIT_PEER_LOST)
+
+
 def barrier(name: str) -> None:
     """Wait until every process reaches ``name``."""
     from jax.experimental import multihost_utils
@@ -104,4 +130,4 @@ def barrier(name: str) -> None:
     multihost_utils.sync_global_devices(name)
 
 
-__all__ = ["EXIT_PEER_LOST", "Watchdog", "barrier", "initialize", "wanted"]
+__all__ = ["EXIT_PEER_LOST", "Watchdog", "barrier", "exit_if_peer_lost", "initialize", "wanted"]
