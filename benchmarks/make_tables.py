@@ -205,9 +205,17 @@ def caption(js: dict, section: str) -> str:
     text = ", ".join(b for b in bits if b) + f". Command: `{cmd}`; JSON: `{js.get('_path')}`."
     if js.get("quick"):
         text += " *Quick (smoke-test) sizes: not a measurement.*"
+    if incomplete(js):
+        text += (" *Incomplete: the section stopped before it finished; only the rows it"
+                 " completed are shown.*")  # fmt: skip
     if js.get("note"):
         text += f" Note: {js['note']}."
     return text
+
+
+def incomplete(js: dict) -> bool:
+    """The section wrote rows but did not finish (a time cap; ``write_partial``)."""
+    return js.get("complete") is False and not js.get("note")
 
 
 def pending(section: str) -> str:
@@ -426,8 +434,9 @@ def render_targets(data: dict, device: str | None = None) -> str:
             for d in devices:
                 js = data[d].get(section, {})
                 t = None if js.get("quick") else (js.get("targets") or {}).get(key)
-                cells.append(f"{t['status']} ({fmt(t['value'])})" if t and t["value"] is not None
-                             else (t["status"] if t else "pending"))  # fmt: skip
+                cell = (f"{t['status']} ({fmt(t['value'])})" if t and t["value"] is not None
+                        else (t["status"] if t else "pending"))  # fmt: skip
+                cells.append(f"{cell}, incomplete run" if t and incomplete(js) else cell)
             rows.append([section, label, goal, *cells] if devices else [section, label, goal,
                                                                           "pending"])  # fmt: skip
     names = [
@@ -450,6 +459,8 @@ def render_status(data: dict, bench_dir: Path) -> str:
             js = data[d].get(s.name)
             if js is not None and js.get("_legacy"):
                 cells.append("older script (pending)")
+            elif js is not None and incomplete(js):
+                cells.append("incomplete (stopped at its cap)")
             elif js is not None:
                 cells.append(f"measured in {fmt(js.get('elapsed_s'))} s" if js.get("elapsed_s")
                              else "measured")  # fmt: skip

@@ -89,6 +89,22 @@ def test_targets_table_reports_met_missed_pending_and_ignores_quick(tree):
     assert dqn.endswith("| pending |")
 
 
+def test_an_incomplete_section_is_flagged_in_its_caption_targets_and_status(tree):
+    bench, docs = tree
+    partial = {**_rejax_json("NVIDIA H100"), "complete": False}
+    (bench / "nvidia-h100" / "rejax_ppo.json").write_text(json.dumps(partial))
+    data = mt.load(bench)
+    js = data["nvidia-h100"]["rejax_ppo"]
+    assert "*Incomplete:" in mt.caption(js, "rejax_ppo")
+    assert "met (2.50), incomplete run" in mt.render_targets(data)
+    assert "| rejax_ppo | 1 | 235 | incomplete (stopped at its cap) |" in mt.render_status(
+        data, bench
+    )
+    # a run without its peer library says so in its note instead
+    noted = {**partial, "note": "rejax missing: jaxrl only"}
+    assert "*Incomplete:" not in mt.caption(noted, "rejax_ppo")
+
+
 def test_check_mode_reports_stale_files_without_writing(tree):
     bench, docs = tree
     assert mt.main(["--bench-dir", str(bench), "--docs", str(docs), "--check"]) == 1
