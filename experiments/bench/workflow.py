@@ -50,7 +50,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from experiments.bench.common import SectionArgs, meta, section_main, target, write_json
+from experiments.bench.common import SectionArgs, section_main, target, write_partial
 
 NEVER = 1 << 30  # --checkpoint-every: only the chunk's final checkpoint
 
@@ -327,11 +327,8 @@ def measure(args: Settings, save=None) -> dict:
 
 
 def run(args: SectionArgs) -> dict:
-    t0 = time.perf_counter()
-    path = args.out / "workflow.json"
-
-    def save(result: dict) -> None:
-        write_json(path, {**meta("workflow", args.quick, time.perf_counter() - t0), **result})
+    def save(result: dict) -> None:  # section_main writes the finished result
+        write_partial(args, "workflow", result)
 
     result = measure(QUICK if args.quick else Settings(), save)
     plot(result, args.out / "workflow.png")
