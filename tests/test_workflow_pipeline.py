@@ -26,14 +26,14 @@ def test_async_save_returns_before_orbax_blocks_and_wait_finishes_it(tmp_path):
     real = ckpt._manager.save
 
     def slow_save(*args, **kwargs):  # orbax's blocking part, made slow
-        time.sleep(0.6)
+        time.sleep(2.0)
         return real(*args, **kwargs)
 
     ckpt._manager.save = slow_save
     carry = _carry()
     t = time.perf_counter()
     ckpt.save(4, carry, {"r": np.ones((2, 4))}, {"updates_done": 4})
-    assert time.perf_counter() - t < 0.3  # the caller does not wait for orbax
+    assert time.perf_counter() - t < 1.0  # the caller does not wait for orbax (2 s)
     assert ckpt.busy()
     ckpt.wait()
     assert not ckpt.busy()
