@@ -74,7 +74,7 @@ SECTIONS: tuple[Section, ...] = (
             "8 seeds of Ant PPO in one program vs 1 seed (wall-clock)"),
     Section("vi_unroll", "experiments.bench.vi_unroll", 30, 1,
             "value iteration with unroll: one large dense MDP vs NumPy"),
-    Section("mjx_ppo_humanoid", "experiments.bench.mjx_ppo_humanoid", 300, 4,
+    Section("mjx_ppo_humanoid", "experiments.bench.mjx_ppo_humanoid", 420, 4,
             "PPO Humanoid vs brax's trainer, 3 seeds: speed, compile, first epoch, return"),
     Section("mjx_sac", "experiments.bench.mjx_sac", 150, 4,
             "SAC Hopper vs brax's trainer, 2 seeds"),

@@ -37,6 +37,7 @@ from experiments.bench.common import (
     have,
     median_time,
     target,
+    write_partial,
 )
 from experiments.mjx.configs import ppo_settings, sac_settings
 from experiments.mjx.train import sized
@@ -113,7 +114,7 @@ def _targets(summary: dict, algo: str, env: str) -> dict:
     return out
 
 
-def _trainers(args: SectionArgs, algo: str, env: str) -> dict:
+def _trainers(args: SectionArgs, section: str, algo: str, env: str) -> dict:
     """``seeds`` runs of each library on ``env`` (``--quick``: Hopper, tiny sizes)."""
     bmp.patch_jax_for_brax()
     with_brax = have("brax")
@@ -133,24 +134,30 @@ def _trainers(args: SectionArgs, algo: str, env: str) -> dict:
         for seed in range(seeds):
             rows += bench(name, settings, EPOCHS, episodes, with_brax, seed)
             print(*rows[-2:], sep="\n", flush=True)
+            if seed + 1 < seeds:  # a section killed at its cap keeps the seeds it finished
+                write_partial(args, section, _result(rows, algo, name, with_brax))
+    return {**_result(rows, algo, name, with_brax), "complete": with_brax}
+
+
+def _result(rows: list[dict], algo: str, env: str, with_brax: bool) -> dict:
     summary = _summary(rows)
-    result = {"rows": rows, "summary": summary, "targets": _targets(summary, algo, name),
-              "complete": with_brax, "matmul_precision": "highest"}  # fmt: skip
+    result = {"rows": rows, "summary": summary, "targets": _targets(summary, algo, env),
+              "matmul_precision": "highest"}  # fmt: skip
     if not with_brax:
         result["note"] = "skipped: no brax (jaxrl only)"
     return result
 
 
 def run_ppo_ant(args: SectionArgs) -> dict:
-    return _trainers(args, "ppo", "ant")
+    return _trainers(args, "mjx_ppo_ant", "ppo", "ant")
 
 
 def run_ppo_humanoid(args: SectionArgs) -> dict:
-    return _trainers(args, "ppo", "humanoid")
+    return _trainers(args, "mjx_ppo_humanoid", "ppo", "humanoid")
 
 
 def run_sac(args: SectionArgs) -> dict:
-    return _trainers(args, "sac", "hopper")
+    return _trainers(args, "mjx_sac", "sac", "hopper")
 
 
 def run_seeds(args: SectionArgs) -> dict:

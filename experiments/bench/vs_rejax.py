@@ -202,8 +202,8 @@ def compare(algo: str, args: SectionArgs) -> dict:
     rows, kernels = [], {}
     for n in seeds:
         for lib, build in libs.items():
-            # big batches: one timed call (a run of several seconds; no warm-up)
-            row, compiled = time_program(build(), n, 1 if args.quick or n >= 256 else 2)
+            # 16+ seeds: one timed call (a run of several seconds; no warm-up)
+            row, compiled = time_program(build(), n, 1 if args.quick or n >= 16 else 2)
             row.update(algo=algo, lib=lib, variant="default", steps_per_seed=steps)
             row["env_steps_per_s"] = n * steps / row["run_s"]
             rows.append(row)
