@@ -28,40 +28,18 @@ from jaxrl.training import Trainer
 
 
 @dataclasses.dataclass(frozen=True)
-class A2CConfig(on_policy.RolloutBudget):
-    """A2C hyperparameters (defaults learn CartPole-v1 in about 100k steps).
+class A2CConfig(on_policy.ActorCriticConfig):
+    """A2C hyperparameters: the fields of :class:`~jaxrl.agents.on_policy.ActorCriticConfig`
+    with its defaults (they learn CartPole-v1 in about 100k steps).
 
     Structural: ``num_envs, unroll_length, total_timesteps, normalize_observations,
     hidden_sizes, activation, anneal_lr, normalize_advantages, pmean_axis``. Numeric (may
     be traced for sweeps): the rest.
     """
 
-    num_envs: int = 16
-    unroll_length: int = 8  # steps per env per update
-    total_timesteps: int = 200_000  # per replica when pmean_axis is set
-    learning_rate: float = 5e-4
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    ent_coef: float = 0.01
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    reward_scaling: float = 1.0
-    normalize_observations: bool = False
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"
-    anneal_lr: bool = False
-    normalize_advantages: bool = False  # over the whole batch
-    init_log_std: float | None = None  # Gaussian policies only (default 0.0)
-    pmean_axis: str | None = None
-
     def __post_init__(self):
-        on_policy.check_actor_critic_config(self)
+        super().__post_init__()
         self.check_budget("num_envs * unroll_length")
-
-    @property
-    def rollout_length(self) -> int:
-        """Steps per env per update."""
-        return self.unroll_length
 
     @property
     def num_minibatches(self) -> int:

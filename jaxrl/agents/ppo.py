@@ -49,9 +49,11 @@ _BRAX_ALIASES = {
 
 
 @dataclasses.dataclass(frozen=True)
-class PPOConfig(on_policy.RolloutBudget):
-    """PPO hyperparameters. Defaults: purejaxrl's CartPole settings, except ``learning_rate``
-    1e-3 (purejaxrl: 2.5e-4): CartPole-v1 return 500 on 16 of 16 seeds after 500k steps.
+class PPOConfig(on_policy.ActorCriticConfig):
+    """PPO hyperparameters: the fields of :class:`~jaxrl.agents.on_policy.ActorCriticConfig`
+    (with PPO's defaults of the first six below), then PPO's own. Defaults: purejaxrl's
+    CartPole settings, except ``learning_rate`` 1e-3 (purejaxrl: 2.5e-4): CartPole-v1 return
+    500 on 16 of 16 seeds after 500k steps.
 
     Structural: ``num_envs, unroll_length, num_unrolls, num_minibatches, update_epochs,
     total_timesteps, normalize_observations, hidden_sizes, activation, anneal_lr,
@@ -61,30 +63,19 @@ class PPOConfig(on_policy.RolloutBudget):
 
     num_envs: int = 4
     unroll_length: int = 128  # steps per env per unroll
+    total_timesteps: int = 500_000  # per replica when pmean_axis is set
+    learning_rate: float = 1e-3
+    anneal_lr: bool = True  # linear decay to 0 over the run
+    normalize_advantages: bool = True  # per minibatch
     num_unrolls: int = 1  # sequential unrolls per update (brax's batch arithmetic)
     num_minibatches: int = 4
     update_epochs: int = 4
-    total_timesteps: int = 500_000  # per replica when pmean_axis is set
-    learning_rate: float = 1e-3
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
     clip_eps: float = 0.2
-    ent_coef: float = 0.01
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    reward_scaling: float = 1.0  # rewards are multiplied by this for learning
-    normalize_observations: bool = False
-    hidden_sizes: tuple[int, ...] = (64, 64)  # policy and value torsos (separate)
-    activation: str = "tanh"
-    anneal_lr: bool = True  # linear decay to 0 over the run
-    normalize_advantages: bool = True  # per minibatch
     clip_value_loss: bool = False  # clip V to clip_eps around the rollout's V (CleanRL clip_vloss)
-    init_log_std: float | None = None  # Gaussian policies only (default 0.0)
     policy_distribution: str = "gaussian"  # Box actions: "gaussian" or "tanh_normal" (brax's)
-    pmean_axis: str | None = None  # data-parallel axis name (see module docstring)
 
     def __post_init__(self):
-        on_policy.check_actor_critic_config(self)
+        super().__post_init__()
         for name in ("num_unrolls", "num_minibatches", "update_epochs"):
             check_positive_int(name, getattr(self, name))
         check_divisible(

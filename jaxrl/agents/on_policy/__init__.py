@@ -15,6 +15,7 @@
 """
 
 from jaxrl.agents.on_policy.actor_critic import (
+    ActorCriticConfig,
     ActorCriticState,
     Batch,
     Loss,
@@ -69,6 +70,7 @@ from jaxrl.agents.on_policy.targets import (
 
 __all__ = [
     "ActFn",
+    "ActorCriticConfig",
     "ActorCriticState",
     "Batch",
     "Loss",

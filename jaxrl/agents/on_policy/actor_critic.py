@@ -17,6 +17,7 @@ step gets its own key for the sampled entropy estimate.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -29,6 +30,7 @@ import optax
 from envs.core import Environment
 from envs.spaces import Space
 from jaxrl.agents.on_policy.config import (
+    RolloutBudget,
     check_common_fields,
     check_init_log_std,
     check_policy_env,
@@ -91,6 +93,41 @@ def check_actor_critic_config(config: Any) -> None:
     if config.pmean_axis is not None and not isinstance(config.pmean_axis, str):
         raise ValueError(f"pmean_axis must be None or an axis name, got {config.pmean_axis!r}")
     check_init_log_std(config)
+
+
+@dataclasses.dataclass(frozen=True)
+class ActorCriticConfig(RolloutBudget):
+    """The hyperparameters A2C and PPO share, with A2C's defaults (:class:`~jaxrl.agents.a2c.
+    A2CConfig` adds none; :class:`~jaxrl.agents.ppo.PPOConfig` sets its own defaults of the
+    first four fields, ``anneal_lr`` and ``normalize_advantages``, and adds its fields after
+    these). Checked by :func:`check_actor_critic_config`; one update is ``rollout_length``
+    steps in each of ``num_envs`` envs."""
+
+    num_envs: int = 16
+    unroll_length: int = 8  # steps per env per update
+    total_timesteps: int = 200_000  # per replica when pmean_axis is set
+    learning_rate: float = 5e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    reward_scaling: float = 1.0  # rewards are multiplied by this for learning
+    normalize_observations: bool = False
+    hidden_sizes: tuple[int, ...] = (64, 64)  # policy and value torsos (separate)
+    activation: str = "tanh"
+    anneal_lr: bool = False  # linear decay to 0 over the run
+    normalize_advantages: bool = False  # over the whole batch
+    init_log_std: float | None = None  # Gaussian policies only (default 0.0)
+    pmean_axis: str | None = None  # data-parallel axis name (see jaxrl.agents.ppo)
+
+    def __post_init__(self):
+        check_actor_critic_config(self)
+
+    @property
+    def rollout_length(self) -> int:
+        """Steps per env per update."""
+        return self.unroll_length
 
 
 def build_actor_critic(config: Any, obs_space: Space, act_space: Space) -> ActorCritic:
@@ -271,6 +308,7 @@ def actor_critic_agent(
 
 
 __all__ = [
+    "ActorCriticConfig",
     "ActorCriticState",
     "Batch",
     "Loss",
