@@ -24,7 +24,6 @@ import jax
 from envs.core import Environment
 from jaxrl.agents import on_policy
 from jaxrl.losses import policy_gradient_loss
-from jaxrl.training import Trainer
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,15 +75,12 @@ def a2c_agent(config: A2CConfig, env: Environment, env_params: Any):
     )
 
 
-def make_train(config: A2CConfig, env: Environment, env_params: Any = None) -> Trainer:
-    """A2C on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv)."""
-    return on_policy.make_on_policy_train(a2c_agent, config, env, env_params)
-
-
-def make_policy(config: A2CConfig, env: Environment, env_params: Any = None):
-    """``act(carry_or_params, obs, key=None) -> action``; greedy when ``key`` is None.
-    Params: ``Trainer.params(carry)`` = ``carry.params``."""
-    return on_policy.make_on_policy_policy(a2c_agent, config, env, env_params)
+make_train, make_policy = on_policy.on_policy_learner(
+    a2c_agent,
+    "A2C",
+    "greedy when ``key`` is None, else a sample. Params: ``Trainer.params(carry)`` = "
+    "``carry.params``.",
+)
 
 
 __all__ = ["A2CConfig", "a2c_agent", "a2c_loss", "a2c_policy_term", "make_policy", "make_train"]

@@ -37,7 +37,6 @@ from envs.core import Environment
 from jaxrl.agents import on_policy
 from jaxrl.config import check_divisible, check_positive_int, check_range
 from jaxrl.losses import ppo_clip_loss
-from jaxrl.training import Trainer
 
 # brax.training.agents.ppo.train argument names -> PPOConfig fields.
 _BRAX_ALIASES = {
@@ -189,15 +188,12 @@ def ppo_agent(config: PPOConfig, env: Environment, env_params: Any):
     return on_policy.actor_critic_agent(config, env, env_params, "PPO", sgd_epochs)
 
 
-def make_train(config: PPOConfig, env: Environment, env_params: Any = None) -> Trainer:
-    """PPO on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv)."""
-    return on_policy.make_on_policy_train(ppo_agent, config, env, env_params)
-
-
-def make_policy(config: PPOConfig, env: Environment, env_params: Any = None):
-    """``act(carry_or_params, obs, key=None) -> action``; greedy when ``key`` is None.
-    Params: ``Trainer.params(carry)`` = ``carry.params``."""
-    return on_policy.make_on_policy_policy(ppo_agent, config, env, env_params)
+make_train, make_policy = on_policy.on_policy_learner(
+    ppo_agent,
+    "PPO",
+    "greedy when ``key`` is None, else a sample. Params: ``Trainer.params(carry)`` = "
+    "``carry.params``.",
+)
 
 
 __all__ = [

@@ -42,7 +42,6 @@ from jaxrl.agents.optim import make_optimizer as make_adam
 from jaxrl.agents.spaces import check_action_space, encoded_obs_shape
 from jaxrl.config import check_choice, check_divisible, check_range
 from jaxrl.nets import MLP, orthogonal, torso_for
-from jaxrl.training import Trainer
 
 Metrics = dict[str, jax.Array]
 
@@ -280,19 +279,12 @@ def pqn_agent(config: PQNConfig, env: Environment, env_params: Any) -> on_policy
     )
 
 
-def make_train(config: PQNConfig, env: Environment, env_params: Any = None) -> Trainer:
-    """PQN on the base env ``env`` (discrete actions; wrapped here with
-    AutoReset/EpisodeStatistics/VecEnv)."""
-    return on_policy.make_on_policy_train(pqn_agent, config, env, env_params)
-
-
-def make_policy(
-    config: PQNConfig, env: Environment, env_params: Any = None
-) -> Callable[[Any, jax.Array, jax.Array | None], jax.Array]:
-    """``act(carry_or_params, obs, key=None) -> action``: greedy when ``key`` is None, else
-    epsilon-greedy with ``end_e``. ``obs`` is a raw observation, batched or not; pass the
-    :class:`PQNState` or its ``params``."""
-    return on_policy.make_on_policy_policy(pqn_agent, config, env, env_params)
+make_train, make_policy = on_policy.on_policy_learner(
+    pqn_agent,
+    "PQN",
+    "greedy when ``key`` is None, else epsilon-greedy with ``end_e``. ``obs`` is a raw "
+    "observation, batched or not; pass the :class:`PQNState` or its ``params``.",
+)
 
 
 __all__ = [

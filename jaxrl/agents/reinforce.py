@@ -49,7 +49,6 @@ from jaxrl.losses import (
     value_loss,
 )
 from jaxrl.nets import ValueNet, policy_for, torso_for
-from jaxrl.training import Trainer
 
 Metrics = dict[str, jax.Array]
 
@@ -262,18 +261,13 @@ def reinforce_agent(
     )
 
 
-def make_train(config: ReinforceConfig, env: Environment, env_params: Any = None) -> Trainer:
-    """REINFORCE on the base env ``env`` (wrapped with AutoReset/EpisodeStatistics/VecEnv)."""
-    return on_policy.make_on_policy_train(reinforce_agent, config, env, env_params)
-
-
-def make_policy(config: ReinforceConfig, env: Environment, env_params: Any = None):
-    """``act(params_or_carry, obs, key=None) -> action``; greedy when ``key`` is None.
-
-    ``params_or_carry``: the carry, ``Trainer.params(carry)`` (a :class:`ReinforceParams`) or
-    the bare policy parameters ``carry.policy_params``.
-    """
-    return on_policy.make_on_policy_policy(reinforce_agent, config, env, env_params)
+make_train, make_policy = on_policy.on_policy_learner(
+    reinforce_agent,
+    "REINFORCE",
+    "greedy when ``key`` is None, else a sample. ``carry_or_params``: the carry, "
+    "``Trainer.params(carry)`` (a :class:`ReinforceParams`) or the bare policy parameters "
+    "``carry.policy_params``.",
+)
 
 
 __all__ = [

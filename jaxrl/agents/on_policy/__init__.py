@@ -9,7 +9,8 @@
 * :mod:`.config`: the configs' derived sizes (:class:`RolloutBudget`) and shared checks;
 * :mod:`.parallel`: data-parallel helpers (``pmean``/``psum`` over a named axis);
 * :mod:`.loop`: the plug-in, :class:`OnPolicyAgent`, and the one rollout-and-learn loop
-  (:func:`make_on_policy_train`) and evaluation policy (:func:`make_on_policy_policy`);
+  (:func:`make_on_policy_train`) and evaluation policy (:func:`make_on_policy_policy`), and
+  :func:`on_policy_learner`, the ``make_train`` / ``make_policy`` of a learner module;
 * :mod:`.actor_critic`: the agent of A2C and PPO (GAE on separate policy/value networks),
   parametrised by the learner's update rule.
 """
@@ -46,6 +47,7 @@ from jaxrl.agents.on_policy.loop import (
     learn_from_batch,
     make_on_policy_policy,
     make_on_policy_train,
+    on_policy_learner,
     state_params,
 )
 from jaxrl.agents.on_policy.parallel import pmean, psum, replica_key, update_obs_stats
@@ -105,6 +107,7 @@ __all__ = [
     "make_on_policy_train",
     "make_vec_env",
     "monte_carlo_returns",
+    "on_policy_learner",
     "over_envs",
     "policy_distribution",
     "pmean",

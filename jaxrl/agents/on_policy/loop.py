@@ -260,6 +260,35 @@ def make_on_policy_policy(
     return act
 
 
+def on_policy_learner(
+    build: Callable[[Any, Environment, Any], OnPolicyAgent], name: str, policy_doc: str
+) -> tuple[Callable[..., Trainer], Callable[..., Callable[..., jax.Array]]]:
+    """A learner module's ``(make_train, make_policy)``, both ``(config, env, env_params=None)``:
+    :func:`make_on_policy_train` and :func:`make_on_policy_policy` of the agent
+    ``build(config, env, env_params)``. ``name`` and ``policy_doc`` (what ``key`` and
+    ``carry_or_params`` mean for this learner) go into their docstrings; they report the
+    module of ``build`` as theirs."""
+
+    def make_train(config: Any, env: Environment, env_params: Any = None) -> Trainer:
+        return make_on_policy_train(build, config, env, env_params)
+
+    def make_policy(
+        config: Any, env: Environment, env_params: Any = None
+    ) -> Callable[[Any, jax.Array, jax.Array | None], jax.Array]:
+        return make_on_policy_policy(build, config, env, env_params)
+
+    make_train.__doc__ = (
+        f"{name} on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/"
+        f"VecEnv): :func:`~jaxrl.agents.on_policy.make_on_policy_train` of ``{build.__name__}``."
+    )
+    make_policy.__doc__ = (
+        f"``act(carry_or_params, obs, key=None) -> action`` of {name}: {policy_doc}"
+    )
+    for fn in (make_train, make_policy):
+        fn.__module__, fn.__qualname__ = build.__module__, fn.__name__
+    return make_train, make_policy
+
+
 __all__ = [
     "OnPolicyAgent",
     "OnPolicyState",
@@ -267,5 +296,6 @@ __all__ = [
     "learn_from_batch",
     "make_on_policy_policy",
     "make_on_policy_train",
+    "on_policy_learner",
     "state_params",
 ]
