@@ -30,14 +30,7 @@ import jax.numpy as jnp
 import optax
 
 from envs.core import Environment
-from jaxrl.agents.off_policy import (
-    ActorCriticParams,
-    OffPolicyAgent,
-    OffPolicyConfig,
-    actor_critic,
-    make_act,
-    make_off_policy_train,
-)
+from jaxrl.agents.off_policy import ActorCriticParams, OffPolicyConfig, actor_critic
 from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.config import check_positive_int, check_range
 from jaxrl.nets.distributions import TanhGaussian
@@ -109,16 +102,16 @@ def _init(
     )
 
 
-def _explore(
+def _select(
     nets: actor_critic.ActorCriticNets,
-    state: SACState,
+    params: ActorCriticParams,
     obs: jax.Array,
-    key: jax.Array,
-    env_steps: jax.Array,
-) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """Samples ``a ~ pi(.|obs)``, ``[N, A]`` in ``(-1, 1)``."""
-    del env_steps
-    return _policy(nets, state.actor_params, obs).sample(key), {}
+    key: jax.Array | None,
+) -> jax.Array:
+    """``tanh(mean)`` when ``key`` is None, else a sample ``a ~ pi(.|obs)``; ``[N, A]`` in
+    ``(-1, 1)``."""
+    pi = _policy(nets, params.actor, obs)
+    return pi.mode() if key is None else pi.sample(key)
 
 
 def _actor_loss(
@@ -208,26 +201,22 @@ def make_train(config: SACConfig, env: Environment, env_params: Any) -> Trainer:
     """SAC trainer on the base env ``env`` (``Box`` actions); see :mod:`off_policy`."""
     nets = _nets(config, env, env_params)
     alpha_opt = make_optimizer(config.learning_rate)
-    agent = OffPolicyAgent(
+    return actor_critic.make_trainer(
+        config,
+        env,
+        env_params,
         init=functools.partial(_init, config, nets, alpha_opt),
-        explore=functools.partial(_explore, nets),
         learn=functools.partial(_learn, config, nets, alpha_opt),
-        params=actor_critic.trainable_params,
+        select=functools.partial(_select, nets),
     )
-    return make_off_policy_train(config, env, env_params, agent)
 
 
 def make_policy(config: SACConfig, env: Environment, env_params: Any):
     """``act(params_or_carry, obs, key=None)``: ``tanh(mean)`` when ``key`` is None, else a
     sample; actions in the base env's bounds. Params: ``Trainer.params(carry)``
     (an ``ActorCriticParams``)."""
-    nets = _nets(config, env, env_params)
-
-    def select(params: ActorCriticParams, obs: jax.Array, key: jax.Array | None) -> jax.Array:
-        pi = _policy(nets, params.actor, obs)
-        return pi.mode() if key is None else pi.sample(key)
-
-    return make_act(config, env, env_params, actor_critic.trainable_params, select)
+    select = functools.partial(_select, _nets(config, env, env_params))
+    return actor_critic.make_policy(config, env, env_params, select)
 
 
 __all__ = ["SACConfig", "SACState", "make_policy", "make_train"]

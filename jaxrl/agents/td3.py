@@ -24,14 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from envs.core import Environment
-from jaxrl.agents.off_policy import (
-    ActorCriticParams,
-    OffPolicyAgent,
-    OffPolicyConfig,
-    actor_critic,
-    make_act,
-    make_off_policy_train,
-)
+from jaxrl.agents.off_policy import ActorCriticParams, OffPolicyConfig, actor_critic
 from jaxrl.agents.optim import apply_gradients
 from jaxrl.config import check_positive_int, check_range
 from jaxrl.nets.qnets import DeterministicActor
@@ -118,18 +111,17 @@ def _init(nets: actor_critic.ActorCriticNets, key: jax.Array) -> TD3State:
     )
 
 
-def _explore(
-    settings: DeterministicSettings,
+def _select(
     nets: actor_critic.ActorCriticNets,
-    state: TD3State,
+    exploration_noise: Any,
+    params: ActorCriticParams,
     obs: jax.Array,
-    key: jax.Array,
-    env_steps: jax.Array,
-) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """``clip(mu(obs) + N(0, exploration_noise), -1, 1)``, ``[N, A]``."""
-    del env_steps
-    mu = nets.actor.apply(state.actor_params, obs)
-    return _with_noise(mu, settings.exploration_noise, key), {}
+    key: jax.Array | None,
+) -> jax.Array:
+    """``mu(obs)`` when ``key`` is None, else ``clip(mu(obs) + N(0, exploration_noise), -1,
+    1)``; ``[N, A]``."""
+    mu = nets.actor.apply(params.actor, obs)
+    return mu if key is None else _with_noise(mu, exploration_noise, key)
 
 
 def _with_noise(mu: jax.Array, std: Any, key: jax.Array) -> jax.Array:
@@ -215,13 +207,14 @@ def make_deterministic_train(
 ) -> Trainer:
     """The DDPG/TD3 family: ``num_critics`` critics, smoothing and delay from ``settings``."""
     nets = actor_critic.make_nets(config, env, env_params, name, DeterministicActor, num_critics)
-    agent = OffPolicyAgent(
+    return actor_critic.make_trainer(
+        config,
+        env,
+        env_params,
         init=functools.partial(_init, nets),
-        explore=functools.partial(_explore, settings, nets),
         learn=functools.partial(_learn, settings, nets),
-        params=actor_critic.trainable_params,
+        select=functools.partial(_select, nets, settings.exploration_noise),
     )
-    return make_off_policy_train(config, env, env_params, agent)
 
 
 def make_deterministic_policy(
@@ -231,14 +224,8 @@ def make_deterministic_policy(
     iff key)."""
     # The actor is the same for any num_critics.
     nets = actor_critic.make_nets(config, env, env_params, name, DeterministicActor, 1)
-
-    def select(params: ActorCriticParams, obs: jax.Array, key: jax.Array | None) -> jax.Array:
-        mu = nets.actor.apply(params.actor, obs)
-        if key is None:
-            return mu
-        return _with_noise(mu, config.exploration_noise, key)
-
-    return make_act(config, env, env_params, actor_critic.trainable_params, select)
+    select = functools.partial(_select, nets, config.exploration_noise)
+    return actor_critic.make_policy(config, env, env_params, select)
 
 
 def make_train(config: TD3Config, env: Environment, env_params: Any) -> Trainer:

@@ -1,14 +1,20 @@
-"""What the actor-critic agents (DDPG, TD3, SAC) share: networks, initialisation, critic step.
+"""What the actor-critic agents (DDPG, TD3, SAC) share: networks, initialisation, critic step,
+and their trainer and policy.
 
 Each trains an actor (:class:`~jaxrl.nets.qnets.DeterministicActor` or
 :class:`~jaxrl.nets.qnets.GaussianActor`, actions in ``[-1, 1]``) and ``num_critics``
 Q-functions stacked in one :class:`~jaxrl.nets.qnets.CriticEnsemble`, each with its own Adam
 (:func:`~jaxrl.agents.optim.make_optimizer`). The critics regress onto a fixed TD target by
 :func:`critic_update`; the agents differ in the target, the actor loss and the schedules.
+Each acts through one ``select(params, obs, key)`` (:data:`Select`): greedy without a key,
+exploring with one, both in training (:func:`make_trainer`) and evaluation
+(:func:`make_policy`).
 """
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import flax.linen as nn
@@ -18,11 +24,14 @@ import optax
 
 from envs.core import Environment
 from envs.spaces import Box
+from jaxrl.agents.off_policy.act import make_act
 from jaxrl.agents.off_policy.config import OffPolicyConfig
+from jaxrl.agents.off_policy.loop import OffPolicyAgent, make_off_policy_train
 from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.agents.spaces import check_action_space, obs_shape
 from jaxrl.nets.qnets import CriticEnsemble
 from jaxrl.replay import Transition
+from jaxrl.training import Trainer
 
 
 class ActorCriticParams(NamedTuple):
@@ -30,6 +39,11 @@ class ActorCriticParams(NamedTuple):
 
     actor: Any
     critic: Any  # stacked over the critics
+
+
+# (params, obs [N, *obs_shape], key or None) -> action [N, A] in [-1, 1]: the agent's greedy
+# action without a key, its exploring one with a key.
+Select = Callable[[ActorCriticParams, jax.Array, jax.Array | None], jax.Array]
 
 
 class ActorCriticNets(NamedTuple):
@@ -107,12 +121,53 @@ def trainable_params(state: Any) -> ActorCriticParams:
     return ActorCriticParams(actor=state.actor_params, critic=state.critic_params)
 
 
+def make_trainer(
+    config: OffPolicyConfig,
+    env: Environment,
+    env_params: Any,
+    *,
+    init: Callable[[jax.Array], Any],
+    learn: Callable[[Any, Transition, jax.Array], tuple[Any, dict[str, jax.Array]]],
+    select: Select,
+) -> Trainer:
+    """The off-policy trainer of an actor-critic agent: ``init`` and ``learn`` as
+    :class:`~jaxrl.agents.off_policy.OffPolicyAgent` takes them, exploration by
+    :func:`explore` with ``select``, ``Trainer.params`` = :func:`trainable_params`."""
+    agent = OffPolicyAgent(
+        init=init,
+        explore=functools.partial(explore, select),
+        learn=learn,
+        params=trainable_params,
+    )
+    return make_off_policy_train(config, env, env_params, agent)
+
+
+def make_policy(config: OffPolicyConfig, env: Environment, env_params: Any, select: Select):
+    """:func:`~jaxrl.agents.off_policy.make_act` with ``select``: ``act(params_or_carry, obs,
+    key=None)`` on the base env; params: ``Trainer.params(carry)`` (an
+    :class:`ActorCriticParams`)."""
+    return make_act(config, env, env_params, trainable_params, select)
+
+
+def explore(
+    select: Select, state: Any, obs: jax.Array, key: jax.Array, env_steps: jax.Array
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """:class:`~jaxrl.agents.off_policy.OffPolicyAgent`'s ``explore``: ``select`` with the
+    state's :func:`trainable_params` and ``key`` (no schedule, no metrics)."""
+    del env_steps
+    return select(trainable_params(state), obs, key), {}
+
+
 __all__ = [
     "ActorCriticNets",
     "ActorCriticParams",
-    "make_nets",
-    "trainable_params",
+    "Select",
     "critic_loss",
     "critic_update",
+    "explore",
     "init_params",
+    "make_nets",
+    "make_policy",
+    "make_trainer",
+    "trainable_params",
 ]
