@@ -15,109 +15,30 @@
   parametrised by the learner's update rule.
 """
 
-from jaxrl.agents.on_policy.actor_critic import (
-    ActorCriticConfig,
-    ActorCriticState,
-    Batch,
-    Loss,
-    PolicyTerm,
-    UpdateRule,
-    ValueTerm,
-    actor_critic_agent,
-    actor_critic_loss,
-    actor_critic_optimizer,
-    build_actor_critic,
-    check_actor_critic_config,
-    gae_batch,
-    sgd_rule,
-    squared_value_term,
-)
-from jaxrl.agents.on_policy.config import (
-    RolloutBudget,
-    check_common_fields,
-    check_init_log_std,
-    check_policy_distribution,
-    check_policy_env,
-    policy_distribution,
-)
-from jaxrl.agents.on_policy.loop import (
-    OnPolicyAgent,
-    OnPolicyState,
-    init_on_policy_state,
-    learn_from_batch,
-    make_on_policy_policy,
-    make_on_policy_train,
-    on_policy_learner,
-    state_params,
-)
-from jaxrl.agents.on_policy.parallel import pmean, psum, replica_key, update_obs_stats
-from jaxrl.agents.on_policy.rollout import (
-    ActFn,
-    Trajectory,
-    check_spaces,
-    episode_return_mean,
-    flatten_steps,
-    make_vec_env,
-    reset,
-    rollout,
-)
-from jaxrl.agents.on_policy.sgd import LossFn, gradient_step, sgd_epochs
-from jaxrl.agents.on_policy.targets import (
-    first_episode_mask,
-    gae,
-    lambda_targets,
-    monte_carlo_returns,
-    over_envs,
-)
+from jaxrl.agents.on_policy import actor_critic as _actor_critic
+from jaxrl.agents.on_policy import config as _config
+from jaxrl.agents.on_policy import loop as _loop
+from jaxrl.agents.on_policy import parallel as _parallel
+from jaxrl.agents.on_policy import rollout as _rollout
+from jaxrl.agents.on_policy import sgd as _sgd
+from jaxrl.agents.on_policy import targets as _targets
+from jaxrl.agents.on_policy.actor_critic import *  # noqa: F403
+from jaxrl.agents.on_policy.config import *  # noqa: F403
+from jaxrl.agents.on_policy.loop import *  # noqa: F403
+from jaxrl.agents.on_policy.parallel import *  # noqa: F403
+from jaxrl.agents.on_policy.rollout import *  # noqa: F403
+from jaxrl.agents.on_policy.sgd import *  # noqa: F403
+from jaxrl.agents.on_policy.targets import *  # noqa: F403
 
-__all__ = [
-    "ActFn",
-    "ActorCriticConfig",
-    "ActorCriticState",
-    "Batch",
-    "Loss",
-    "LossFn",
-    "OnPolicyAgent",
-    "OnPolicyState",
-    "PolicyTerm",
-    "RolloutBudget",
-    "Trajectory",
-    "UpdateRule",
-    "ValueTerm",
-    "actor_critic_agent",
-    "actor_critic_loss",
-    "actor_critic_optimizer",
-    "build_actor_critic",
-    "check_actor_critic_config",
-    "check_common_fields",
-    "check_init_log_std",
-    "check_policy_distribution",
-    "check_policy_env",
-    "check_spaces",
-    "episode_return_mean",
-    "first_episode_mask",
-    "flatten_steps",
-    "gae",
-    "gae_batch",
-    "gradient_step",
-    "init_on_policy_state",
-    "learn_from_batch",
-    "lambda_targets",
-    "make_on_policy_policy",
-    "make_on_policy_train",
-    "make_vec_env",
-    "monte_carlo_returns",
-    "on_policy_learner",
-    "over_envs",
-    "policy_distribution",
-    "pmean",
-    "psum",
-    "replica_key",
-    "reset",
-    "rollout",
-    "sgd_epochs",
-    "sgd_rule",
-    "squared_value_term",
-    "state_params",
-    "update_obs_stats",
-]
+# The package's API: its modules' ``__all__``, each stated once in its module.
+__all__ = sorted(
+    [
+        *_actor_critic.__all__,
+        *_config.__all__,
+        *_loop.__all__,
+        *_parallel.__all__,
+        *_rollout.__all__,
+        *_sgd.__all__,
+        *_targets.__all__,
+    ]
+)
