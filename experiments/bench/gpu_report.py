@@ -76,7 +76,7 @@ SECTIONS: tuple[Section, ...] = (
             "value iteration with unroll: one large dense MDP vs NumPy"),
     Section("mjx_ppo_humanoid", "experiments.bench.mjx_ppo_humanoid", 420, 4,
             "PPO Humanoid vs brax's trainer, 3 seeds: speed, compile, first epoch, return"),
-    Section("mjx_sac", "experiments.bench.mjx_sac", 150, 4,
+    Section("mjx_sac", "experiments.bench.mjx_sac", 150, 6,
             "SAC Hopper vs brax's trainer, 2 seeds"),
     Section("dp_solvers", "experiments.bench.dp_solvers", 180, 5,
             "DP solvers to an eps-optimal policy; S = 2^24; sparse vs dense with unroll"),

@@ -4,13 +4,15 @@
 sizes, the training-iteration schedule (``train_frequency`` env steps, then
 ``grad_updates_per_step`` gradient updates), the optimizer, reward scaling and observation
 normalisation, and the network width. It validates itself on construction (``ValueError``
-naming the field) and derives ``steps_per_update`` and ``num_updates``.
+naming the field) and derives ``steps_per_update`` and (:class:`~jaxrl.agents.budget.
+UpdateBudget`) ``num_updates``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
+from jaxrl.agents.budget import UpdateBudget
 from jaxrl.config import (
     check_choice,
     check_finite_fields,
@@ -22,7 +24,7 @@ from jaxrl.nets import ACTIVATIONS
 
 
 @dataclasses.dataclass(frozen=True)
-class OffPolicyConfig:
+class OffPolicyConfig(UpdateBudget):
     """Fields shared by every off-policy agent (agents subclass it and add their own).
 
     Structural (Python values): ``num_envs``, ``total_timesteps``, ``batch_size``,
@@ -68,11 +70,7 @@ class OffPolicyConfig:
                 f"buffer_size ({self.buffer_size}) must be >= num_envs ({self.num_envs}): "
                 "one env step adds num_envs transitions"
             )
-        if self.total_timesteps < self.steps_per_update:
-            raise ValueError(
-                f"total_timesteps ({self.total_timesteps}) must be >= num_envs * "
-                f"train_frequency ({self.steps_per_update}), the env steps of one update"
-            )
+        self.check_budget("num_envs * train_frequency")
         if self.num_updates * self.steps_per_update <= self.learning_starts:
             raise ValueError(
                 f"total_timesteps ({self.total_timesteps}) must exceed learning_starts "
@@ -96,11 +94,6 @@ class OffPolicyConfig:
     def steps_per_update(self) -> int:
         """Env steps (transitions) collected per training iteration."""
         return self.num_envs * self.train_frequency
-
-    @property
-    def num_updates(self) -> int:
-        """Training iterations: ``total_timesteps // steps_per_update``."""
-        return self.total_timesteps // self.steps_per_update
 
 
 __all__ = ["OffPolicyConfig"]

@@ -1,7 +1,7 @@
 """Config pieces every on-policy learner shares.
 
-:class:`RolloutBudget` derives the sizes of a run (``batch_size``, ``minibatch_size``,
-``num_updates``) for the frozen config dataclasses; :func:`check_common_fields` is the start
+:class:`RolloutBudget` derives the sizes of a run (``steps_per_update``, ``batch_size``,
+``minibatch_size``, ``num_updates``) for the frozen config dataclasses; :func:`check_common_fields` is the start
 of their ``__post_init__``; :func:`check_policy_env` checks an env against a policy-gradient
 config (REINFORCE, A2C, PPO); :func:`policy_distribution` reads a config's continuous policy
 (``"gaussian"`` unless it has a ``policy_distribution`` field, which only PPO has).
@@ -15,6 +15,7 @@ import numpy as np
 
 from envs.core import Environment
 from envs.spaces import Discrete, Space
+from jaxrl.agents.budget import UpdateBudget
 from jaxrl.agents.on_policy.rollout import check_spaces
 from jaxrl.config import (
     check_choice,
@@ -26,30 +27,24 @@ from jaxrl.config import (
 from jaxrl.nets import ACTIVATIONS, POLICY_DISTRIBUTIONS
 
 
-class RolloutBudget:
+class RolloutBudget(UpdateBudget):
     """Derived sizes of an on-policy config with ``num_envs``, ``rollout_length``,
-    ``total_timesteps`` and ``num_minibatches`` (a mixin of the frozen config dataclasses)."""
+    ``total_timesteps`` and ``num_minibatches`` (a mixin of the frozen config dataclasses;
+    ``num_updates`` and ``check_budget`` from :class:`~jaxrl.agents.budget.UpdateBudget`)."""
+
+    @property
+    def steps_per_update(self) -> int:
+        """Env steps per update (per replica): ``num_envs * rollout_length``."""
+        return self.num_envs * self.rollout_length
 
     @property
     def batch_size(self) -> int:
-        """Transitions per update (per replica): ``num_envs * rollout_length``."""
-        return self.num_envs * self.rollout_length
+        """Transitions per update (per replica), all of them learned from: ``steps_per_update``."""
+        return self.steps_per_update
 
     @property
     def minibatch_size(self) -> int:
         return self.batch_size // self.num_minibatches
-
-    @property
-    def num_updates(self) -> int:
-        return self.total_timesteps // self.batch_size
-
-    def check_budget(self, batch_size_formula: str) -> None:
-        """``ValueError`` unless ``total_timesteps`` covers one update (``__post_init__``)."""
-        if self.total_timesteps < self.batch_size:
-            raise ValueError(
-                f"total_timesteps ({self.total_timesteps}) must be at least one update's "
-                f"transitions, {batch_size_formula} = {self.batch_size}"
-            )
 
 
 def check_common_fields(config: Any, positive_ints: tuple[str, ...]) -> None:
