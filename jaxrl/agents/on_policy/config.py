@@ -33,14 +33,12 @@ class RolloutBudget(UpdateBudget):
     ``num_updates`` and ``check_budget`` from :class:`~jaxrl.agents.budget.UpdateBudget`)."""
 
     @property
-    def steps_per_update(self) -> int:
-        """Env steps per update (per replica): ``num_envs * rollout_length``."""
+    def batch_size(self) -> int:
+        """Transitions per update (per replica): ``num_envs * rollout_length``."""
         return self.num_envs * self.rollout_length
 
-    @property
-    def batch_size(self) -> int:
-        """Transitions per update (per replica), all of them learned from: ``steps_per_update``."""
-        return self.steps_per_update
+    # An on-policy update learns from every env step it collects.
+    steps_per_update = batch_size
 
     @property
     def minibatch_size(self) -> int:
