@@ -22,12 +22,26 @@ of the Gaussians sum over the last (action) axis.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 _LOG_2PI = math.log(2.0 * math.pi)
+
+
+def _sample_and_log_prob(dist: Any, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(a, dist.log_prob(a))`` of one ``a = dist.sample(key)``: the ``sample_and_log_prob``
+    of the distributions whose ``log_prob`` is that of their samples."""
+    action = dist.sample(key)
+    return action, dist.log_prob(action)
+
+
+def _identity(action: jax.Array) -> jax.Array:
+    """The env's action of a sample: the sample itself (``postprocess`` of most distributions)."""
+    return action
+
+
 MIN_SCALE = 0.001  # SoftplusTanhNormal's smallest scale (brax's min_std)
 
 
@@ -56,14 +70,8 @@ class Categorical(NamedTuple):
         """The most likely action (greedy), ``[...]``."""
         return jnp.argmax(self.logits, axis=-1).astype(jnp.int32)
 
-    def sample_and_log_prob(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
-        action = self.sample(key)
-        return action, self.log_prob(action)
-
-    @staticmethod
-    def postprocess(action: jax.Array) -> jax.Array:
-        """The env's action of a sample: the sample itself."""
-        return action
+    sample_and_log_prob = _sample_and_log_prob
+    postprocess = staticmethod(_identity)
 
 
 class DiagGaussian(NamedTuple):
@@ -92,14 +100,8 @@ class DiagGaussian(NamedTuple):
         """The mean (deterministic action), ``[..., d]``."""
         return self.mean
 
-    def sample_and_log_prob(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
-        action = self.sample(key)
-        return action, self.log_prob(action)
-
-    @staticmethod
-    def postprocess(action: jax.Array) -> jax.Array:
-        """The env's action of a sample: the sample itself."""
-        return action
+    sample_and_log_prob = _sample_and_log_prob
+    postprocess = staticmethod(_identity)
 
 
 def _log1m_tanh_sq(u: jax.Array) -> jax.Array:
@@ -171,10 +173,7 @@ class SoftplusTanhNormal(NamedTuple):
         """``log pi(tanh(u))`` of a pre-tanh ``u [..., d]``, ``[...]``."""
         return self.base.log_prob(u) - jnp.sum(_log1m_tanh_sq(u), axis=-1)
 
-    def sample_and_log_prob(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """``(u, log_prob(u))``, ``[..., d]`` and ``[...]``."""
-        u = self.sample(key)
-        return u, self.log_prob(u)
+    sample_and_log_prob = _sample_and_log_prob  # (u, log_prob(u)) of a pre-tanh u
 
     def entropy(self, key: jax.Array) -> jax.Array:
         """One-sample estimate ``H(N(loc, scale)) + sum_i log(1 - tanh(u_i)^2)``, ``u`` drawn
