@@ -4,7 +4,8 @@
 * :mod:`.loop`: :func:`make_off_policy_train`, the collect-and-learn loop around an
   :class:`OffPolicyAgent` (``init``, ``explore``, ``learn``) with an on-device replay buffer.
 * :mod:`.act`: :func:`make_act`, the evaluation policy on the base env.
-* :mod:`.actor_critic`: the networks, initialisation and critic step of DDPG, TD3 and SAC.
+* :mod:`.actor_critic`: the networks, initialisation, critic step, trainer and policy of
+  DDPG, TD3 and SAC (each acts through one ``select(params, obs, key)``).
 
 :func:`~jaxrl.targets.bootstrap_target` and the space checks of :mod:`jaxrl.agents.spaces`
 are re-exported for the agents.
