@@ -68,7 +68,7 @@ SECTIONS: tuple[Section, ...] = (
             "segments + progress overhead vs the fused program; compile-cache relaunch",
             # it launches `jaxrl train` processes while holding the device itself
             env=(("XLA_PYTHON_CLIENT_PREALLOCATE", "false"),)),
-    Section("mjx_ppo_ant", "experiments.bench.mjx_ppo_ant", 300, 3,
+    Section("mjx_ppo_ant", "experiments.bench.mjx_ppo_ant", 380, 3,
             "PPO Ant vs brax's trainer, 3 seeds: speed, compile, first epoch, return"),
     Section("mjx_seeds", "experiments.bench.mjx_seeds", 100, 3,
             "8 seeds of Ant PPO in one program vs 1 seed (wall-clock)"),
