@@ -26,8 +26,11 @@ removed in jax 0.11: :func:`patch_jax_for_brax` puts equivalents (stack, then an
 ``jax.pmap``) on the ``jax`` module before brax's trainers run (also on older jax, so the
 CPU smoke run exercises the same code).
 
-The sections of :mod:`experiments.bench.mjx_ppo` (``mjx_ppo_ant``, ``mjx_ppo_humanoid``,
-``mjx_sac``) run these comparisons at fixed budgets.
+:func:`bench_ppo` / :func:`bench_sac` return one row per library named in ``impls`` (both by
+default); :func:`env_steps` tells, without running anything, the ``env_steps`` each row will
+record. The sections of :mod:`experiments.bench.mjx_ppo` (``mjx_ppo_ant``,
+``mjx_ppo_humanoid``, ``mjx_sac``) run these comparisons at fixed budgets, one library at a
+time.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ from experiments.mjx.train import evaluate_greedy
 from jaxrl.agents import ppo, sac
 
 BRAX_PMAP_AXIS = "i"  # brax.training.agents.{ppo,sac}.train._PMAP_AXIS_NAME
+IMPLS = ("jaxrl", "brax")  # the two libraries, in the order their rows come
 
 
 def patch_jax_for_brax() -> None:
@@ -161,19 +165,58 @@ def run_brax(train_fn, epochs: int, seed: int = 0, **kwargs: Any) -> dict:
     }
 
 
-def bench_ppo(
-    name: str, settings: BraxPPO, epochs: int, eval_episodes: int, brax: bool, seed: int = 0
-) -> list[dict]:
+def _ppo_sizes(settings: BraxPPO, epochs: int) -> tuple[ppo.PPOConfig, int]:
+    """jaxrl's config and the updates per epoch ``k`` of both libraries (``k * epochs``
+    updates in all)."""
     k = _epoch_updates(settings.num_timesteps, epochs, settings.steps_per_update)
-    config = settings.ppo_config(total_timesteps=k * epochs * settings.steps_per_update)
-    env, params = envs.make(name, max_steps=settings.episode_length)
-    trainer = ppo.make_train(config, env, params)
-    policy = ppo.make_policy(config, env, params)
-    ours = run_jaxrl(
-        trainer, policy, env, params, k, epochs, settings.steps_per_update, eval_episodes, seed
-    )
-    rows = [dict(algo="ppo", env=name, impl="jaxrl", seed=seed, **ours)]
-    if not brax:
+    return settings.ppo_config(total_timesteps=k * epochs * settings.steps_per_update), k
+
+
+def _sac_sizes(settings: BraxSAC, epochs: int) -> tuple[sac.SACConfig, int, int]:
+    """jaxrl's config, its updates per epoch and brax's env steps in all.
+
+    brax prefills ``min_replay_size`` steps (rounded up to whole vectorised steps), then runs
+    ``epochs`` epochs of ``num_envs``-step actor steps; jaxrl's ``total // num_envs`` updates
+    (one vectorised env step each, the first epoch also fills the buffer) split into
+    ``epochs`` equal epochs (a remainder is not run).
+    """
+    prefill = math.ceil(settings.min_replay_size / settings.num_envs) * settings.num_envs
+    k = _epoch_updates(settings.num_timesteps - prefill, epochs, settings.num_envs)
+    total = prefill + k * epochs * settings.num_envs
+    config = settings.sac_config(total_timesteps=total)
+    return config, config.num_updates // epochs, total
+
+
+def env_steps(settings: BraxPPO | BraxSAC, epochs: int) -> dict[str, int]:
+    """``{impl: env steps}``: what each library's row of :func:`bench_ppo` /
+    :func:`bench_sac` records as ``env_steps`` for ``settings`` in ``epochs`` epochs."""
+    if isinstance(settings, BraxSAC):
+        _, k, total = _sac_sizes(settings, epochs)
+        return {"jaxrl": k * epochs * settings.num_envs, "brax": total}
+    _, k = _ppo_sizes(settings, epochs)
+    return dict.fromkeys(IMPLS, k * epochs * settings.steps_per_update)
+
+
+def bench_ppo(
+    name: str,
+    settings: BraxPPO,
+    epochs: int,
+    eval_episodes: int,
+    seed: int = 0,
+    impls: tuple[str, ...] = IMPLS,
+) -> list[dict]:
+    """One row per library in ``impls`` (jaxrl's first): PPO on ``name`` with ``seed``."""
+    config, k = _ppo_sizes(settings, epochs)
+    rows = []
+    if "jaxrl" in impls:
+        env, params = envs.make(name, max_steps=settings.episode_length)
+        trainer = ppo.make_train(config, env, params)
+        policy = ppo.make_policy(config, env, params)
+        ours = run_jaxrl(
+            trainer, policy, env, params, k, epochs, settings.steps_per_update, eval_episodes, seed
+        )
+        rows.append(dict(algo="ppo", env=name, impl="jaxrl", seed=seed, **ours))
+    if "brax" not in impls:
         return rows
 
     from brax.training.agents.ppo import networks as ppo_networks
@@ -200,23 +243,25 @@ def bench_ppo(
 
 
 def bench_sac(
-    name: str, settings: BraxSAC, epochs: int, eval_episodes: int, brax: bool, seed: int = 0
+    name: str,
+    settings: BraxSAC,
+    epochs: int,
+    eval_episodes: int,
+    seed: int = 0,
+    impls: tuple[str, ...] = IMPLS,
 ) -> list[dict]:
-    # brax: prefill min_replay_size steps, then epochs of num_envs-step actor steps.
-    prefill = math.ceil(settings.min_replay_size / settings.num_envs) * settings.num_envs
-    k = _epoch_updates(settings.num_timesteps - prefill, epochs, settings.num_envs)
-    total = prefill + k * epochs * settings.num_envs
-    config = settings.sac_config(total_timesteps=total)
-    env, params = envs.make(name, max_steps=settings.episode_length)
-    trainer = sac.make_train(config, env, params)
-    policy = sac.make_policy(config, env, params)
-    # jaxrl: one update = one vectorised env step; the first epoch also fills the buffer.
-    k_ours = config.num_updates // epochs
-    ours = run_jaxrl(
-        trainer, policy, env, params, k_ours, epochs, settings.num_envs, eval_episodes, seed
-    )
-    rows = [dict(algo="sac", env=name, impl="jaxrl", seed=seed, **ours)]
-    if not brax:
+    """One row per library in ``impls`` (jaxrl's first): SAC on ``name`` with ``seed``."""
+    config, k_ours, total = _sac_sizes(settings, epochs)
+    rows = []
+    if "jaxrl" in impls:
+        env, params = envs.make(name, max_steps=settings.episode_length)
+        trainer = sac.make_train(config, env, params)
+        policy = sac.make_policy(config, env, params)
+        ours = run_jaxrl(
+            trainer, policy, env, params, k_ours, epochs, settings.num_envs, eval_episodes, seed
+        )
+        rows.append(dict(algo="sac", env=name, impl="jaxrl", seed=seed, **ours))
+    if "brax" not in impls:
         return rows
 
     from brax.training.agents.sac import networks as sac_networks
@@ -238,4 +283,12 @@ def bench_sac(
     return rows + [dict(algo="sac", env=name, impl="brax", seed=seed, **theirs)]
 
 
-__all__ = ["bench_ppo", "bench_sac", "patch_jax_for_brax", "run_brax", "run_jaxrl"]
+__all__ = [
+    "IMPLS",
+    "bench_ppo",
+    "bench_sac",
+    "env_steps",
+    "patch_jax_for_brax",
+    "run_brax",
+    "run_jaxrl",
+]

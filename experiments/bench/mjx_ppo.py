@@ -12,9 +12,21 @@ PPO/SAC vs brax's trainers on MJX with brax's published settings
 The budgets are what fits the sections' time caps on one H100 (brax's published budget is
 50M steps for Ant/Humanoid PPO): throughput, compile time and time to the first epoch do
 not depend on the budget; the evaluation returns compare the libraries at that budget only.
-Seeds after the first run with JAX's persistent compilation cache warm (a fresh folder per
-section, shared by both libraries): "cold" figures are seed 0's, "warm" ones seed 1's
-(jaxrl's own CLI keeps such a cache across launches; brax's trainer does not).
+
+A row is one library's run of one seed (seed 0 of jaxrl, seed 0 of brax, seed 1 of jaxrl,
+...). The three trainer sections write ``<section>.json`` with ``complete: false`` after
+every row, so a section killed at its time cap keeps what it finished. The next run of the
+section resumes from that file: when it is ``complete: false``, of the same ``--quick``
+setting, and every row has this run's algorithm, env and planned env steps
+(:func:`experiments.bench.mjx_brax.env_steps`), its rows are kept and only the missing
+(seed, library) pairs run; any other file is overwritten from scratch.
+
+Each process runs with JAX's persistent compilation cache in a fresh folder, shared by both
+libraries: a library's first row in the process compiles from scratch, its later rows find
+the cache warm (jaxrl's own CLI keeps such a cache across launches; brax's trainer does not).
+Rows record which as ``compile_cache: "cold" | "warm"``. The summary's "cold" figures are the
+first cold row's, the "warm" time to the first epoch the first warm row's (rows without the
+field come from one process: the first is cold, the second warm).
 """
 
 from __future__ import annotations
@@ -24,6 +36,7 @@ import math
 import statistics
 import tempfile
 import types
+from typing import Any
 
 import jax
 import numpy as np
@@ -36,6 +49,7 @@ from experiments.bench.common import (
     enable_compile_cache,
     have,
     median_time,
+    read_json,
     target,
     write_partial,
 )
@@ -62,12 +76,22 @@ def _ppo_settings(name: str, steps: int, quick: bool):
                  steps)  # fmt: skip
 
 
+def _cache_states(rows: list[dict]) -> list[str | None]:
+    """``compile_cache`` of each row of one (algo, env, impl); a row without the field (one
+    process ran them all): "cold" first, "warm" second, None after."""
+    by_position = ("cold", "warm")
+    return [r.get("compile_cache", by_position[i] if i < 2 else None) for i, r in enumerate(rows)]
+
+
 def _summary(rows: list[dict]) -> dict:
-    """Per (algo, env, impl): seed 0's (cold) and seed 1's (warm cache) timings, returns."""
+    """Per (algo, env, impl): the first cold-cache row's timings, the first warm-cache row's
+    time to the first epoch, the median steady speed and the returns of all its rows."""
     out = {}
     for key in sorted({(r["algo"], r["env"], r["impl"]) for r in rows}):
         rs = [r for r in rows if (r["algo"], r["env"], r["impl"]) == key]
-        cold, warm = rs[0], rs[1] if len(rs) > 1 else None
+        states = _cache_states(rs)
+        cold = rs[states.index("cold")]
+        warm = rs[states.index("warm")] if "warm" in states else None
         out["/".join(key)] = {
             "seeds": len(rs),
             "steady_env_steps_per_s": statistics.median(r["steady_env_steps_per_s"] for r in rs),
@@ -84,7 +108,7 @@ def _summary(rows: list[dict]) -> dict:
 
 def _targets(summary: dict, algo: str, env: str) -> dict:
     ours, theirs = summary.get(f"{algo}/{env}/jaxrl"), summary.get(f"{algo}/{env}/brax")
-    if theirs is None:
+    if ours is None or theirs is None:
         return {}
     speed = ours["steady_env_steps_per_s"] / theirs["steady_env_steps_per_s"]
     ret, peer_ret = ours["eval_return_mean"], theirs["eval_return_mean"]
@@ -114,10 +138,44 @@ def _targets(summary: dict, algo: str, env: str) -> dict:
     return out
 
 
+def _resume(
+    previous: Any,
+    quick: bool,
+    algo: str,
+    env: str,
+    steps: dict[str, int],
+    pairs: list[tuple[int, str]],
+) -> tuple[list[dict], list[tuple[int, str]]]:
+    """``(rows kept, (seed, impl) pairs left to run)`` of a run that wants ``pairs``.
+
+    ``previous`` is the section's earlier JSON (None: none or unreadable). Its rows are kept
+    when it is ``complete: false``, has the same ``quick`` and every row has ``algo``,
+    ``env`` and the env steps ``steps[impl]`` of its impl; otherwise the run starts afresh.
+    """
+    rows = previous.get("rows") if isinstance(previous, dict) else None
+    resumable = (
+        isinstance(rows, list)
+        and previous.get("complete") is False
+        and previous.get("quick") == quick
+        and all(
+            isinstance(r, dict)
+            and (r.get("algo"), r.get("env"), r.get("env_steps"))
+            == (algo, env, steps.get(r.get("impl")))
+            for r in rows
+        )
+    )
+    done: dict[tuple, dict] = {}
+    for r in rows if resumable else []:
+        done.setdefault((r.get("seed"), r.get("impl")), r)
+    return [done[p] for p in pairs if p in done], [p for p in pairs if p not in done]
+
+
 def _trainers(args: SectionArgs, section: str, algo: str, env: str) -> dict:
-    """``seeds`` runs of each library on ``env`` (``--quick``: Hopper, tiny sizes)."""
+    """``seeds`` runs of each library on ``env`` (``--quick``: Hopper, tiny sizes), resuming
+    an unfinished earlier run of the section (see the module docstring)."""
     bmp.patch_jax_for_brax()
     with_brax = have("brax")
+    impls = bmp.IMPLS if with_brax else ("jaxrl",)
     name = QUICK["env"] if args.quick else env
     seeds = QUICK["seeds"] if args.quick else SEEDS if algo == "ppo" else SAC_SEEDS
     episodes = QUICK["eval_episodes"] if args.quick else EVAL_EPISODES
@@ -128,14 +186,24 @@ def _trainers(args: SectionArgs, section: str, algo: str, env: str) -> dict:
         changes = QUICK_SAC if args.quick else {"num_timesteps": SAC_STEPS[env]}
         settings = dataclasses.replace(sac_settings(name), **changes)
         bench = bmp.bench_sac
-    rows: list[dict] = []
+    path = args.out / f"{section}.json"
+    try:
+        previous = read_json(path)
+    except (OSError, ValueError):
+        previous = None
+    pairs = [(seed, impl) for seed in range(seeds) for impl in impls]
+    steps = bmp.env_steps(settings, EPOCHS)
+    rows, todo = _resume(previous, args.quick, algo, name, steps, pairs)
+    print(f"[{section}] kept {len(rows)} rows of {path}; to run (seed, impl): {todo}", flush=True)
     with tempfile.TemporaryDirectory() as cache:
         enable_compile_cache(cache)
-        for seed in range(seeds):
-            rows += bench(name, settings, EPOCHS, episodes, with_brax, seed)
-            print(*rows[-2:], sep="\n", flush=True)
-            if seed + 1 < seeds:  # a section killed at its cap keeps the seeds it finished
-                write_partial(args, section, _result(rows, algo, name, with_brax))
+        ran: set[str] = set()
+        for seed, impl in todo:
+            (row,) = bench(name, settings, EPOCHS, episodes, seed, (impl,))
+            rows.append({**row, "compile_cache": "warm" if impl in ran else "cold"})
+            ran.add(impl)
+            print(rows[-1], flush=True)
+            write_partial(args, section, _result(rows, algo, name, with_brax))
     return {**_result(rows, algo, name, with_brax), "complete": with_brax}
 
 
