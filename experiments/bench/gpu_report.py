@@ -64,7 +64,7 @@ SECTIONS: tuple[Section, ...] = (
             "PQN vs DQN vs PPO: wall-clock to a greedy 475 on CartPole-v1, 16 seeds"),
     Section("tabular", "experiments.bench.tabular", 40, 1,
             "tabular Q-learning steps/s at 1..131072 seeds vs a NumPy loop"),
-    Section("workflow", "experiments.bench.workflow", 80, 1,
+    Section("workflow", "experiments.bench.workflow", 100, 1,
             "segments + progress overhead vs the fused program; compile-cache relaunch",
             # it launches `jaxrl train` processes while holding the device itself
             env=(("XLA_PYTHON_CLIENT_PREALLOCATE", "false"),)),
@@ -76,7 +76,7 @@ SECTIONS: tuple[Section, ...] = (
             "value iteration with unroll: one large dense MDP vs NumPy"),
     Section("mjx_ppo_humanoid", "experiments.bench.mjx_ppo_humanoid", 420, 4,
             "PPO Humanoid vs brax's trainer, 3 seeds: speed, compile, first epoch, return"),
-    Section("mjx_sac", "experiments.bench.mjx_sac", 150, 6,
+    Section("mjx_sac", "experiments.bench.mjx_sac", 300, 6,
             "SAC Hopper vs brax's trainer, 2 seeds"),
     Section("dp_solvers", "experiments.bench.dp_solvers", 180, 5,
             "DP solvers to an eps-optimal policy; S = 2^24; sparse vs dense with unroll"),
