@@ -12,6 +12,7 @@ from jaxrl.workflow.runs import (
     atomic_open,
     atomic_write,
     concat_columns,
+    csv_rows,
     cumulative_diverged,
     diff_specs,
     final_scores,
@@ -149,6 +150,10 @@ def test_metrics_log_appends_and_truncates(tmp_path):
     log.truncate(n1)
     assert log.size() == n1 < n2
     np.testing.assert_array_equal(read_csv(tmp_path / "m.csv")["a"], [0, 1])
+    # Rows the caller already formatted are written as they are (the driver formats once).
+    rows = {"a": np.arange(2, 4), "b": np.array([2.5, 3.5], np.float32)}
+    assert log.append(rows, csv_rows(rows).encode()) == n2
+    assert (tmp_path / "m.csv").read_text() == "a,b\n0,0.5\n1,1.5\n2,2.5\n3,3.5\n"
 
 
 def test_csv_round_trip_is_exact(tmp_path):

@@ -151,7 +151,7 @@ def append(driver, c: int, history: dict, start: int, stop: int) -> int:
     columns = block(driver, driver.runs, history, start, stop)
     text = (to_csv(columns) if driver.committed == 0 else csv_rows(columns)).encode()
     committed = driver.committed + len(text)
-    if driver.main and driver.log.append(columns) != committed:
+    if driver.main and driver.log.append(columns, text) != committed:  # (formatted once)
         raise RuntimeError(f"{driver.log.path} does not hold the {committed} bytes expected")
     return committed
 

@@ -280,20 +280,21 @@ class MetricsLog:
             line = f.readline()
         return line.rstrip("\n").split(",") if line.endswith("\n") else None
 
-    def append(self, columns: Mapping[str, np.ndarray]) -> int:
+    def append(self, columns: Mapping[str, np.ndarray], text: bytes | None = None) -> int:
         """Append the rows of ``columns`` (the header first when the file is empty); returns
-        the file's size once they are on disk."""
+        the file's size once they are on disk. ``text``: those bytes already formatted by the
+        caller (:func:`to_csv` for an empty file, else :func:`csv_rows`, UTF-8), written as
+        they are instead of formatting the rows again."""
         header = self.header()
         if header is None:
             self.truncate(0)
-            text = to_csv(columns)
         elif header != list(columns):
             raise ValueError(f"{self.path} has columns {header}, the new rows {list(columns)}")
-        else:
-            text = csv_rows(columns)
+        if text is None:
+            text = (to_csv(columns) if header is None else csv_rows(columns)).encode("utf-8")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with open(self.path, "ab") as f:
-            f.write(text.encode("utf-8"))
+            f.write(text)
             f.flush()
             os.fsync(f.fileno())
         return self.size()
