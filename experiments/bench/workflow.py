@@ -31,7 +31,7 @@ updates in 10 segments of 24; ``--quick``: tabular Q-learning on cliff walking, 
      fetched and written at the end, no checkpoints): against it, the cost of segmenting
      alone; against the fused ceiling, the cost of the driver's program and its outputs.
 
-On a GPU the section takes about 80 s: the modes run in this order, the launches first.
+On an H100 the section takes about 90 s: the modes run in this order, the launches first.
 
 ``DIR/workflow.json`` is rewritten after every measurement (``"partial": true, "complete":
 false`` until the end), so a run cut short keeps what it measured. Also writes
