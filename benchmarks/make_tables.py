@@ -307,7 +307,7 @@ def render_workflow(js: dict) -> str:
                   for r in js.get("steady_state", [])])  # fmt: skip
     ck = js.get("checkpoints")
     if ck and ck.get("per_checkpoint_s") is not None:
-        text += (f"\n\nA checkpoint after every segment: {fmt(ck['checkpoints_written'])} written "
+        text += (f"\n\nA checkpoint after every segment: {ck['checkpoints_written']:g} written "
                  f"in {ck['segments']} segments, {fmt(ck['per_checkpoint_s'])} s each, "
                  f"{ck['pct_of_fused']:+.1f}% of the fused run.")  # fmt: skip
     la = js.get("launches")
