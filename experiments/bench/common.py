@@ -7,6 +7,11 @@ A *section* is a module ``experiments.bench.<module>`` with a ``run(args) -> dic
 and the elapsed time. ``run`` may raise :class:`Skip` (a peer library or a learner is missing):
 ``DIR/<NAME>.skipped.json`` records why and no ``<NAME>.json`` is written, so a later call runs
 the section again.
+
+A section too long for its time cap writes its rows so far after every row
+(:func:`write_partial`, ``complete: false``) and resumes them on its next call
+(:func:`resume`): when that file is unfinished, of the same ``--quick`` setting and every
+row has this run's sizes, its rows are kept and only the missing ones run.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import re
 import statistics
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from pathlib import Path
 from typing import Any
 
@@ -98,6 +103,55 @@ def enable_compile_cache(path: str | Path) -> None:
 
 def read_json(path: str | Path) -> Any:
     return json.loads(Path(path).read_text())
+
+
+def read_previous(path: str | Path) -> Any:
+    """The JSON at ``path`` (a section's earlier result), or None when missing or unreadable."""
+    try:
+        return read_json(path)
+    except (OSError, ValueError):
+        return None
+
+
+def resumable(previous: Any, quick: bool, matches: Callable[[dict], bool], **fields: Any) -> bool:
+    """Whether ``previous`` is an unfinished run that this run continues: a dict with
+    ``complete: false``, this run's ``quick``, the top-level ``fields`` given, and a list of
+    ``rows`` that all pass ``matches(row)`` (the section's check that a row has this run's
+    sizes)."""
+    rows = previous.get("rows") if isinstance(previous, dict) else None
+    return (
+        isinstance(rows, list)
+        and previous.get("complete") is False
+        and previous.get("quick") == quick
+        and all(previous.get(k) == v for k, v in fields.items())
+        and all(isinstance(r, dict) and matches(r) for r in rows)
+    )
+
+
+def split_done(
+    rows: list[dict], planned: list[Hashable], key: Callable[[dict], Hashable]
+) -> tuple[list[dict], list[Hashable]]:
+    """``(kept, missing)``: the first row of each planned key (in the order of ``planned``)
+    and the planned keys without a row. Rows of keys not planned are dropped."""
+    done: dict[Hashable, dict] = {}
+    for r in rows:
+        done.setdefault(key(r), r)
+    return [done[k] for k in planned if k in done], [k for k in planned if k not in done]
+
+
+def resume(
+    previous: Any,
+    quick: bool,
+    matches: Callable[[dict], bool],
+    key: Callable[[dict], Hashable],
+    planned: list[Hashable],
+    **fields: Any,
+) -> tuple[list[dict], list[Hashable]]:
+    """``(rows kept, keys left to run)`` of a run that plans the rows ``planned`` (their
+    ``key(row)``): :func:`split_done` of the rows of ``previous`` when it is
+    :func:`resumable`, else ``([], planned)`` (a fresh run)."""
+    rows = previous["rows"] if resumable(previous, quick, matches, **fields) else []
+    return split_done(rows, planned, key)
 
 
 def median_time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
@@ -217,10 +271,14 @@ __all__ = [
     "median_time",
     "meta",
     "read_json",
+    "read_previous",
     "require",
+    "resumable",
+    "resume",
     "section_main",
     "write_partial",
     "slugify",
+    "split_done",
     "target",
     "write_json",
 ]

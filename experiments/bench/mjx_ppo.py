@@ -49,7 +49,8 @@ from experiments.bench.common import (
     enable_compile_cache,
     have,
     median_time,
-    read_json,
+    read_previous,
+    resume,
     target,
     write_partial,
 )
@@ -150,24 +151,15 @@ def _resume(
 
     ``previous`` is the section's earlier JSON (None: none or unreadable). Its rows are kept
     when it is ``complete: false``, has the same ``quick`` and every row has ``algo``,
-    ``env`` and the env steps ``steps[impl]`` of its impl; otherwise the run starts afresh.
+    ``env`` and the env steps ``steps[impl]`` of its impl; otherwise the run starts afresh
+    (:func:`experiments.bench.common.resume`).
     """
-    rows = previous.get("rows") if isinstance(previous, dict) else None
-    resumable = (
-        isinstance(rows, list)
-        and previous.get("complete") is False
-        and previous.get("quick") == quick
-        and all(
-            isinstance(r, dict)
-            and (r.get("algo"), r.get("env"), r.get("env_steps"))
-            == (algo, env, steps.get(r.get("impl")))
-            for r in rows
-        )
-    )
-    done: dict[tuple, dict] = {}
-    for r in rows if resumable else []:
-        done.setdefault((r.get("seed"), r.get("impl")), r)
-    return [done[p] for p in pairs if p in done], [p for p in pairs if p not in done]
+
+    def matches(r: dict) -> bool:
+        size = (r.get("algo"), r.get("env"), r.get("env_steps"))
+        return size == (algo, env, steps.get(r.get("impl")))
+
+    return resume(previous, quick, matches, lambda r: (r.get("seed"), r.get("impl")), pairs)
 
 
 def _trainers(args: SectionArgs, section: str, algo: str, env: str) -> dict:
@@ -187,13 +179,9 @@ def _trainers(args: SectionArgs, section: str, algo: str, env: str) -> dict:
         settings = dataclasses.replace(sac_settings(name), **changes)
         bench = bmp.bench_sac
     path = args.out / f"{section}.json"
-    try:
-        previous = read_json(path)
-    except (OSError, ValueError):
-        previous = None
     pairs = [(seed, impl) for seed in range(seeds) for impl in impls]
     steps = bmp.env_steps(settings, EPOCHS)
-    rows, todo = _resume(previous, args.quick, algo, name, steps, pairs)
+    rows, todo = _resume(read_previous(path), args.quick, algo, name, steps, pairs)
     print(f"[{section}] kept {len(rows)} rows of {path}; to run (seed, impl): {todo}", flush=True)
     with tempfile.TemporaryDirectory() as cache:
         enable_compile_cache(cache)

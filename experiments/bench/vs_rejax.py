@@ -18,6 +18,14 @@ CleanRL's ``clip_vloss``) do.
 Kernel counts (:mod:`experiments.bench.hlo`) come from the compiled one-seed programs of both
 libraries: kernels per environment step (the rollout loop, ``num_steps`` iterations) and per
 SGD step (the minibatch loop) for PPO; per iteration of the training loop for DQN.
+
+A row is one library's program at one seed count (or one PPO variant). The section writes
+``rejax_<algo>.json`` with ``complete: false`` after every row, so a run cut at its time cap
+keeps what it finished, and the next run resumes from that file: when it is ``complete:
+false``, of the same ``--quick`` setting, algorithm, step budget and evaluation episodes,
+and every row has a planned variant, its rows (and the kernel counts of the libraries whose
+first-seed-count row is kept) are kept and only the missing (seeds, lib, variant) rows run
+(:func:`resume_compare`); any other file is overwritten from scratch.
 """
 
 from __future__ import annotations
@@ -37,6 +45,8 @@ from experiments.bench.common import (
     have,
     import_rejax,
     median_time,
+    read_previous,
+    resume,
     target,
     write_partial,
 )
@@ -187,52 +197,104 @@ def kernel_counts(algo: str, compiled) -> dict:
     return {**per, "entry_kernels": counts["entry_kernels"], "loops": loops[:12]}
 
 
+Key = tuple[int, str, str]  # (seeds, lib, variant) of a row
+
+
+def _key(row: dict) -> Key:
+    return row.get("seeds"), row.get("lib"), row.get("variant")
+
+
+def plan(
+    algo: str, seeds: tuple[int, ...], libs: tuple[str, ...], variant_seeds: int
+) -> tuple[list[Key], dict[str, dict]]:
+    """``(rows planned, overrides of each variant)``: every lib at every seed count
+    (variant ``default``), then for PPO each of :func:`ppo_variants` (jaxrl only)."""
+    variants = {"default": {}}
+    if algo == "ppo":
+        variants |= {",".join(f"{k}={v}" for k, v in o.items()): o for o in ppo_variants()}
+    planned = [(n, lib, "default") for n in seeds for lib in libs]
+    planned += [(variant_seeds, "jaxrl", v) for v in variants if v != "default"]
+    return planned, variants
+
+
+def sizes(algo: str, quick: bool) -> dict:
+    """The section's top-level fields that fix the size of every row."""
+    return {
+        "algo": algo,
+        "env": "CartPole-v1",
+        "steps_per_seed": (QUICK["steps"] if quick else STEPS)[algo],
+        "eval_episodes": QUICK["eval_episodes"] if quick else EVAL_EPISODES,
+    }
+
+
+def resume_compare(
+    previous, quick: bool, header: dict, planned: list[Key]
+) -> tuple[list[dict], list[Key], dict]:
+    """``(rows kept, (seeds, lib, variant) left to run, kernels kept)`` of a run of
+    :func:`sizes` ``header`` that plans the rows ``planned``. An unfinished earlier run of the
+    section (``previous``: its JSON, None if none) with the same ``quick`` and sizes, whose
+    rows all have this algorithm, step budget and a planned variant, is continued
+    (:func:`experiments.bench.common.resume`); anything else starts afresh.
+
+    Kernel counts are measured on a lib's row at the first seed count: a lib keeps its
+    earlier counts when that row is kept (and has none if the earlier run recorded none)."""
+    size = (header["algo"], header["steps_per_seed"])
+    variants = {v for _, _, v in planned}
+
+    def matches(r: dict) -> bool:
+        return (r.get("algo"), r.get("steps_per_seed")) == size and r.get("variant") in variants
+
+    rows, todo = resume(previous, quick, matches, _key, planned, **header)
+    kept = {_key(r) for r in rows}
+    old = previous.get("kernels") if rows else None
+    kernels = {
+        lib: k
+        for lib, k in (old if isinstance(old, dict) else {}).items()
+        if (planned[0][0], lib, "default") in kept
+    }
+    return rows, todo, kernels
+
+
 def compare(algo: str, args: SectionArgs) -> dict:
+    """Section ``rejax_<algo>``: the planned rows (:func:`plan`) not kept from an unfinished
+    earlier run (:func:`resume_compare`), with the section's JSON written after every row."""
     seeds = QUICK["seeds"] if args.quick else SEEDS
-    steps = (QUICK["steps"] if args.quick else STEPS)[algo]
-    episodes = QUICK["eval_episodes"] if args.quick else EVAL_EPISODES
+    header = sizes(algo, args.quick)
+    steps, episodes = header["steps_per_seed"], header["eval_episodes"]
     with_peer = have("rejax")
     if args.quick and not with_peer:
         note = "skipped: no rejax (jaxrl only)"
     else:
         note = None if with_peer else "rejax missing: jaxrl only"
-    libs = {"jaxrl": lambda: ours(algo, steps, episodes)}
-    if with_peer:
-        libs["rejax"] = lambda: peer(algo, steps, episodes)
-    rows, kernels = [], {}
-    for n in seeds:
-        for lib, build in libs.items():
-            # 16+ seeds: one timed call (a run of several seconds; no warm-up)
-            row, compiled = time_program(build(), n, 1 if args.quick or n >= 16 else 2)
-            row.update(algo=algo, lib=lib, variant="default", steps_per_seed=steps)
-            row["env_steps_per_s"] = n * steps / row["run_s"]
-            rows.append(row)
-            print(f"{algo} {lib:5s} seeds={n:5d} compile {row['compile_s']:5.1f}s run "
-                  f"{row['run_s']:7.3f}s greedy {row['greedy_return_mean']:.1f}", flush=True)  # fmt: skip
-            if n == seeds[0]:
-                kernels[lib] = kernel_counts(algo, compiled)
-            done = sorted({r["seeds"] for r in rows if r["lib"] == "jaxrl"})
-            write_partial(args, f"rejax_{algo}", {
-                "algo": algo, "env": "CartPole-v1", "steps_per_seed": steps,
-                "eval_episodes": episodes, "rows": rows, "kernels": kernels,
-                "targets": targets(algo, rows, done)})  # fmt: skip
-    if algo == "ppo":
-        n = QUICK["variant_seeds"] if args.quick else VARIANT_SEEDS
-        for overrides in ppo_variants():
-            name = ",".join(f"{k}={v}" for k, v in overrides.items())
-            row, _ = time_program(ours(algo, steps, episodes, **overrides), n, 1)
-            row.update(algo=algo, lib="jaxrl", variant=name, steps_per_seed=steps)
-            row["env_steps_per_s"] = n * steps / row["run_s"]
-            rows.append(row)
-            print(f"ppo jaxrl {name} seeds={n} greedy "
-                  f"{row['greedy_return_mean']:.1f} sampled {row['sampled_return_mean']:.1f}")  # fmt: skip
-    result = {"algo": algo, "env": "CartPole-v1", "steps_per_seed": steps,
-              "eval_episodes": episodes, "rows": rows, "kernels": kernels,
-              "targets": targets(algo, rows, seeds)}  # fmt: skip
+    section, libs = f"rejax_{algo}", ("jaxrl", "rejax") if with_peer else ("jaxrl",)
+    n_variant = QUICK["variant_seeds"] if args.quick else VARIANT_SEEDS
+    planned, variants = plan(algo, seeds, libs, n_variant)
+    path = args.out / f"{section}.json"
+    rows, todo, kernels = resume_compare(read_previous(path), args.quick, header, planned)
+    print(f"[{section}] kept {len(rows)} rows of {path}; to run (seeds, lib, variant): {todo}",
+          flush=True)  # fmt: skip
+    for n, lib, variant in todo:
+        if lib == "jaxrl":
+            fn = ours(algo, steps, episodes, **variants[variant])
+        else:
+            fn = peer(algo, steps, episodes)
+        # 16+ seeds: one timed call (a run of several seconds; no warm-up)
+        row, compiled = time_program(fn, n, 1 if args.quick or n >= 16 else 2)
+        row.update(algo=algo, lib=lib, variant=variant, steps_per_seed=steps)
+        row["env_steps_per_s"] = n * steps / row["run_s"]
+        rows.append(row)
+        print(f"{algo} {lib:5s} {variant} seeds={n:5d} compile {row['compile_s']:5.1f}s run "
+              f"{row['run_s']:7.3f}s greedy {row['greedy_return_mean']:.1f}", flush=True)  # fmt: skip
+        if (n, variant) == (seeds[0], "default"):
+            kernels[lib] = kernel_counts(algo, compiled)
+        done = sorted({k[0] for k in map(_key, rows) if k[1:] == ("jaxrl", "default")})
+        write_partial(args, section, {**header, "rows": rows, "kernels": kernels,
+                                      "targets": targets(algo, rows, done)})  # fmt: skip
+    result = {**header, "rows": rows, "kernels": kernels, "targets": targets(algo, rows, seeds)}
     if note:
         result["note"] = note
     result["complete"] = with_peer
-    _plot(rows, args.out / f"rejax_{algo}.png")
+    _plot(rows, args.out / f"{section}.png")
     return result
 
 
@@ -313,7 +375,10 @@ __all__ = [
     "dqn_config",
     "ours",
     "peer",
+    "plan",
     "ppo_config",
+    "resume_compare",
     "run_dqn",
     "run_ppo",
+    "sizes",
 ]

@@ -1,5 +1,7 @@
-"""MJX trainer sections (experiments.bench.mjx_ppo): which (seed, impl) pairs a run resumes
-with, and which rows the summary takes as cold / warm compile cache. No trainer runs."""
+"""Resuming an unfinished section (experiments.bench.common.resume): which (seed, impl)
+pairs the MJX trainer sections (experiments.bench.mjx_ppo) and which (seeds, lib, variant)
+rows the rejax sections (experiments.bench.vs_rejax) run again, and which rows the MJX
+summary takes as cold / warm compile cache. No trainer runs."""
 
 import json
 from pathlib import Path
@@ -8,6 +10,7 @@ import pytest
 
 from experiments.bench import mjx_brax as bmp
 from experiments.bench import mjx_ppo as mp
+from experiments.bench import vs_rejax as vr
 
 H100 = Path(__file__).resolve().parents[1] / "benchmarks" / "nvidia-h100-80gb-hbm3"
 PAIRS = [(seed, impl) for seed in range(3) for impl in ("jaxrl", "brax")]
@@ -131,3 +134,98 @@ def test_summary_of_the_committed_rows_is_the_committed_summary(env):
     """Rows written before the ``compile_cache`` field summarise as they did when written."""
     js = json.loads((H100 / f"mjx_ppo_{env}.json").read_text())
     assert mp._summary(js["rows"]) == js["summary"]
+
+
+# rejax sections (experiments.bench.vs_rejax): (seeds, lib, variant) rows kept / left to run.
+
+LIBS = ("jaxrl", "rejax")
+DQN = vr.sizes("dqn", False)
+DQN_PLAN, _ = vr.plan("dqn", vr.SEEDS, LIBS, vr.VARIANT_SEEDS)
+
+
+def _rejax_row(n, lib, variant="default", **extra):
+    row = dict(seeds=n, lib=lib, algo="dqn", variant=variant, steps_per_seed=100_000, run_s=1.0)
+    return {**row, **extra}
+
+
+def _rejax_previous(rows, complete=False, quick=False, **header):
+    kernels = {"jaxrl": {"per_train_iteration": 7}, "rejax": {"per_train_iteration": 9}}
+    return {**DQN, "quick": quick, "complete": complete, "rows": rows, "kernels": kernels,
+            **header}  # fmt: skip
+
+
+def _rejax_resume(previous):
+    return vr.resume_compare(previous, False, DQN, DQN_PLAN)
+
+
+def test_rejax_plan_default_rows_then_the_ppo_variants():
+    planned, variants = vr.plan("ppo", (1, 16), LIBS, 256)
+    assert planned[:4] == [(1, "jaxrl", "default"), (1, "rejax", "default"),
+                           (16, "jaxrl", "default"), (16, "rejax", "default")]  # fmt: skip
+    assert variants["default"] == {}
+    assert planned[4:] == [(256, "jaxrl", v) for v in variants if v != "default"]
+    assert vr.plan("dqn", (2,), ("jaxrl",), 2) == ([(2, "jaxrl", "default")], {"default": {}})
+
+
+def test_rejax_resume_keeps_matching_rows_and_their_kernels():
+    rows = [_rejax_row(1, "jaxrl"), _rejax_row(1, "rejax"), _rejax_row(16, "jaxrl"),
+            _rejax_row(16, "jaxrl", note="again"), _rejax_row(4096, "jaxrl")]  # fmt: skip
+    kept, todo, kernels = _rejax_resume(_rejax_previous(rows))
+    assert kept == rows[:3]  # (16, jaxrl) once, 4,096 seeds not planned
+    assert todo == [(16, "rejax", "default")] + [
+        (n, lib, "default") for n in (256, 1024) for lib in LIBS
+    ]
+    assert kernels == {"jaxrl": {"per_train_iteration": 7}, "rejax": {"per_train_iteration": 9}}
+
+
+def test_rejax_resume_measures_kernels_again_with_the_first_seed_count():
+    """A lib's kernel counts come with its row at the first seed count: kept with that row,
+    measured again when the row runs again."""
+    rows = [_rejax_row(1, "jaxrl"), _rejax_row(16, "jaxrl"), _rejax_row(16, "rejax")]
+    kept, todo, kernels = _rejax_resume(_rejax_previous(rows))
+    assert todo[0] == (1, "rejax", "default") and list(kernels) == ["jaxrl"]
+    kept, todo, kernels = _rejax_resume({**_rejax_previous(rows), "kernels": "?"})
+    assert len(kept) == 3 and kernels == {}
+
+
+@pytest.mark.parametrize(
+    "previous",
+    [
+        None,
+        [1, 2],
+        {**DQN, "quick": False, "complete": False},  # no rows
+        _rejax_previous([_rejax_row(1, "jaxrl")], complete=True),  # finished
+        {**_rejax_previous([_rejax_row(1, "jaxrl")]), "complete": None},
+        _rejax_previous([_rejax_row(1, "jaxrl")], quick=True),
+        _rejax_previous([_rejax_row(1, "jaxrl")], eval_episodes=4),
+        _rejax_previous([_rejax_row(1, "jaxrl")], steps_per_seed=1_200),
+        _rejax_previous([_rejax_row(1, "jaxrl")], algo="ppo"),
+        _rejax_previous([_rejax_row(1, "jaxrl")], env="Acrobot-v1"),
+        _rejax_previous([_rejax_row(1, "jaxrl"), _rejax_row(1, "rejax", steps_per_seed=1_200)]),
+        _rejax_previous([_rejax_row(1, "jaxrl"), _rejax_row(1, "rejax", algo="ppo")]),
+        _rejax_previous([_rejax_row(1, "jaxrl"), _rejax_row(256, "jaxrl", "clip=True")]),
+        _rejax_previous([_rejax_row(1, "jaxrl"), "row"]),
+    ],
+)
+def test_rejax_resume_starts_afresh_from_anything_else(previous):
+    assert _rejax_resume(previous) == ([], DQN_PLAN, {})
+
+
+def test_rejax_resume_keeps_ppo_variant_rows_by_the_same_rule():
+    ppo = vr.sizes("ppo", True)
+    planned, variants = vr.plan("ppo", (2,), LIBS, 2)
+    rows = [_rejax_row(n, lib, v, algo="ppo", steps_per_seed=ppo["steps_per_seed"])
+            for n, lib, v in planned[::-1]]  # fmt: skip
+    previous = {**_rejax_previous(rows, quick=True), **ppo}
+    kept, todo, _ = vr.resume_compare(previous, True, ppo, planned)
+    assert kept == rows[::-1] and todo == []
+
+
+def test_committed_h100_rejax_dqn_resumes_with_rejax_at_1024_seeds():
+    """The committed H100 DQN JSON (cut at its cap after jaxrl's 1,024 seeds) has the sizes
+    of a full-size run, so the next GPU call runs only rejax at 1,024 seeds."""
+    previous = json.loads((H100 / "rejax_dqn.json").read_text())
+    kept, todo, kernels = _rejax_resume(previous)
+    assert kept == previous["rows"]
+    assert todo == [(1024, "rejax", "default")]
+    assert kernels == previous["kernels"] and set(kernels) == set(LIBS)
