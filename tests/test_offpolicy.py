@@ -411,12 +411,19 @@ def _trained_greedy_return(trainer, act, env, params, num_episodes, max_steps):
     return run
 
 
+# The two long learning runs compile at LLVM -O1 (the suite compiles at -O0): they run ~3x
+# faster for ~1.1x the compile time. -O1 rounds differently, so the returns quoted below are
+# measured at -O1.
+FAST_RUN = {"xla_backend_optimization_level": 1}
+
+
 @pytest.mark.slow
 def test_dqn_learns_cartpole():
     env, params = envs.make("CartPole-v1")
     # After rl-zoo's fast CartPole DQN: 128 grad steps every 64 x 4 env steps (MSE loss and a
-    # target copy every 5 grad steps here). 40k steps: greedy returns 500/500, 500/210 and
-    # 458/165 at seed pairs key(0), key(1), key(2).
+    # target copy every 5 grad steps here). 40k steps, compiled at -O1: greedy returns
+    # 500/500, 500/500 and 211/222 at seed pairs key(0), key(1), key(2) (at -O0: 500/228
+    # at key(0)).
     config = dqn.DQNConfig(
         num_envs=4,
         total_timesteps=40_000,
@@ -435,7 +442,9 @@ def test_dqn_learns_cartpole():
     act = dqn.make_policy(config, env, params)
     run = jax.vmap(_trained_greedy_return(trainer, act, env, params, 8, 500))
     eval_keys = jax.vmap(jax.random.key)(jnp.arange(2))  # seed i is evaluated with key(i)
-    returns, _ = jax.jit(run)(jax.random.split(jax.random.key(0), 2), eval_keys)
+    returns, _ = jax.jit(run, compiler_options=FAST_RUN)(
+        jax.random.split(jax.random.key(0), 2), eval_keys
+    )
     returns = np.asarray(returns).tolist()
     # DQN on CartPole oscillates; both seeds must clearly learn (random play scores ~22)
     # and their mean must reach the classic "solved" bar of 195.
@@ -455,12 +464,12 @@ def test_sac_improves_on_pendulum():
     trainer = sac.make_train(config, env, params)
     act = sac.make_policy(config, env, params)
     run = _trained_greedy_return(trainer, act, env, params, 8, 200)
-    ret, metrics = jax.jit(run)(jax.random.key(0), jax.random.key(1))
+    ret, metrics = jax.jit(run, compiler_options=FAST_RUN)(jax.random.key(0), jax.random.key(1))
     ret = float(ret)
     first = np.nanmean(np.asarray(metrics["episode_return"])[:1_000])  # random-action episodes
     assert first < -900.0  # Pendulum-v1 under random actions scores about -1200
-    # (-200 is reached by about 5k steps with 128-unit nets; these 64-unit ones at 5k steps:
-    # -239, -138, -138, -137 at keys 0-3)
+    # (-200 is reached by about 5k steps with 128-unit nets; these 64-unit ones at 5k steps,
+    # compiled at -O1: -158, -156, -158, -157 at keys 0-3)
     assert ret > -500.0, ret
 
 
