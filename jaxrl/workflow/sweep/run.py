@@ -113,15 +113,37 @@ def _memory_need(compiled: Any) -> int | None:
         return None
 
 
-def _bytes_per_run(batched: Callable, example: tuple) -> int:
-    """Device bytes per run, from XLA's memory analysis of a small batch (fallback: outputs x 4)."""
-    b = example[0].shape[0]
-    total = _memory_need(batched.lower(*example).compile())
-    if total:
-        return max(1, total // b)
-    out = jax.eval_shape(batched, *example)
-    nbytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(out))
-    return max(1, 4 * nbytes // b)
+def fit_plan(
+    plan: SweepPlan,
+    compile_groups: Callable[[SweepPlan], list[Any]],
+    n_dev: int,
+    devices: Sequence[jax.Device] | None = None,
+    memory_fraction: float = 0.5,
+) -> tuple[SweepPlan, list[Any]]:
+    """Shrink ``plan.chunk_size`` until every group's compiled program fits
+    ``memory_fraction`` of the free device memory, from XLA's memory analysis of the programs
+    that will run (``compile_groups(plan)``: one compiled program per group, at
+    ``plan.chunk_size``). Returns the plan and the last programs compiled, which serve the
+    run: a chunk that fits at first costs no compilation beyond the run's own."""
+    local = [d for d in _mesh(devices).devices.ravel() if d.process_index == jax.process_index()]
+    for _ in range(8):
+        compiled = compile_groups(plan)
+        if plan.chunk_size <= n_dev:
+            break
+        needs = [_memory_need(c) for c in compiled]
+        if any(n is None for n in needs):  # no memory analysis here: keep the chunk
+            log.warning("No memory analysis on this backend; keeping chunk_size %d",
+                        plan.chunk_size)  # fmt: skip
+            break
+        need, free = max(needs), memory_fraction * _device_memory(local[0])
+        if need <= free or need <= 0:
+            break
+        per_run = need * n_dev / plan.chunk_size  # (need: bytes per device)
+        fit = min(_round_up(max(1, int(free * n_dev // per_run)), n_dev), plan.chunk_size // 2)
+        log.debug("Chunk of %d runs needs %d bytes (free %d): trying %d",
+                  plan.chunk_size, need, free, fit)  # fmt: skip
+        plan = dataclasses.replace(plan, chunk_size=max(n_dev, fit))
+    return plan, compiled
 
 
 def _device_memory(device: jax.Device) -> int:
@@ -203,34 +225,39 @@ def plan_sweep(
     memory_fraction: float = 0.5,
 ) -> SweepPlan:
     """Validate the grid, find its structural groups and choose a chunk size (a multiple of
-    the device count, at most the largest group; ``None``: fit the hungriest group)."""
+    the device count, at most the largest group; ``None``: the largest that fits, compiling
+    each group's program as :func:`run_sweep` does)."""
     if num_seeds < 1:
         raise ValueError(f"num_seeds must be >= 1, got {num_seeds}")
+    if chunk_size is not None and chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
     base_config = getattr(fn, "base_config", None)
     grid = normalize_grid(base_config, grid)
     if base_config is not None:
         validate_grid(base_config, grid)
     n_dev = len(_mesh(devices).devices.ravel())
     plan = SweepPlan(grid, num_seeds, base_seed, 1, structural_fields(base_config, grid))
+    largest = _round_up(plan.max_group_runs, n_dev)
+    plan = dataclasses.replace(
+        plan, chunk_size=_round_up(min(chunk_size or largest, largest), n_dev)
+    )
     if chunk_size is None:
-        seeds, hparams = plan.flat_inputs()
-        per_run = 1
-        for g, static in enumerate(plan.groups):
-            runs = plan.group_runs(g)[:1].repeat(n_dev)
-            example = (
-                jnp.asarray(seeds[runs]),
-                {k: jnp.asarray(v[runs]) for k, v in hparams.items()},
-            )
-            per_run = max(per_run, _bytes_per_run(_make_batched(fn, base_seed, static), example))
-        local = [
-            d for d in _mesh(devices).devices.ravel() if d.process_index == jax.process_index()
-        ]
-        fit = int(memory_fraction * _device_memory(local[0]) * n_dev // per_run)
-        chunk_size = max(1, fit)
-    elif chunk_size < 1:
-        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
-    chunk_size = _round_up(min(chunk_size, _round_up(plan.max_group_runs, n_dev)), n_dev)
-    return dataclasses.replace(plan, chunk_size=chunk_size)
+        plan, _ = _fit_batched(fn, plan, devices, memory_fraction)
+    return plan
+
+
+def _fit_batched(
+    fn: SweepFn, plan: SweepPlan, devices: Sequence[jax.Device] | None, memory_fraction: float
+) -> tuple[SweepPlan, list[Any]]:
+    """:func:`fit_plan` over :func:`run_sweep`'s programs (one per group)."""
+    sharding = batch_sharding(devices)
+
+    def compile_groups(p: SweepPlan) -> list[Any]:
+        spec = lambda dtype: jax.ShapeDtypeStruct((p.chunk_size,), dtype, sharding=sharding)  # noqa: E731
+        args = (spec(jnp.int32), {k: spec(jnp.float32) for k in p.numeric})
+        return [_make_batched(fn, p.base_seed, g).lower(*args).compile() for g in p.groups]
+
+    return fit_plan(plan, compile_groups, sharding.mesh.devices.size, devices, memory_fraction)
 
 
 def _run(
@@ -293,17 +320,24 @@ def run_sweep(
         :mod:`jaxrl.workflow.sweep.grid`) get one compiled program per combination (empty: seeds only).
       num_seeds: seeds per grid point; seed ``k`` uses ``fold_in(key(base_seed), k)``.
       chunk_size: runs per jitted call (rounded up to a multiple of the device count);
-        ``None`` picks the largest that fits half the free device memory.
+        ``None`` picks the largest that fits half the free device memory, from XLA's memory
+        analysis of the programs that then run (no program is compiled only to measure).
       devices: devices to shard the batch over (default: all).
       completed: :class:`ChunkOutput` of chunks already done (e.g. loaded from disk): not
         rerun (a plain pytree of outputs is accepted too; then ``diverged`` is unknown).
+        Needs an explicit ``chunk_size`` (the one those chunks were run with).
       on_chunk: called with ``(chunk_index, ChunkOutput)`` after each chunk (e.g. to save it).
     """
-    plan = plan_sweep(fn, grid, num_seeds, base_seed, chunk_size, devices)
+    if completed and chunk_size is None:
+        raise ValueError("completed chunks need the chunk_size they were run with (chunk "
+                         "indices depend on it); pass chunk_size")  # fmt: skip
+    plan = plan_sweep(fn, grid, num_seeds, base_seed, chunk_size or 1 << 62, devices)
     sharding = batch_sharding(devices)
     programs = [_make_batched(fn, base_seed, static) for static in plan.groups]
     if len(programs) > 1:
         _check_structures(plan, programs)
+    if chunk_size is None:  # the chunk that fits, and its compiled programs serve the run
+        plan, programs = _fit_batched(fn, plan, devices, 0.5)
     done = dict(completed or {})
     for c in range(plan.num_chunks):
         if c in done:
@@ -321,6 +355,7 @@ __all__ = [
     "batch_sharding",
     "chunk_inputs",
     "config_fn",
+    "fit_plan",
     "nonfinite",
     "plan_sweep",
     "put_global",

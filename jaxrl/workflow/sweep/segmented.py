@@ -17,12 +17,11 @@ import jax.numpy as jnp
 from jaxrl.workflow.sweep.grid import points
 from jaxrl.workflow.sweep.run import (
     ChunkInputs,
-    _device_memory,
     _memory_need,
-    _round_up,
     batch_sharding,
     chunk_inputs,
     config_fn,
+    fit_plan,
     nonfinite,
     plan_sweep,
 )
@@ -264,31 +263,20 @@ class SegmentedSweep:
         run when ``None``) fit ``memory_fraction`` of the free device memory, from XLA's memory
         analysis. One chunk size serves every group: the group that needs the most memory sets
         it. Compiles each group's program (kept for the run); returns the chunk size."""
-        n_dev = self.sharding.mesh.devices.size
-        for _ in range(8):
-            compiled = [
-                self._program_for_fit(g, segment_updates) for g in range(len(self.plan.groups))
-            ]
-            if not self._auto_chunk or self.plan.chunk_size <= n_dev:
-                break
-            needs = [_memory_need(c) for c in compiled]
-            if any(n is None for n in needs):  # no memory analysis here: keep the chunk
-                log.warning("No memory analysis on this backend; keeping chunk_size %d",
-                            self.plan.chunk_size)  # fmt: skip
-                break
-            need = max(needs)
-            local = [d for d in self.sharding.mesh.devices.ravel()
-                     if d.process_index == jax.process_index()]  # fmt: skip
-            free = memory_fraction * _device_memory(local[0])
-            if need <= free or need <= 0:
-                break
-            per_run = need * n_dev / self.plan.chunk_size
-            fit = _round_up(max(1, int(free * n_dev // per_run)), n_dev)
-            fit = min(fit, self.plan.chunk_size // 2)
-            log.debug("Chunk of %d runs needs %d bytes (free %d): trying %d",
-                      self.plan.chunk_size, need, free, fit)  # fmt: skip
-            self.plan = dataclasses.replace(self.plan, chunk_size=max(n_dev, fit))
-            self._compiled.clear()
+
+        def compile_groups(plan):
+            if plan.chunk_size != self.plan.chunk_size:  # a smaller chunk: new programs
+                self.plan = plan
+                self._compiled.clear()
+            return [self._program_for_fit(g, segment_updates) for g in range(len(plan.groups))]
+
+        if self._auto_chunk:
+            n_dev = self.sharding.mesh.devices.size
+            self.plan, _ = fit_plan(
+                self.plan, compile_groups, n_dev, self._devices, memory_fraction
+            )
+        else:
+            compile_groups(self.plan)
         self._auto_chunk = False
         return self.plan.chunk_size
 
