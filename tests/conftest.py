@@ -19,6 +19,10 @@ from __future__ import annotations
 
 import os
 
+import pytest
+
+from tests.jax_config import restored_jax_config
+
 FAST_XLA_FLAGS = "--xla_backend_optimization_level=0"
 _flags = os.environ.setdefault("JAXRL_TEST_XLA_FLAGS", FAST_XLA_FLAGS)
 if _flags and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
@@ -45,3 +49,11 @@ FIRST = (
 def pytest_collection_modifyitems(session, config, items):
     rank = {name: i for i, name in enumerate(FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(FIRST)))  # stable: file order kept
+
+
+@pytest.fixture(autouse=True)
+def _jax_config_restored():
+    """Every test leaves JAX's configuration as it found it (an in-process ``jaxrl train``
+    points the persistent compilation cache at ``~/.cache/jaxrl/jax``, or switches it off)."""
+    with restored_jax_config():
+        yield

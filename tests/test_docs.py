@@ -20,7 +20,6 @@ Select a page with ``-k``: ``pytest tests/test_docs.py -k README`` or ``-k envs.
 
 from __future__ import annotations
 
-import contextlib
 import re
 import subprocess
 import sys
@@ -33,6 +32,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from jax.experimental.compilation_cache import compilation_cache
+
+from tests.jax_config import restored_jax_config
 
 ROOT = Path(__file__).resolve().parent.parent
 SKIP = re.compile(r"#\s*docs:\s*skip\b\s*(?:\((?P<reason>.*)\))?")
@@ -180,24 +181,6 @@ def _arrays(namespace: dict) -> list[jax.Array]:
     """The JAX arrays among the values of ``namespace`` and inside their pytrees."""
     leaves = jax.tree.leaves(list(namespace.values()))
     return [x for x in leaves if isinstance(x, jax.Array)]
-
-
-@contextlib.contextmanager
-def restored_jax_config():
-    """Undo the changes a block makes to JAX's configuration (``jax.config.values``).
-
-    ``jaxrl train`` run in-process points JAX's persistent compilation cache at
-    ``~/.cache/jaxrl/jax``: every later compilation in the process would then read and write
-    that folder. The cache is reset too when one of its settings changed, so it is closed."""
-    before = dict(jax.config.values)
-    try:
-        yield
-    finally:
-        changed = [k for k, v in jax.config.values.items() if k in before and before[k] != v]
-        for name in changed:
-            jax.config.update(name, before[name])
-        if any("cache" in name for name in changed):
-            compilation_cache.reset_cache()
 
 
 @pytest.mark.parametrize("block", ALL_BLOCKS, ids=[f"{_rel(b.path)}-{b.index}" for b in ALL_BLOCKS])
