@@ -83,9 +83,12 @@ def test_on_policy_learner_is_the_shared_loop_of_the_agent():
     make_train, make_policy = ro.on_policy_learner(a2c.a2c_agent, "A2C", "doc.")
     assert "A2C" in make_train.__doc__ and make_policy.__doc__.endswith("of A2C: doc.")
     trainer = make_train(config, CARTPOLE, CARTPOLE_PARAMS)
-    carry, metrics = jax.jit(trainer)(jax.random.key(0))
     loop = ro.make_on_policy_train(a2c.a2c_agent, config, CARTPOLE, CARTPOLE_PARAMS)
-    carry_loop, metrics_loop = jax.jit(loop)(jax.random.key(0))
+    # One program runs both: XLA merges identical computations, so the pair costs one
+    # compilation when the claim holds (and is compared like two programs when it does not).
+    (carry, metrics), (carry_loop, metrics_loop) = jax.jit(lambda k: (trainer(k), loop(k)))(
+        jax.random.key(0)
+    )
     ours = jax.tree_util.tree_leaves((trainer.params(carry), metrics))
     theirs = jax.tree_util.tree_leaves((loop.params(carry_loop), metrics_loop))
     assert len(ours) == len(theirs)
