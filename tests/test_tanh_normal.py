@@ -18,11 +18,16 @@ from jaxrl.agents import ppo
 from jaxrl.evaluate import evaluate
 from jaxrl.nets import SoftplusTanhNormal, TanhNormalPolicy, policy_for
 from jaxrl.nets.layers import torso_for
+from jaxrl.running_stats import normalize
 
 PENDULUM, PENDULUM_PARAMS = envs.make("Pendulum-v1")
 UNIT_PENDULUM = RescaleAction(PENDULUM)  # torque in [-2, 2] reached from actions in [-1, 1]
 CARTPOLE, CARTPOLE_PARAMS = envs.make("CartPole-v1")
-TINY = dict(num_envs=4, unroll_length=16, num_minibatches=2, update_epochs=2, total_timesteps=128)
+# hidden_sizes (8,): one small layer, a smaller program to compile than the default (64, 64).
+TINY = dict(
+    num_envs=4, unroll_length=16, num_minibatches=2, update_epochs=2, total_timesteps=128,
+    hidden_sizes=(8,),
+)  # fmt: skip
 
 LOC = np.array([[0.3, -1.2, 2.0], [0.0, 0.5, -0.7]], np.float32)  # [B=2, d=3]
 RAW = np.array([[0.0, -2.0, 1.5], [-5.0, 0.4, 0.1]], np.float32)
@@ -138,20 +143,48 @@ def test_rollout_stores_the_sample_and_steps_the_env_with_its_postprocess():
     assert not np.allclose(raw.reward, unclipped.reward)  # tanh(3) != the clip at 2
 
 
-def test_ppo_tanh_normal_trains_and_acts_within_bounds():
-    config = ppo.PPOConfig(policy_distribution="tanh_normal", **TINY)
+@pytest.fixture(scope="module")
+def pendulum_run():
+    """The learning run, compiled once for both tests below: 100k steps of PPO with the
+    tanh-normal policy on Pendulum rescaled to actions in [-1, 1], the greedy evaluation (16
+    episodes), and the trained policy acting on 32 observations, greedy and sampled.
+
+    LLVM -O1 (the suite compiles at -O0) for this one long run: it runs ~2.5x faster for ~1.3x
+    the compile time."""
+    config = ppo.PPOConfig(
+        num_envs=16,
+        unroll_length=64,
+        num_minibatches=4,
+        update_epochs=10,
+        learning_rate=3e-3,
+        gamma=0.95,
+        ent_coef=0.0,
+        reward_scaling=0.1,
+        normalize_observations=True,
+        total_timesteps=100_000,
+        policy_distribution="tanh_normal",
+    )
     trainer = ppo.make_train(config, UNIT_PENDULUM, PENDULUM_PARAMS)
     act = ppo.make_policy(config, UNIT_PENDULUM, PENDULUM_PARAMS)
     network = ro.build_actor_critic(config, *_spaces())
 
-    @jax.jit  # training and acting in one program
-    def train_and_act(key):
+    def train_evaluate_and_act(key):
         carry, metrics = trainer(key)
+        greedy = evaluate(lambda o, k: act(carry, o), UNIT_PENDULUM, PENDULUM_PARAMS, key, 16, 200)
         obs = jax.random.uniform(jax.random.key(1), (32, 3), minval=-1.0, maxval=1.0)
-        loc = network.apply(carry.params, obs, method=lambda m, o: m.policy(o)).loc
-        return carry, metrics, act(carry, obs), loc, act(carry, obs, jax.random.key(2))
+        normalized = normalize(carry.obs_stats, obs)  # the carry's observation statistics
+        loc = network.apply(carry.params, normalized, method=lambda m, o: m.policy(o)).loc
+        acted = act(carry, obs), loc, act(carry, obs, jax.random.key(2))
+        return jnp.mean(greedy.returns), carry, metrics, acted
 
-    carry, metrics, greedy, loc, sampled = train_and_act(jax.random.key(0))
+    fast_run = jax.jit(
+        train_evaluate_and_act, compiler_options={"xla_backend_optimization_level": 1}
+    )
+    return config, fast_run(jax.random.key(0))
+
+
+def test_ppo_tanh_normal_trains_and_acts_within_bounds(pendulum_run):
+    config, (_, carry, metrics, (greedy, loc, sampled)) = pendulum_run
     leaves = jax.tree.leaves(carry.params)
     assert all(np.all(np.isfinite(x)) for x in leaves)
     policy_kernel = carry.params["params"]["policy"]["Dense_0"]["kernel"]
@@ -192,16 +225,19 @@ def test_tanh_normal_loss_uses_the_key_and_the_gaussian_loss_ignores_it():
 
 
 def test_gaussian_default_unchanged():
-    """Omitting the field is the Gaussian policy: identical parameters, and the state-
-    independent ``log_std`` parameter is still there."""
-    trainers = [
-        ppo.make_train(ppo.PPOConfig(**TINY, **extra), PENDULUM, PENDULUM_PARAMS)
+    """Omitting the field is the Gaussian policy: the same training program (identical jaxprs,
+    hence identical parameters from any key; traced, not compiled), and the state-independent
+    ``log_std`` parameter is still there."""
+    programs = [
+        jax.make_jaxpr(
+            ppo.make_train(ppo.PPOConfig(**TINY, **extra), PENDULUM, PENDULUM_PARAMS),
+            return_shape=True,
+        )(jax.random.key(5))
         for extra in ({}, {"policy_distribution": "gaussian"})
-    ]  # both traced, run in one program
-    runs = jax.jit(lambda key: [train(key)[0].params for train in trainers])(jax.random.key(5))
-    for x, y in zip(jax.tree.leaves(runs[0]), jax.tree.leaves(runs[1]), strict=True):
-        np.testing.assert_array_equal(x, y)
-    assert runs[0]["params"]["policy"]["log_std"].shape == (1,)
+    ]
+    (default, shapes), (gaussian, _) = programs
+    assert str(default) == str(gaussian)
+    assert shapes[0].params["params"]["policy"]["log_std"].shape == (1,)
 
 
 def test_config_errors():
@@ -229,32 +265,10 @@ def test_brax_settings_use_tanh_normal_and_keep_it_out_of_brax_kwargs():
     assert settings.ppo_config(policy_distribution="gaussian").policy_distribution == "gaussian"
 
 
-def test_ppo_tanh_normal_learns_pendulum():
+def test_ppo_tanh_normal_learns_pendulum(pendulum_run):
     """100k steps: the greedy return rises far above a random or zero-torque policy's
-    (about -1170 and -1140 on these 16 episodes), on Pendulum rescaled to actions in [-1, 1]."""
-    config = ppo.PPOConfig(
-        num_envs=16,
-        unroll_length=64,
-        num_minibatches=4,
-        update_epochs=10,
-        learning_rate=3e-3,
-        gamma=0.95,
-        ent_coef=0.0,
-        reward_scaling=0.1,
-        normalize_observations=True,
-        total_timesteps=100_000,
-        policy_distribution="tanh_normal",
-    )
-    trainer = ppo.make_train(config, UNIT_PENDULUM, PENDULUM_PARAMS)
-    act = ppo.make_policy(config, UNIT_PENDULUM, PENDULUM_PARAMS)
-
-    def train_and_evaluate(key):
-        carry, _ = trainer(key)
-        greedy = evaluate(lambda o, k: act(carry, o), UNIT_PENDULUM, PENDULUM_PARAMS, key, 16, 200)
-        return jnp.mean(greedy.returns)
-
-    # LLVM -O1 (the suite compiles at -O0) for this one long run: it runs ~2.5x faster for
-    # ~1.3x the compile time (greedy return about -157 at keys 0, 1 and 2).
-    fast_run = jax.jit(train_and_evaluate, compiler_options={"xla_backend_optimization_level": 1})
-    greedy_return = float(fast_run(jax.random.key(0)))
+    (about -1170 and -1140 on these 16 episodes), on Pendulum rescaled to actions in [-1, 1]
+    (greedy return -172, -159 and -162 at keys 0, 1 and 2)."""
+    _, (greedy_return, *_) = pendulum_run
+    greedy_return = float(greedy_return)
     assert greedy_return > -800.0, greedy_return
