@@ -74,17 +74,28 @@ def _equal(a, b):
 
 @pytest.fixture(scope="module")
 def evaluated():
-    """The trainer, its policy, the wrapped trainer (eval_every=3) and the wrapped trainer's
-    7 updates from a key, jitted once for the tests below (one compilation)."""
+    """The trainer, its policy, the wrapped trainer (eval_every=3) and, jitted once for the
+    tests below, the wrapped trainer's 7 updates from a key with the fused call of the same
+    key: ``k -> ((carry, metrics), wrapped(k))``. One compilation: the fused call repeats
+    the 7 updates, and XLA merges the identical computations."""
     trainer, act, wrapped = _trainers(eval_every=3)
-    return trainer, act, wrapped, jax.jit(lambda k: wrapped.run(wrapped.init(k), 7))
+    return trainer, act, wrapped, jax.jit(lambda k: (wrapped.run(wrapped.init(k), 7), wrapped(k)))
 
 
 def test_with_evaluation_keeps_training_and_evaluates_on_schedule(evaluated):
     trainer, act, wrapped, run_all = evaluated
     key = jax.random.key(0)
-    plain_carry, plain = jax.jit(lambda k: trainer.run(trainer.init(k), 7))(key)
-    carry, metrics = run_all(key)
+    (carry, metrics), result = run_all(key)
+
+    @jax.jit
+    def plain_and_evaluate(key, eval_key):
+        """The plain run, and evaluate() of its greedy policy with ``eval_key``."""
+        plain_carry, plain = trainer.run(trainer.init(key), 7)
+        act_plain = lambda obs, _k: act(plain_carry, obs)  # noqa: E731
+        return plain_carry, plain, evaluate(act_plain, SLIPPERY, SLIPPERY_PARAMS, eval_key, 32, 100)
+
+    # eval_return is evaluate() of the greedy policy of the carry, with the update's key
+    plain_carry, plain, want = plain_and_evaluate(key, jax.random.fold_in(carry.key, 7))
     assert isinstance(carry, EvalCarry) and int(carry.update) == 7
     _equal(carry.train, plain_carry)  # training is bit-identical ...
     _equal({k: v for k, v in metrics.items() if k != "eval_return"}, plain)
@@ -92,21 +103,10 @@ def test_with_evaluation_keeps_training_and_evaluates_on_schedule(evaluated):
     # ... evaluation ran after updates 3, 6 and the last (7), nowhere else
     finite = np.isfinite(np.asarray(metrics["eval_return"]))
     np.testing.assert_array_equal(np.flatnonzero(finite) + 1, [3, 6, 7])
-
-    # eval_return is evaluate() of the greedy policy of the carry, with the update's key
-    want = evaluate(
-        lambda obs, _k: act(plain_carry, obs),
-        SLIPPERY,
-        SLIPPERY_PARAMS,
-        jax.random.fold_in(carry.key, 7),
-        32,
-        100,
-    )
     assert float(metrics["eval_return"][-1]) == float(jnp.mean(want.returns))
 
     # params, finalize and the fused call keep the wrapped trainer's semantics
     _equal(wrapped.params(carry), trainer.params(plain_carry))
-    result = jax.jit(wrapped)(key)
     _equal(result, trainer.finalize(plain_carry, plain))
     assert wrapped.num_updates == trainer.num_updates
 
@@ -116,7 +116,7 @@ def test_with_evaluation_segmented_and_batched_equal_fused(evaluated):
     schedule) and seed 1 of a vmapped batch equal the fused run bit for bit."""
     _, _, wrapped, run_all = evaluated
     keys = jax.random.split(jax.random.key(1), 2)
-    fused = run_all(keys[1])
+    fused = run_all(keys[1])[0]
     run1 = jax.jit(lambda c: wrapped.run(c, 1))
     carry, parts = jax.jit(wrapped.init)(keys[1]), []
     for _ in range(7):
