@@ -71,17 +71,24 @@ def test_policy_acts_with_carry_or_trainer_params(name):
     alg = get_algorithm(name)
     config = _small(alg.config_cls)
     trainer = alg.make_train(config, env, params)
-    carry = jax.jit(trainer.init)(jax.random.key(0))
-    trained = trainer.params(carry)
+    act = alg.make_policy(config, env, params)
+
+    @jax.jit  # init and act's four call signatures in one program (eager ops compile one by one)
+    def init_and_act(key):
+        carry = trainer.init(key)
+        trained = trainer.params(carry)
+        obs = jax.vmap(lambda k: env.reset(k, params)[0])(jax.random.split(jax.random.key(1), 5))
+        greedy = act(carry, obs)
+        by_params = act(trained, obs)  # params in place of the carry
+        sampled = act(carry, obs, jax.random.key(2))
+        single = act(carry, obs[0])  # unbatched observations too
+        return trained, greedy, by_params, sampled, single
+
+    trained, greedy, by_params, sampled, single = init_and_act(jax.random.key(0))
     leaves = [x for x in jax.tree.leaves(trained) if jnp.issubdtype(x.dtype, jnp.floating)]
     assert leaves and all(bool(jnp.all(jnp.isfinite(x))) for x in leaves)
-    act = alg.make_policy(config, env, params)  # eager: four call signatures below
-    obs = jax.vmap(lambda k: env.reset(k, params)[0])(jax.random.split(jax.random.key(1), 5))
-    greedy = act(carry, obs)
-    np.testing.assert_array_equal(greedy, act(trained, obs))  # params in place of the carry
+    np.testing.assert_array_equal(greedy, by_params)
     space = env.action_space(params)
-    sampled = act(carry, obs, jax.random.key(2))
     assert greedy.shape == sampled.shape == (5, *space.shape)
     assert all(bool(space.contains(a)) for a in list(greedy) + list(sampled))
-    single = act(carry, obs[0])  # unbatched observations too
     np.testing.assert_array_equal(single, greedy[0])
