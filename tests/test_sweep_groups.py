@@ -54,13 +54,15 @@ def make_shape_toy(config: ShapeConfig) -> Trainer:
 
 
 @functools.cache
-def _jitted(config: ShapeConfig):
-    """One compiled program per configuration (its seeds reuse it)."""
-    return jax.jit(make_shape_toy(config))
+def _jitted(structure: ShapeConfig):
+    """One compiled program per structural configuration: ``rate`` (numeric) is an argument,
+    so its values and the seeds reuse it."""
+    return jax.jit(lambda rate, key: make_shape_toy(dataclasses.replace(structure, rate=rate))(key))
 
 
 def alone(config: ShapeConfig, k: int, base_seed: int = 0):
-    return _jitted(config)(jax.random.fold_in(jax.random.key(base_seed), k))
+    structure = dataclasses.replace(config, rate=ShapeConfig.rate)
+    return _jitted(structure)(config.rate, jax.random.fold_in(jax.random.key(base_seed), k))
 
 
 FN = config_fn(make_shape_toy, ShapeConfig())
