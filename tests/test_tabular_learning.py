@@ -177,11 +177,15 @@ def test_sweep_equals_individual_runs(problem):
     res = run_sweep(fn, grid, num_seeds=3, base_seed=11)
     assert res.axes == ("alpha", "epsilon", "seed")
     assert res.values.q.shape == (2, 2, 3, 4, 2)
+    # Each run alone: alpha (numeric) is an argument, so one compilation serves both values.
+    alone = jax.jit(
+        lambda alpha, key: make_train(
+            dataclasses.replace(base, alpha=alpha, epsilon=0.3), env, env.default_params
+        )(key)
+    )
     for i, alpha in enumerate(grid["alpha"]):
-        cfg = dataclasses.replace(base, alpha=alpha, epsilon=0.3)
-        alone = jax.jit(make_train(cfg, env, env.default_params))
         for k in range(3):
-            out = alone(jax.random.fold_in(jax.random.key(11), k))
+            out = alone(alpha, jax.random.fold_in(jax.random.key(11), k))
             swept = jax.tree.map(lambda x, i=i, k=k: x[i, 1, k], res.values)
             jax.tree.map(np.testing.assert_array_equal, swept, out)
 
