@@ -59,34 +59,38 @@ def test_q_lambda_targets_match_python_loop(cartpole):
     config = dataclasses.replace(TINY, gamma=0.9, q_lambda=0.7, reward_scaling=0.5)
     qnet, _ = pqn._network(config, env, params)
     T, N = 6, 3
-    k_obs, k_final, k_reward, k_net = jax.random.split(jax.random.key(3), 4)
-    obs = jax.random.normal(k_obs, (T, N, 4))
-    final_obs = jax.random.normal(k_final, (T, N, 4))
-    reward = jax.random.uniform(k_reward, (T, N), minval=-1.0, maxval=2.0)
+    rng = np.random.default_rng(3)
+    obs = rng.normal(size=(T, N, 4)).astype(np.float32)
+    final_obs = rng.normal(size=(T, N, 4)).astype(np.float32)
+    reward = rng.uniform(-1.0, 2.0, (T, N)).astype(np.float32)
     terminated = np.zeros((T, N), bool)
     truncated = np.zeros((T, N), bool)
     terminated[2, 0] = terminated[5, 1] = True  # incl. a terminal at the segment's end
     truncated[1, 1] = truncated[3, 2] = True
     traj = Trajectory(
         obs=obs,
-        action=jnp.zeros((T, N), jnp.int32),
-        log_prob=jnp.zeros((T, N)),
+        action=np.zeros((T, N), np.int32),
+        log_prob=np.zeros((T, N), np.float32),
         reward=reward,
-        terminated=jnp.asarray(terminated),
-        truncated=jnp.asarray(truncated),
+        terminated=terminated,
+        truncated=truncated,
         final_obs=final_obs,
-        episode_return=jnp.zeros((T, N)),
+        episode_return=np.zeros((T, N), np.float32),
     )
-    net_params = jax.jit(qnet.init)(k_net, obs[0, 0])
-    next_q = np.asarray(qnet.apply(net_params, final_obs), np.float64)  # [T, N, A]
+    config0 = dataclasses.replace(config, q_lambda=0.0)
+
+    @jax.jit
+    def targets(key, tr):
+        """The network's Q(final_obs) and the targets at lambda 0.7 and 0: one program."""
+        p = qnet.init(key, tr.obs[0, 0])
+        q = qnet.apply(p, tr.final_obs)  # [T, N, A]
+        return q, [pqn.q_lambda_targets(qnet, p, tr, c) for c in (config, config0)]
+
+    next_q, (got, one_step) = targets(jax.random.key(3), traj)
+    next_q = np.asarray(next_q, np.float64)
     expected = _reference_q_lambda(
         0.5 * np.asarray(reward, np.float64), next_q, terminated, truncated, 0.9, 0.7
     )
-    config0 = dataclasses.replace(config, q_lambda=0.0)
-    targets = jax.jit(
-        lambda p, tr: [pqn.q_lambda_targets(qnet, p, tr, c) for c in (config, config0)]
-    )
-    got, one_step = targets(net_params, traj)
     np.testing.assert_allclose(np.asarray(got), expected, rtol=1e-5, atol=1e-5)
     # lambda = 0: one-step Q-learning targets r + gamma (1 - term) max_a Q(final_obs)
     td0 = 0.5 * np.asarray(reward) + 0.9 * (1 - terminated) * next_q.max(-1)
@@ -206,15 +210,26 @@ def test_policy_greedy_and_epsilon(cartpole, segmented):
     env, params = cartpole
     first, carry, _ = segmented
     act = make_policy(TINY, env, params)
-    obs = jax.random.normal(jax.random.key(1), (32, 4))
-    greedy = act(carry, obs)
-    trained = make_train(TINY, env, params).params(carry)  # Trainer.params
-    np.testing.assert_array_equal(greedy, act(trained, obs))
     qnet, _ = pqn._network(TINY, env, params)
-    np.testing.assert_array_equal(greedy, jnp.argmax(qnet.apply(carry.params, obs), axis=-1))
-    assert act(carry, obs[0]).shape == () and greedy.dtype == jnp.int32
-    sampled = np.asarray(act(carry, obs, jax.random.key(2)))
-    assert set(sampled.tolist()) <= {0, 1}
+
+    @jax.jit
+    def calls(carry, trained, obs, key):
+        """Every call checked below, in one program (eagerly each op compiles on its own)."""
+        return (
+            act(carry, obs),
+            act(trained, obs),
+            qnet.apply(carry.params, obs),
+            act(carry, obs[0]),
+            act(carry, obs, key),
+        )
+
+    obs = np.random.default_rng(1).normal(size=(32, 4)).astype(np.float32)
+    trained = make_train(TINY, env, params).params(carry)  # Trainer.params
+    greedy, from_trained, q, one, sampled = calls(carry, trained, obs, jax.random.key(2))
+    np.testing.assert_array_equal(greedy, from_trained)
+    np.testing.assert_array_equal(greedy, np.argmax(np.asarray(q), axis=-1))
+    assert one.shape == () and greedy.dtype == jnp.int32
+    assert set(np.asarray(sampled).tolist()) <= {0, 1}
     # training moved the parameters
     before = jax.tree.leaves(first.params)
     assert any(
