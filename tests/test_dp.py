@@ -175,7 +175,7 @@ def test_vi_pi_mpi_agree_on_garnet():
     g = garnet(gamma=0.95)
     vi = dp.value_iteration(g)
     pi = dp.policy_iteration(g)
-    mpi = dp.modified_policy_iteration(g, m=5)
+    mpi = dp.modified_policy_iteration(g)  # m = 16: the program the other Garnet tests use
     v_star = dp.policy_evaluation_exact(g, pi.policy)
     for res in (vi, pi, mpi):
         assert bool(res.converged)
@@ -318,7 +318,7 @@ def test_vmapped_batch_equals_one_by_one():
             v, dp.value_iteration(singles[0].replace(gamma=gm)).values, atol=1e-12
         )
     # over policies
-    pis = jax.random.randint(jax.random.key(0), (B, S), 0, A)
+    pis = jnp.asarray(np.random.default_rng(0).integers(0, A, (B, S)), jnp.int32)
     evs = jax.vmap(dp.policy_evaluation_exact, in_axes=(None, 0))(singles[0], pis)
     for pi, v in zip(pis, evs, strict=True):
         np.testing.assert_allclose(v, dp.policy_evaluation_exact(singles[0], pi), atol=1e-12)
