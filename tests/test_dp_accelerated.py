@@ -121,7 +121,8 @@ def test_anderson_weights_and_safeguard():
     with jax.enable_x64(True):
         # two residuals f and -f: the affine combination 1/2 f + 1/2 (-f) = 0 is the minimiser
         f = jnp.array([[1.0, 2.0], [-1.0, -2.0], [5.0, 5.0]])
-        alpha = accelerated.anderson_weights(f, jnp.array([True, True, False]), 1e-12)
+        weights = jax.jit(accelerated.anderson_weights)  # one program (eagerly: op by op)
+        alpha = weights(f, jnp.array([True, True, False]), 1e-12)
         np.testing.assert_allclose(alpha, [0.5, 0.5, 0.0], atol=1e-12)
         # a point whose residual exceeds the accepted one is rejected: fallback to u_acc
         mdp = garnet()
@@ -156,9 +157,10 @@ def test_krylov_solvers_match_numpy(method):
 
         x0 = jnp.zeros(n)
         if method == "gmres":
-            out = krylov.gmres(matvec, jnp.asarray(b), x0, 1e-10, 300, 10)
+            solve = lambda b, x0: krylov.gmres(matvec, b, x0, 1e-10, 300, 10)  # noqa: E731
         else:
-            out = krylov.bicgstab(matvec, jnp.asarray(b), x0, 1e-10, 300)
+            solve = lambda b, x0: krylov.bicgstab(matvec, b, x0, 1e-10, 300)  # noqa: E731
+        out = jax.jit(solve)(jnp.asarray(b), x0)  # one program (eagerly: op by op)
         np.testing.assert_allclose(out.x, np.linalg.solve(M, b), atol=1e-8)
         assert float(out.residual) <= 1e-10 and 1 < int(out.matvecs) < 300
         assert float(out.residual) == pytest.approx(float(np.max(np.abs(b - M @ out.x))))
