@@ -142,11 +142,15 @@ def test_truncation_bootstraps_value():
         ent_coef=0.0,
         hidden_sizes=(8,),
     )
-    carry, _ = jax.jit(a2c.make_train(config, env))(jax.random.key(0))
-    obs_space, act_space = env.observation_space(), env.action_space()
-    network = ro.build_actor_critic(config, obs_space, act_space)
-    value = network.apply(carry.params, jnp.ones(1), method=lambda m, o: m.value(o))
-    np.testing.assert_allclose(value, 5.0, atol=0.3)
+    train = a2c.make_train(config, env)
+    network = ro.build_actor_critic(config, env.observation_space(), env.action_space())
+
+    @jax.jit  # training and the value of the trained critic in one program
+    def trained_value(key):
+        params = train(key)[0].params
+        return network.apply(params, jnp.ones(1), method=lambda m, o: m.value(o))
+
+    np.testing.assert_allclose(trained_value(jax.random.key(0)), 5.0, atol=0.3)
 
 
 # Two one-epoch updates of 2 envs x 8 steps in 2 minibatches.
@@ -163,10 +167,17 @@ MINIMAL_PPO = ppo.PPOConfig(
 def test_ppo_runs_on_discrete_observations():
     """FrozenLake's Discrete states reach the networks one-hot encoded."""
     env, params = envs.make("FrozenLake-v1", is_slippery=False)
-    carry, metrics = jax.jit(ppo.make_train(MINIMAL_PPO, env, params))(jax.random.key(0))
+    train = ppo.make_train(MINIMAL_PPO, env, params)
+    act = ppo.make_policy(MINIMAL_PPO, env, params)
+
+    @jax.jit  # training and acting in one program
+    def train_and_act(key):
+        carry, metrics = train(key)
+        return carry, metrics, act(carry, jnp.array([0, 5, 15]))
+
+    carry, metrics, action = train_and_act(jax.random.key(0))
     assert carry.obs.shape == (2, 16)
     assert np.isfinite(np.asarray(metrics["value_loss"])).all()
-    action = ppo.make_policy(MINIMAL_PPO, env, params)(carry, jnp.array([0, 5, 15]))
     assert action.shape == (3,) and bool(jnp.all((action >= 0) & (action < 4)))
 
 
@@ -221,11 +232,16 @@ def test_segmented_run_equals_fused(tiny_single):
 
     # make_policy acts with the trained carry (or its params: no obs normalisation here)
     act = ppo.make_policy(TINY_PPO, CARTPOLE, CARTPOLE_PARAMS)
-    obs = jnp.zeros((3, 4))
-    greedy = act(carry.params, obs, None)
+
+    @jax.jit  # the three calls in one program
+    def acts(carry):
+        obs = jnp.zeros((3, 4))
+        sampled = act(carry, jnp.zeros((1000, 4)), jax.random.key(1))
+        return act(carry.params, obs, None), act(carry, obs, None), sampled
+
+    greedy, greedy_from_carry, sampled = acts(carry)
     assert greedy.shape == (3,) and greedy.dtype == jnp.int32
-    np.testing.assert_array_equal(greedy, act(carry, obs, None))
-    sampled = act(carry, jnp.zeros((1000, 4)), jax.random.key(1))
+    np.testing.assert_array_equal(greedy, greedy_from_carry)
     assert 0.3 < float(jnp.mean(sampled)) < 0.7  # still a near-uniform policy
 
 
@@ -292,15 +308,23 @@ def test_per_env_targets_equal_column_by_column():
     reward, value, next_value = (jnp.asarray(rng.normal(size=(T, N)), jnp.float32) for _ in "rvn")
     terminated = jnp.asarray(rng.random((T, N)) < 0.2)
     truncated = jnp.asarray(rng.random((T, N)) < 0.2)
-    adv = ro.gae(reward, value, next_value, terminated, truncated, 0.9, 0.8)
-    ret = ro.lambda_targets(reward, next_value, terminated, truncated, 0.9, 0.8)
+
+    def column(n):
+        r, nv, term, trunc = reward[:, n], next_value[:, n], terminated[:, n], truncated[:, n]
+        adv = gae_advantages(r, value[:, n], nv, term, trunc, 0.9, 0.8)
+        return adv, lambda_returns(r, nv, term, trunc, 0.9, 0.8)
+
+    @jax.jit  # the batched targets and the N single-column ones in one program
+    def targets():
+        adv = ro.gae(reward, value, next_value, terminated, truncated, 0.9, 0.8)
+        ret = ro.lambda_targets(reward, next_value, terminated, truncated, 0.9, 0.8)
+        return adv, ret, [column(n) for n in range(N)]
+
+    adv, ret, columns = targets()
     assert adv.shape == ret.shape == (T, N)
-    for n in range(N):
-        col = (reward[:, n], next_value[:, n], terminated[:, n], truncated[:, n])
-        np.testing.assert_allclose(
-            adv[:, n], gae_advantages(col[0], value[:, n], *col[1:], 0.9, 0.8), rtol=1e-6
-        )
-        np.testing.assert_allclose(ret[:, n], lambda_returns(*col, 0.9, 0.8), rtol=1e-6)
+    for n, (col_adv, col_ret) in enumerate(columns):
+        np.testing.assert_allclose(adv[:, n], col_adv, rtol=1e-6)
+        np.testing.assert_allclose(ret[:, n], col_ret, rtol=1e-6)
 
 
 # --------------------------------------------------------------------------- data parallel
@@ -324,7 +348,7 @@ def test_pmean_replicas_stay_identical_on_continuous_env():
     assert int(metrics["env_steps"][0, -1]) == 2 * PMEAN_PPO.total_timesteps
     act = ppo.make_policy(PMEAN_PPO, PENDULUM, PENDULUM_PARAMS)
     replica0 = jax.tree.map(lambda x: x[0], carry)
-    action = act(replica0, jnp.zeros((5, 3)), None)
+    action = jax.jit(act)(replica0, jnp.zeros((5, 3)))  # one program (eager: op by op)
     assert action.shape == (5, 1) and bool(jnp.all(jnp.abs(action) <= 2.0))
     with pytest.raises(ValueError, match="pass the whole carry"):
         act(replica0.params, jnp.zeros(3), None)
@@ -366,10 +390,14 @@ def test_pmean_update_equals_global_batch():
     assert_trees_equal(jax.tree.map(lambda x: x[1], got), expected, exact=False)
 
     obs = jnp.asarray(rng.normal(size=(b, 3)) * 3.0 + 1.0, jnp.float32)
-    stats = update_stats(init_stats((3,)), obs[:5])
-    stats_full = update_stats(stats, obs)
-    pm = jax.vmap(lambda o: ro.update_obs_stats(stats, o, "d"), axis_name="d")
-    stats_split = pm(obs.reshape(2, b // 2, 3))
+
+    @jax.jit  # both statistics in one program
+    def full_and_split(obs):
+        stats = update_stats(init_stats((3,)), obs[:5])
+        pm = jax.vmap(lambda o: ro.update_obs_stats(stats, o, "d"), axis_name="d")
+        return update_stats(stats, obs), pm(obs.reshape(2, b // 2, 3))
+
+    stats_full, stats_split = full_and_split(obs)
     assert_trees_equal(jax.tree.map(lambda x: x[0], stats_split), stats_full, exact=False)
 
 
