@@ -216,22 +216,37 @@ def test_make_policy_greedy_behaviour_and_prediction():
     from jaxrl.tabular import Tables, make_policy
 
     env, params = envs.make("FrozenLake-v1")
-    q = jax.random.normal(jax.random.key(0), (16, 4))
+    q = np.random.default_rng(0).normal(size=(16, 4)).astype(np.float32)
     states = jnp.arange(16)
     greedy = make_policy(TabularConfig(epsilon=0.0), env, params)
-    np.testing.assert_array_equal(greedy(q, states), jnp.argmax(q, -1))
-    np.testing.assert_array_equal(greedy(q, states, jax.random.key(1)), jnp.argmax(q, -1))
-    assert int(greedy(q, 5)) == int(jnp.argmax(q[5]))
     # double Q-learning acts on (Q1 + Q2) / 2
     double = make_policy(TabularConfig(algorithm="double_q_learning"), env, params)
     tables = Tables(q=q, q2=-3.0 * q, v=None, n=None, model=None)
-    np.testing.assert_array_equal(double(tables, states), jnp.argmin(q, -1))
     # epsilon = 1: uniform over the four actions
     uniform = make_policy(TabularConfig(epsilon=1.0), env, params)
-    draws = uniform(q, jnp.zeros(4000, jnp.int32), jax.random.key(2))
-    np.testing.assert_allclose(np.bincount(np.asarray(draws), minlength=4) / 4000, 0.25, atol=0.03)
     # prediction learners follow the evaluated policy
     pi = np.arange(16) % 4
     td0 = make_policy(TabularConfig(algorithm="td0", policy=pi), env, params)
-    np.testing.assert_array_equal(td0(None, states), pi)
-    np.testing.assert_array_equal(td0(None, states, jax.random.key(3)), pi)
+
+    @jax.jit
+    def calls(q, tables, key1, key2, key3):
+        """Every call checked below, in one program (eagerly each op compiles on its own)."""
+        return (
+            greedy(q, states),
+            greedy(q, states, key1),
+            greedy(q, 5),
+            double(tables, states),
+            uniform(q, jnp.zeros(4000, jnp.int32), key2),
+            td0(None, states),
+            td0(None, states, key3),
+        )
+
+    keys = (jax.random.key(1), jax.random.key(2), jax.random.key(3))
+    g, g_key, g5, d, draws, t, t_key = calls(q, tables, *keys)
+    np.testing.assert_array_equal(g, np.argmax(q, -1))
+    np.testing.assert_array_equal(g_key, np.argmax(q, -1))
+    assert int(g5) == int(np.argmax(q[5]))
+    np.testing.assert_array_equal(d, np.argmin(q, -1))
+    np.testing.assert_allclose(np.bincount(np.asarray(draws), minlength=4) / 4000, 0.25, atol=0.03)
+    np.testing.assert_array_equal(t, pi)
+    np.testing.assert_array_equal(t_key, pi)
