@@ -116,7 +116,9 @@ def test_deterministic_q_learning_is_exact_in_both_modes():
     episodes = TabularConfig(num_episodes=300, alpha=1.0, epsilon=1.0, episode_chunk=3)
     steps = dataclasses.replace(episodes, num_steps=6000, steps_per_update=500, scan_unroll=2)
     nonterminal = ~np.asarray(mdp.terminal)
-    for cfg in (episodes, steps, dataclasses.replace(steps, count_visits=False)):
+    # (scan_unroll=2 once is enough: the visit-count switch is checked on the smaller program)
+    no_counts = dataclasses.replace(steps, count_visits=False, scan_unroll=1)
+    for cfg in (episodes, steps, no_counts):
         result = jax.jit(make_train(cfg, env, env.default_params))(jax.random.key(1))
         np.testing.assert_array_equal(np.asarray(result.q)[nonterminal], q_star[nonterminal])
         assert (result.counts is None) == (not cfg.count_visits)
