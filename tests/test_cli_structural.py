@@ -107,7 +107,8 @@ def test_a2c_structural_and_numeric_grid_equals_points_alone(tmp_path):
         "--num-seeds",
         "2",
         "--fused",
-    ]  # fmt: skip (one program each)
+        "--no-save-final",
+    ]  # fmt: skip (one program each; the final carries are not compared)
     d = tmp_path / "sweep"
     grid = ["--grid", "num_envs=4,8", "--grid", "learning_rate=1e-3,3e-4"]
     assert main(["sweep", *a2c, *grid, "--run-dir", str(d)]) == 0
