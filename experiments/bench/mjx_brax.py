@@ -197,6 +197,14 @@ def env_steps(settings: BraxPPO | BraxSAC, epochs: int) -> dict[str, int]:
     return dict.fromkeys(IMPLS, k * epochs * settings.steps_per_update)
 
 
+def _ours(learner, config, name, episode_length, k, epochs, steps_per_update, episodes, seed):
+    """jaxrl's run of ``learner`` (module ``ppo`` or ``sac``): :func:`run_jaxrl` on ``name``."""
+    env, params = envs.make(name, max_steps=episode_length)
+    trainer = learner.make_train(config, env, params)
+    policy = learner.make_policy(config, env, params)
+    return run_jaxrl(trainer, policy, env, params, k, epochs, steps_per_update, episodes, seed)
+
+
 def bench_ppo(
     name: str,
     settings: BraxPPO,
@@ -209,12 +217,8 @@ def bench_ppo(
     config, k = _ppo_sizes(settings, epochs)
     rows = []
     if "jaxrl" in impls:
-        env, params = envs.make(name, max_steps=settings.episode_length)
-        trainer = ppo.make_train(config, env, params)
-        policy = ppo.make_policy(config, env, params)
-        ours = run_jaxrl(
-            trainer, policy, env, params, k, epochs, settings.steps_per_update, eval_episodes, seed
-        )
+        ours = _ours(ppo, config, name, settings.episode_length, k, epochs,
+                     settings.steps_per_update, eval_episodes, seed)  # fmt: skip
         rows.append(dict(algo="ppo", env=name, impl="jaxrl", seed=seed, **ours))
     if "brax" not in impls:
         return rows
@@ -254,12 +258,8 @@ def bench_sac(
     config, k_ours, total = _sac_sizes(settings, epochs)
     rows = []
     if "jaxrl" in impls:
-        env, params = envs.make(name, max_steps=settings.episode_length)
-        trainer = sac.make_train(config, env, params)
-        policy = sac.make_policy(config, env, params)
-        ours = run_jaxrl(
-            trainer, policy, env, params, k_ours, epochs, settings.num_envs, eval_episodes, seed
-        )
+        ours = _ours(sac, config, name, settings.episode_length, k_ours, epochs,
+                     settings.num_envs, eval_episodes, seed)  # fmt: skip
         rows.append(dict(algo="sac", env=name, impl="jaxrl", seed=seed, **ours))
     if "brax" not in impls:
         return rows
