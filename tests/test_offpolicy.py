@@ -265,9 +265,10 @@ def _check_buffer_and_metrics(name, carry, metrics):
 
 
 def _check_policy(module, config, env, carry):
-    act = jax.jit(module.make_policy(config, env, env.default_params))
+    act = module.make_policy(config, env, env.default_params)
     obs = jnp.array([[0.0, 1.0], [1.0, 1.0], [2.0, 1.0]])
-    greedy, explore = act(carry, obs), act(carry, obs, jax.random.key(0))
+    # greedy and exploring actions in one program
+    greedy, explore = jax.jit(lambda c: (act(c, obs), act(c, obs, jax.random.key(0))))(carry)
     space = env.action_space(env.default_params)
     assert greedy.shape == explore.shape == (3, *space.shape)
     assert all(bool(space.contains(a)) for a in list(greedy) + list(explore))
