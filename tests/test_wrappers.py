@@ -60,21 +60,22 @@ def autoreset_step():
 
 def test_autoreset_keeps_final_obs_and_resets(autoreset_step):
     env = AutoReset(CARTPOLE)
-    base_step = jax.jit(CARTPOLE.step)  # the references: jitted (eagerly each op compiles)
-    _, state = jax.jit(env.reset)(jax.random.key(0))
+    _, state = env.reset(jax.random.key(0))
     # Done step: final_obs is the obs the base env reached; the returned obs/state are a reset.
     start = state.replace(env_state=near_terminal(state.env_state))
-    base_obs, _, base_r, base_term, base_trunc, _ = base_step(jax.random.key(0), start.env_state, 1)
+    base_obs, _, base_r, base_term, base_trunc, _ = CARTPOLE.step(
+        jax.random.key(0), start.env_state, 1
+    )
     obs, new, reward, term, trunc, info = autoreset_step(jax.random.key(1), start, 1)
     assert bool(term) and not bool(trunc) and bool(base_term)
     np.testing.assert_allclose(info["final_obs"], base_obs, rtol=1e-6)
     assert float(reward) == float(base_r) == 1.0
     assert int(new.env_state.time) == 0
-    np.testing.assert_allclose(obs, jax.jit(CARTPOLE.get_obs)(new.env_state))
+    np.testing.assert_allclose(obs, CARTPOLE.get_obs(new.env_state))
     assert np.all(np.abs(obs) <= 0.05)
     # Not-done step: nothing is reset and final_obs == obs.
     obs2, new2, _, term2, trunc2, info2 = autoreset_step(jax.random.key(2), new, 0)
-    base_obs2, base_state2, *_ = base_step(jax.random.key(0), new.env_state, 0)
+    base_obs2, base_state2, *_ = CARTPOLE.step(jax.random.key(0), new.env_state, 0)
     assert not bool(term2 | trunc2)
     np.testing.assert_allclose(obs2, base_obs2, rtol=1e-6)
     np.testing.assert_allclose(info2["final_obs"], obs2)
@@ -84,7 +85,7 @@ def test_autoreset_keeps_final_obs_and_resets(autoreset_step):
 def test_vecenv_autoreset_row_equals_single_env(autoreset_step):
     num = 4
     venv = VecEnv(AutoReset(CARTPOLE), num)
-    _, state = jax.jit(venv.reset)(jax.random.key(0))
+    _, state = venv.reset(jax.random.key(0))
     # envs 0 and 2 terminate on this step, 1 and 3 do not
     env_state = jax.jit(
         jax.vmap(lambda s, t: jax.tree.map(lambda a, b: jnp.where(t, a, b), near_terminal(s), s))
@@ -113,19 +114,18 @@ def test_vecenv_shapes_and_independence():
     num = 3
     venv = VecEnv(CARTPOLE, num)
     key = jax.random.key(7)
-    obs, state = jax.jit(venv.reset)(key)
+    obs, state = venv.reset(key)
     assert obs.shape == (num, 4) and state.x.shape == (num,)
     keys = jax.random.split(key, num)
-    reset, step = jax.jit(CARTPOLE.reset), jax.jit(CARTPOLE.step)  # one program each
     for i in range(num):
-        np.testing.assert_array_equal(obs[i], reset(keys[i])[0])
+        np.testing.assert_array_equal(obs[i], CARTPOLE.reset(keys[i])[0])
     assert len({tuple(np.asarray(o)) for o in obs}) == num
     actions = jnp.array([0, 1, 1])
     obs2, state2, reward, term, trunc, info = jax.jit(venv.step)(key, state, actions)
     assert obs2.shape == (num, 4) and reward.shape == term.shape == trunc.shape == (num,)
     for i in range(num):
         single = jax.tree.map(lambda x, i=i: x[i], state)
-        np.testing.assert_allclose(obs2[i], step(keys[i], single, actions[i])[0], 1e-6)
+        np.testing.assert_allclose(obs2[i], CARTPOLE.step(keys[i], single, actions[i])[0], 1e-6)
     assert venv.observation_space().shape == (4,) and venv.action_space().n == 2  # per-env
     with pytest.raises(ValueError, match="num_envs"):
         VecEnv(CARTPOLE, 0)
@@ -218,12 +218,12 @@ def test_normalize_observation_matches_gymnasium_running_stats():
 
 def test_normalize_observation_per_env_and_frozen():
     per_env = VecEnv(NormalizeObservation(PENDULUM), 2)
-    frozen = NormalizeObservation(PENDULUM, update=False)
-    resets = jax.jit(lambda k: (per_env.reset(k), frozen.reset(k), PENDULUM.reset(k)))
-    (_, state), (obs, frozen_state), (raw, _) = resets(jax.random.key(0))  # one program
+    _, state = per_env.reset(jax.random.key(0))
     assert state.mean.shape == (2, 3) and state.count.shape == (2,)
-    np.testing.assert_allclose(obs, raw, atol=1e-4)  # (x - 0) / 1
-    np.testing.assert_array_equal(frozen_state.mean, 0.0)
+    frozen = NormalizeObservation(PENDULUM, update=False)
+    obs, state = frozen.reset(jax.random.key(0))
+    np.testing.assert_allclose(obs, PENDULUM.reset(jax.random.key(0))[0], atol=1e-4)  # (x-0)/1
+    np.testing.assert_array_equal(state.mean, 0.0)
 
 
 # --------------------------------------------------------------------------- actions
