@@ -295,7 +295,6 @@ def test_cli_train(tmp_path):
             "1",
             "--hidden-sizes",
             "8",
-            "8",
         ]
     )
     assert code == 0
