@@ -65,7 +65,9 @@ def test_stop_and_resume_across_groups(sweep, tmp_path):
     part = (d / "metrics.csv").read_bytes()
     full = (sweep / "metrics.csv").read_bytes()
     assert full.startswith(part) and len(part) < len(full)
-    assert main(["train", "--resume", str(d), "--no-progress"]) == 0
+    # (--no-compile-cache again: a resumed run takes its run options from the flags, and JAX
+    # keeps the persistent cache on for the rest of the process once one run turns it on)
+    assert main(["train", "--resume", str(d), "--no-progress", "--no-compile-cache"]) == 0
     assert (d / "metrics.csv").read_bytes() == full
     steps = sorted(int(p.name) for p in (d / "checkpoints").iterdir() if p.name.isdigit())
     assert steps[-1] == 2 * 6 + 2 * 12  # unique steps across chunks of both groups
