@@ -65,8 +65,8 @@ def test_stop_and_resume_across_groups(sweep, tmp_path):
     part = (d / "metrics.csv").read_bytes()
     full = (sweep / "metrics.csv").read_bytes()
     assert full.startswith(part) and len(part) < len(full)
-    # (--no-compile-cache again: a resumed run takes its run options from the flags, and JAX
-    # keeps the persistent cache on for the rest of the process once one run turns it on)
+    # (--no-compile-cache again: config.yaml does not record it, and once a run turns JAX's
+    # persistent cache on it stays on for the rest of the process)
     assert main(["train", "--resume", str(d), "--no-progress", "--no-compile-cache"]) == 0
     assert (d / "metrics.csv").read_bytes() == full
     steps = sorted(int(p.name) for p in (d / "checkpoints").iterdir() if p.name.isdigit())
