@@ -10,6 +10,8 @@
   (``--xla_cpu_use_fusion_emitters=false`` would halve the time again, but then a segmented
   PPO run and the fused one differ in the last bit: the suite's bit-for-bit claims hold for
   the default emitters.)
+* ``JAXRL_CACHE_DIR`` points at a temporary folder per test process, so the CLI runs of the
+  tests never read or write the user's compilation cache.
 * ``pytest -n 2`` (xdist ``--dist load``) hands tests out in collection order, so modules with
   the longest tests are collected first: the end of the run is short tests spread over both
   workers instead of one worker finishing an MJX compile alone.
@@ -18,6 +20,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 
 import pytest
 
@@ -27,6 +30,9 @@ FAST_XLA_FLAGS = "--xla_backend_optimization_level=0"
 _flags = os.environ.setdefault("JAXRL_TEST_XLA_FLAGS", FAST_XLA_FLAGS)
 if _flags and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_flags}".strip()
+# `jaxrl train` run by a test (in-process or as a subprocess) keeps its persistent
+# compilation cache in a temporary folder of this test process, never in ~/.cache/jaxrl.
+os.environ.setdefault("JAXRL_CACHE_DIR", tempfile.mkdtemp(prefix="jaxrl-test-cache-"))
 
 # Modules whose tests take the longest (measured: `--durations`), longest first.
 FIRST = (

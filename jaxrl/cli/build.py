@@ -22,10 +22,31 @@ def setup_jax(opts: RunOptions, stream=None) -> str | None:
     computation. Returns the cache directory in use (``None``: off). A cache directory that
     cannot be written is a warning: the run goes on without the persistent cache."""
     import jax
+    from jax.experimental.compilation_cache import compilation_cache
 
     from jaxrl.cli.multihost import initialize
 
     initialize(opts)
+    before = [getattr(jax.config, name) for name in _CACHE_SETTINGS]
+    path = _setup_cache(opts, stream)
+    reset = getattr(compilation_cache, "reset_cache", None)  # (public since jax 0.4.26)
+    if reset is not None and [getattr(jax.config, n) for n in _CACHE_SETTINGS] != before:
+        reset()  # else JAX keeps the process's first decision (on/off, folder) for good
+    return path
+
+
+# JAX's settings of the persistent compilation cache that setup_jax may change.
+_CACHE_SETTINGS = (
+    "jax_enable_compilation_cache",
+    "jax_compilation_cache_dir",
+    "jax_persistent_cache_min_compile_time_secs",
+    "jax_persistent_cache_min_entry_size_bytes",
+)
+
+
+def _setup_cache(opts: RunOptions, stream) -> str | None:
+    import jax
+
     if not opts.compile_cache:
         if jax.config.jax_compilation_cache_dir:  # set through JAX's own variables
             jax.config.update("jax_enable_compilation_cache", False)
@@ -47,6 +68,7 @@ def setup_jax(opts: RunOptions, stream=None) -> str | None:
         if jax.config.jax_compilation_cache_dir:
             jax.config.update("jax_enable_compilation_cache", False)
         return None
+    jax.config.update("jax_enable_compilation_cache", True)
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
