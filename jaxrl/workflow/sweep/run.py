@@ -116,7 +116,6 @@ def _memory_need(compiled: Any) -> int | None:
 def fit_plan(
     plan: SweepPlan,
     compile_groups: Callable[[SweepPlan], list[Any]],
-    n_dev: int,
     devices: Sequence[jax.Device] | None = None,
     memory_fraction: float = 0.5,
 ) -> tuple[SweepPlan, list[Any]]:
@@ -125,7 +124,9 @@ def fit_plan(
     that will run (``compile_groups(plan)``: one compiled program per group, at
     ``plan.chunk_size``). Returns the plan and the last programs compiled, which serve the
     run: a chunk that fits at first costs no compilation beyond the run's own."""
-    local = [d for d in _mesh(devices).devices.ravel() if d.process_index == jax.process_index()]
+    mesh_devices = _mesh(devices).devices.ravel()
+    n_dev = len(mesh_devices)
+    local = [d for d in mesh_devices if d.process_index == jax.process_index()]
     for _ in range(8):
         compiled = compile_groups(plan)
         if plan.chunk_size <= n_dev:
@@ -242,22 +243,26 @@ def plan_sweep(
         plan, chunk_size=_round_up(min(chunk_size or largest, largest), n_dev)
     )
     if chunk_size is None:
-        plan, _ = _fit_batched(fn, plan, devices, memory_fraction)
+        programs = [_make_batched(fn, base_seed, static) for static in plan.groups]
+        plan, _ = _fit_batched(programs, plan, devices, memory_fraction)
     return plan
 
 
 def _fit_batched(
-    fn: SweepFn, plan: SweepPlan, devices: Sequence[jax.Device] | None, memory_fraction: float
+    programs: Sequence[Callable],
+    plan: SweepPlan,
+    devices: Sequence[jax.Device] | None,
+    memory_fraction: float,
 ) -> tuple[SweepPlan, list[Any]]:
-    """:func:`fit_plan` over :func:`run_sweep`'s programs (one per group)."""
+    """:func:`fit_plan` over :func:`run_sweep`'s jitted programs (one per group)."""
     sharding = batch_sharding(devices)
 
     def compile_groups(p: SweepPlan) -> list[Any]:
         spec = lambda dtype: jax.ShapeDtypeStruct((p.chunk_size,), dtype, sharding=sharding)  # noqa: E731
         args = (spec(jnp.int32), {k: spec(jnp.float32) for k in p.numeric})
-        return [_make_batched(fn, p.base_seed, g).lower(*args).compile() for g in p.groups]
+        return [program.lower(*args).compile() for program in programs]
 
-    return fit_plan(plan, compile_groups, sharding.mesh.devices.size, devices, memory_fraction)
+    return fit_plan(plan, compile_groups, devices, memory_fraction)
 
 
 def _run(
@@ -337,7 +342,7 @@ def run_sweep(
     if len(programs) > 1:
         _check_structures(plan, programs)
     if chunk_size is None:  # the chunk that fits, and its compiled programs serve the run
-        plan, programs = _fit_batched(fn, plan, devices, 0.5)
+        plan, programs = _fit_batched(programs, plan, devices, 0.5)
     done = dict(completed or {})
     for c in range(plan.num_chunks):
         if c in done:

@@ -271,10 +271,7 @@ class SegmentedSweep:
             return [self._program_for_fit(g, segment_updates) for g in range(len(plan.groups))]
 
         if self._auto_chunk:
-            n_dev = self.sharding.mesh.devices.size
-            self.plan, _ = fit_plan(
-                self.plan, compile_groups, n_dev, self._devices, memory_fraction
-            )
+            self.plan, _ = fit_plan(self.plan, compile_groups, self._devices, memory_fraction)
         else:
             compile_groups(self.plan)
         self._auto_chunk = False
