@@ -161,6 +161,17 @@ def legacy_targets(section: str, js: dict) -> dict:
     return out
 
 
+def device_names(data: dict, devices: list[str]) -> list[str]:
+    """Column headings: each folder's device name, with the folder added where two folders
+    hold the same device (an older script's folder beside the report's)."""
+    names = [next((js["device"] for js in data[d].values() if js.get("device")), d)
+             for d in devices]  # fmt: skip
+    return [
+        f"{n} (benchmarks/{d})" if names.count(n) > 1 else n
+        for n, d in zip(names, devices, strict=True)
+    ]
+
+
 def _devices(data: dict, section: str, device: str | None) -> list[str]:
     if device is not None:
         return [device] if section in data.get(device, {}) else []
@@ -439,9 +450,7 @@ def render_targets(data: dict, device: str | None = None) -> str:
                 cells.append(f"{cell}, incomplete run" if t and incomplete(js) else cell)
             rows.append([section, label, goal, *cells] if devices else [section, label, goal,
                                                                           "pending"])  # fmt: skip
-    names = [
-        next((js["device"] for js in data[d].values() if js.get("device")), d) for d in devices
-    ]
+    names = device_names(data, devices)
     head = ["section", "target", "goal", *(names or ["(no device measured yet)"])]
     return table(head, rows)
 
@@ -471,9 +480,7 @@ def render_status(data: dict, bench_dir: Path) -> str:
             else:
                 cells.append("pending")
         rows.append([s.name, s.call, s.cap_s, *cells])
-    names = [
-        next((js["device"] for js in data[d].values() if js.get("device")), d) for d in devices
-    ]
+    names = device_names(data, devices)
     return table(["section", "GPU call", "cap s", *names], rows)
 
 

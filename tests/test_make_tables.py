@@ -151,3 +151,18 @@ def test_dp_renderer_is_the_dp_modules_own_when_it_has_one(monkeypatch):
 
     monkeypatch.setattr(mt.importlib, "import_module", missing)
     assert mt.render_dp_solvers({"rows": [{"x": 1}]}).startswith("| x |")
+
+
+def test_two_folders_of_one_device_get_their_folder_in_the_heading():
+    data = {
+        "h200": {"tabular": {"device": "NVIDIA H200"}},
+        "nvidia-h200": {"rejax_ppo": {"device": "NVIDIA H200"}},
+        "nvidia-h100": {"rejax_ppo": {"device": "NVIDIA H100"}},
+        "cpu": {"pqn": {}},
+    }
+    assert mt.device_names(data, ["h200", "nvidia-h100", "nvidia-h200", "cpu"]) == [
+        "NVIDIA H200 (benchmarks/h200)",
+        "NVIDIA H100",
+        "NVIDIA H200 (benchmarks/nvidia-h200)",
+        "cpu",
+    ]
