@@ -1,15 +1,20 @@
-"""Suite-wide set-up: XLA:CPU compiles at optimisation level 0, and the longest tests start first.
+"""Suite-wide set-up: XLA:CPU compiles fast, and the longest tests start first.
 
 * Almost all of the suite's time is XLA compilation of small programs that then run for
-  milliseconds. ``--xla_backend_optimization_level=0`` (LLVM -O0 for the generated CPU code)
-  cuts the suite's CPU time by about a third; the programs, and every result the tests compare
-  (bit for bit where they claim it), are the same. The flag goes into ``XLA_FLAGS`` before
-  JAX's CPU backend starts, and into ``JAXRL_TEST_XLA_FLAGS`` so that tests that launch
-  subprocesses with their own ``XLA_FLAGS`` pass it on (same compiler, same results). Set
+  milliseconds. The suite compiles with ``--xla_backend_optimization_level=0`` (LLVM -O0 for
+  the generated CPU code) and ``--xla_cpu_use_fusion_emitters=false`` (XLA:CPU's older
+  loop-fusion code generator instead of its default fusion emitters), which together cut the
+  suite's CPU time by about half. The flags go into ``XLA_FLAGS`` before JAX's CPU backend
+  starts, and into ``JAXRL_TEST_XLA_FLAGS`` so that tests that launch subprocesses with their
+  own ``XLA_FLAGS`` pass them on (same compiler, same results). Set
   ``JAXRL_TEST_XLA_FLAGS=""`` (empty) to run the suite with XLA's default options.
-  (``--xla_cpu_use_fusion_emitters=false`` would halve the time again, but then a segmented
-  PPO run and the fused one differ in the last bit: the suite's bit-for-bit claims hold for
-  the default emitters.)
+* A few bit-for-bit claims hold for XLA:CPU's default fusion emitters only: a segmented run
+  against the fused one (the two programs fuse the same arithmetic differently), and an
+  observation against the state it was read from. Under the older code generator they can
+  differ in the last bit. Those tests are marked ``default_emitters``: everything they
+  compile is compiled with the default fusion emitters (a per-compilation option, the other
+  flags unchanged), and JAX's in-memory caches are cleared around them so that none of their
+  programs comes from a compilation made under the other generator.
 * ``JAXRL_CACHE_DIR`` points at a temporary folder per test process, so the CLI runs of the
   tests never read or write the user's compilation cache.
 * ``pytest -n 2`` (xdist ``--dist load``) hands tests out in collection order, so modules with
@@ -24,9 +29,9 @@ import tempfile
 
 import pytest
 
-from tests.jax_config import restored_jax_config
+from tests.jax_config import default_emitters, restored_jax_config
 
-FAST_XLA_FLAGS = "--xla_backend_optimization_level=0"
+FAST_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
 _flags = os.environ.setdefault("JAXRL_TEST_XLA_FLAGS", FAST_XLA_FLAGS)
 if _flags and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_flags}".strip()
@@ -62,4 +67,16 @@ def _jax_config_restored():
     """Every test leaves JAX's configuration as it found it (an in-process ``jaxrl train``
     points the persistent compilation cache at ``~/.cache/jaxrl/jax``, or switches it off)."""
     with restored_jax_config():
+        yield
+
+
+@pytest.fixture(autouse=True)
+def _default_emitters_where_marked(request):
+    """Tests marked ``default_emitters`` compile with XLA's default fusion emitters when the
+    suite's flags switched them off (see the module docstring)."""
+    marked = request.node.get_closest_marker("default_emitters") is not None
+    if not marked or "xla_cpu_use_fusion_emitters=false" not in os.environ.get("XLA_FLAGS", ""):
+        yield
+        return
+    with default_emitters():
         yield

@@ -218,6 +218,7 @@ def test_vmapped_seeds_and_hyperparameters_equal_single_runs(tiny_single):
     assert not np.allclose(batch[1]["value_loss"][0], batch[1]["value_loss"][1])
 
 
+@pytest.mark.default_emitters
 def test_segmented_run_equals_fused(tiny_single):
     key, lr, gamma = jax.random.key(4), jnp.float32(1e-3), jnp.float32(0.99)
     fused = tiny_single(key, lr, gamma)
@@ -245,6 +246,7 @@ def test_segmented_run_equals_fused(tiny_single):
     assert 0.3 < float(jnp.mean(sampled)) < 0.7  # still a near-uniform policy
 
 
+@pytest.mark.default_emitters
 def test_reinforce_segmented_equals_fused_without_baseline():
     config = reinforce.ReinforceConfig(
         num_envs=2, max_episode_steps=30, total_episodes=6, baseline=False, hidden_sizes=(16,)

@@ -128,6 +128,7 @@ def test_structural_and_numeric_grid_equals_each_point_alone():
                     np.testing.assert_allclose(b[k], a, **TOL)
 
 
+@pytest.mark.default_emitters
 def test_segmented_sweep_over_num_minibatches_equals_fused_run():
     _, base, make = _ppo()
     grid = {"num_minibatches": [2, 4], "learning_rate": [1e-3]}

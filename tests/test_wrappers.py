@@ -273,6 +273,7 @@ def test_rescale_and_clip_action():
 # --------------------------------------------------------------------------- PartialObservation
 
 
+@pytest.mark.default_emitters
 def test_partial_observation_hides_cartpole_velocities():
     env = VecEnv(AutoReset(PartialObservation(CARTPOLE, cartpole_no_velocity)), 2)
     assert env.observation_space().shape == (2,)
