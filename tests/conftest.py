@@ -1,10 +1,14 @@
 """Suite-wide set-up: XLA:CPU compiles fast, and the longest tests start first.
 
 * Almost all of the suite's time is XLA compilation of small programs that then run for
-  milliseconds. The suite compiles with ``--xla_backend_optimization_level=0`` (LLVM -O0 for
-  the generated CPU code) and ``--xla_cpu_use_fusion_emitters=false`` (XLA:CPU's older
-  loop-fusion code generator instead of its default fusion emitters), which together cut the
-  suite's CPU time by about half. The flags go into ``XLA_FLAGS`` before JAX's CPU backend
+  milliseconds. The suite compiles with the GPU report's ``--quick`` flags
+  (``experiments.bench.common.QUICK_XLA_FLAGS``): ``--xla_backend_optimization_level=0`` and
+  ``--xla_llvm_disable_expensive_passes=true`` (LLVM -O0, no expensive passes, for the
+  generated CPU code), ``--xla_cpu_use_fusion_emitters=false`` (XLA:CPU's older loop-fusion
+  code generator instead of its default fusion emitters) and
+  ``--xla_cpu_parallel_codegen_split_count=1`` (one LLVM module per program: the two test
+  workers already keep both cores busy). Together they cut the suite's CPU time by about
+  half. The flags go into ``XLA_FLAGS`` before JAX's CPU backend
   starts, and into ``JAXRL_TEST_XLA_FLAGS`` so that tests that launch subprocesses with their
   own ``XLA_FLAGS`` pass them on (same compiler, same results). Set
   ``JAXRL_TEST_XLA_FLAGS=""`` (empty) to run the suite with XLA's default options.
@@ -29,9 +33,10 @@ import tempfile
 
 import pytest
 
+from experiments.bench.common import QUICK_XLA_FLAGS  # imports no JAX
 from tests.jax_config import default_emitters, restored_jax_config
 
-FAST_XLA_FLAGS = "--xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false"
+FAST_XLA_FLAGS = QUICK_XLA_FLAGS  # the GPU report's --quick flags: one set for both
 _flags = os.environ.setdefault("JAXRL_TEST_XLA_FLAGS", FAST_XLA_FLAGS)
 if _flags and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_flags}".strip()
