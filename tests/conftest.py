@@ -12,6 +12,9 @@
   starts, and into ``JAXRL_TEST_XLA_FLAGS`` so that tests that launch subprocesses with their
   own ``XLA_FLAGS`` pass them on (same compiler, same results). Set
   ``JAXRL_TEST_XLA_FLAGS=""`` (empty) to run the suite with XLA's default options.
+* Lowered programs carry no Python tracebacks in their MLIR locations
+  (``JAX_INCLUDE_FULL_TRACEBACKS_IN_LOCATIONS=0``, ``JAX_TRACEBACK_IN_LOCATIONS_LIMIT=0``):
+  debug metadata only, a few percent of the tracing and lowering time.
 * A few bit-for-bit claims hold for XLA:CPU's default fusion emitters only: a segmented run
   against the fused one (the two programs fuse the same arithmetic differently), and an
   observation against the state it was read from. Under the older code generator they can
@@ -40,6 +43,10 @@ FAST_XLA_FLAGS = QUICK_XLA_FLAGS  # the GPU report's --quick flags: one set for 
 _flags = os.environ.setdefault("JAXRL_TEST_XLA_FLAGS", FAST_XLA_FLAGS)
 if _flags and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_flags}".strip()
+# MLIR locations without Python tracebacks (debug metadata of the lowered programs only;
+# errors keep theirs): about 4% less time tracing and lowering. Subprocesses inherit it.
+os.environ.setdefault("JAX_INCLUDE_FULL_TRACEBACKS_IN_LOCATIONS", "0")
+os.environ.setdefault("JAX_TRACEBACK_IN_LOCATIONS_LIMIT", "0")
 # `jaxrl train` run by a test (in-process or as a subprocess) keeps its persistent
 # compilation cache in a temporary folder of this test process, never in ~/.cache/jaxrl.
 os.environ.setdefault("JAXRL_CACHE_DIR", tempfile.mkdtemp(prefix="jaxrl-test-cache-"))

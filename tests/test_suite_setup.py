@@ -1,5 +1,6 @@
-"""The suite's compiler set-up (``tests/conftest.py``): the flags reach XLA, and the
-``default_emitters`` marker reaches every compilation of a marked test."""
+"""The suite's compiler set-up (``tests/conftest.py``): the flags reach XLA, lowered programs
+carry no tracebacks, and the ``default_emitters`` marker reaches every compilation of a marked
+test."""
 
 from __future__ import annotations
 
@@ -20,6 +21,11 @@ def _overrides() -> dict:
 def test_suite_flags_are_in_xla_flags():
     flags = os.environ.get("JAXRL_TEST_XLA_FLAGS", "")
     assert flags == "" or flags in os.environ.get("XLA_FLAGS", "")
+
+
+def test_lowered_programs_carry_no_tracebacks():
+    assert not jax.config.jax_include_full_tracebacks_in_locations
+    assert jax.config.jax_traceback_in_locations_limit == 0
 
 
 def test_default_emitters_reaches_each_compilation_and_is_undone():
