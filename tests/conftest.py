@@ -7,8 +7,9 @@
   generated CPU code), ``--xla_cpu_use_fusion_emitters=false`` (XLA:CPU's older loop-fusion
   code generator instead of its default fusion emitters) and
   ``--xla_cpu_parallel_codegen_split_count=1`` (one LLVM module per program: the two test
-  workers already keep both cores busy). Together they cut the suite's CPU time by about
-  half. The flags go into ``XLA_FLAGS`` before JAX's CPU backend
+  workers already keep both cores busy). Measured on 2 cores: -O0 cut the suite's CPU time
+  by about a third; beside it the older emitters took the summed test time from 868 s to
+  608 s, and the last two flags 7-15% more off the deep-RL files. The flags go into ``XLA_FLAGS`` before JAX's CPU backend
   starts, and into ``JAXRL_TEST_XLA_FLAGS`` so that tests that launch subprocesses with their
   own ``XLA_FLAGS`` pass them on (same compiler, same results). Set
   ``JAXRL_TEST_XLA_FLAGS=""`` (empty) to run the suite with XLA's default options.
