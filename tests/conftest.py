@@ -40,8 +40,7 @@ import pytest
 from experiments.bench.common import QUICK_XLA_FLAGS  # imports no JAX
 from tests.jax_config import default_emitters, restored_jax_config
 
-FAST_XLA_FLAGS = QUICK_XLA_FLAGS  # the GPU report's --quick flags: one set for both
-_flags = os.environ.setdefault("JAXRL_TEST_XLA_FLAGS", FAST_XLA_FLAGS)
+_flags = os.environ.setdefault("JAXRL_TEST_XLA_FLAGS", QUICK_XLA_FLAGS)  # one set for both
 if _flags and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_flags}".strip()
 # MLIR locations without Python tracebacks (debug metadata of the lowered programs only;
