@@ -8,18 +8,20 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q --no-compile -e ".[dev]"  # modules compile on first import
+	# uv installs the same packages as pip (same resolution) in less than half the time;
+	# modules are byte-compiled on first import, not at install time.
+	$(PY) -m pip install -q uv
+	$(PY) -m uv pip install -q --python $(PY) -e ".[dev]"
 	touch $(STAMP)
 
 install: $(STAMP)
 
 test: $(STAMP)
-	$(PY) -m pytest -n 2 -q --durations=25 -m "not heavy" $(PYTEST_ARGS)
+	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=25 -m "not heavy" $(PYTEST_ARGS)
 
 # Everything, the heavy tests too (the GPU report's MJX sections compiled on the CPU: ~15 min).
 test-all: $(STAMP)
-	$(PY) -m pytest -n 2 -q --durations=25 $(PYTEST_ARGS)
+	$(PY) -m pytest -n 2 --dist loadgroup -q --durations=25 $(PYTEST_ARGS)
 
 run: $(STAMP)
 	$(PY) -m experiments.dp.solve $(RUN_ARGS)

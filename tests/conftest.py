@@ -25,9 +25,11 @@
   programs comes from a compilation made under the other generator.
 * ``JAXRL_CACHE_DIR`` points at a temporary folder per test process, so the CLI runs of the
   tests never read or write the user's compilation cache.
-* ``pytest -n 2`` (xdist ``--dist load``) hands tests out in collection order, so modules with
-  the longest tests are collected first: the end of the run is short tests spread over both
-  workers instead of one worker finishing an MJX compile alone.
+* ``pytest -n 2 --dist loadgroup`` hands tests out in collection order, so modules with the
+  longest tests are collected first: the end of the run is short tests spread over both
+  workers instead of one worker finishing an MJX compile alone. The tests of a module that
+  read one of its module-scoped fixtures (a training run compiled once for several tests) form
+  one ``xdist_group``, so that fixture is computed by one worker only.
 """
 
 from __future__ import annotations
@@ -72,6 +74,19 @@ FIRST = (
 def pytest_collection_modifyitems(session, config, items):
     rank = {name: i for i, name in enumerate(FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(FIRST)))  # stable: file order kept
+    for item in items:
+        if _uses_a_module_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.path.stem))
+
+
+def _uses_a_module_fixture(item) -> bool:
+    """Whether the test reads a module-scoped fixture of its own module (a training run, a
+    run directory): under ``--dist loadgroup`` the tests of one module that do share one
+    worker, so the fixture is computed once instead of once per worker."""
+    module = item.nodeid.split("::")[0]
+    info = getattr(item, "_fixtureinfo", None)
+    defs = info.name2fixturedefs.values() if info is not None else ()
+    return any(d[-1].scope == "module" and d[-1].baseid == module for d in defs if d)
 
 
 @pytest.fixture(autouse=True)

@@ -4,10 +4,15 @@ whole report in --quick mode on CPU (so a GPU call never fails on a typo)."""
 from __future__ import annotations
 
 import json
+import os
+import runpy
 import shutil
+import sys
 import tarfile
 import textwrap
+import time
 from pathlib import Path
+from unittest import mock
 
 import pytest
 
@@ -126,11 +131,28 @@ LIGHT = ("rejax_ppo,rejax_dqn,pqn", "tabular,workflow,vi_unroll,suite")
 MJX = "mjx_ppo_ant,mjx_seeds,mjx_ppo_humanoid,mjx_sac,mjx_env"
 
 
-def _quick(tmp_path, only):
+def run_in_process(section, folder, quick, timeout, env) -> dict:
+    """``gr.run_section`` without the subprocess: ``python -m <module> --out DIR --quick`` run
+    by ``runpy`` in this test process (the suite's XLA flags are the report's --quick ones), so
+    each section does not pay JAX's imports again. Same outcome rules as ``gr.run_section``,
+    whose subprocess, time cap and error records the fake sections above test."""
+    argv = [section.module, "--out", str(folder)] + ["--quick"] * quick
+    t0 = time.perf_counter()
+    with mock.patch.object(sys, "argv", argv), mock.patch.dict(os.environ, dict(section.env)):
+        runpy.run_module(section.module, run_name="__main__", alter_sys=True)
+    ok = (folder / f"{section.name}.json").exists()
+    skipped = (folder / f"{section.name}.skipped.json").exists()
+    status = "ok" if ok else "skipped" if skipped else "error"
+    return {"section": section.name, "status": status, "elapsed_s": round(time.perf_counter() - t0, 1)}
+
+
+def _quick(tmp_path, only, monkeypatch=None):
     docs = tmp_path / "docs"
     docs.mkdir()
     shutil.copy(ROOT / "docs" / "benchmarks.md", docs / "benchmarks.md")
     out = tmp_path / "bench"
+    if monkeypatch is not None:
+        monkeypatch.setattr(gr, "run_section", run_in_process)
     log = gr.main(["--quick", "--out", str(out), "--only", only, "--docs", str(docs)])
     folder = out / "cpu"
     for e in log:
@@ -153,9 +175,11 @@ def _tail(folder: Path, name: str) -> str:
 
 
 @pytest.mark.slow
+# runpy re-runs a module the tests have imported too, as __main__ (a fresh copy: harmless)
+@pytest.mark.filterwarnings("ignore:.*found in sys.modules after import:RuntimeWarning")
 @pytest.mark.parametrize("sections", LIGHT)
-def test_quick_report_runs_every_light_section_on_cpu(tmp_path, sections):
-    log = _quick(tmp_path, sections)
+def test_quick_report_runs_every_light_section_on_cpu(tmp_path, sections, monkeypatch):
+    log = _quick(tmp_path, sections, monkeypatch)
     assert [e["section"] for e in log] == sections.split(",")
 
 

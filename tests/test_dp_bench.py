@@ -1,23 +1,25 @@
 """The dp_solvers benchmark runs end to end at --quick sizes and writes the documented JSON."""
 
 import json
-import os
-import subprocess
+import runpy
 import sys
-from pathlib import Path
+from unittest import mock
 
-from experiments.bench.common import QUICK_XLA_FLAGS
+import pytest
+
 from experiments.bench.dp_solvers import GAMMAS, render_dp_solvers
 
-ROOT = Path(__file__).resolve().parents[1]
 SOLVERS = {"VI", "PI", "MPI(m=32)", "iPI-GMRES", "anchored VI", "Anderson VI"}
 
 
+# runpy re-runs a module the tests have imported too, as __main__ (a fresh copy: harmless)
+@pytest.mark.filterwarnings("ignore:.*found in sys.modules after import:RuntimeWarning")
 def test_quick_run_writes_json(tmp_path):
-    env = dict(os.environ, XLA_FLAGS=QUICK_XLA_FLAGS, JAX_PLATFORMS="cpu")
-    cmd = [sys.executable, "-m", "experiments.bench.dp_solvers", "--quick", "--out", str(tmp_path)]
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    # `python -m experiments.bench.dp_solvers --quick --out DIR`, run in this test process:
+    # the suite compiles with the XLA flags the GPU report gives its --quick runs
+    argv = ["experiments.bench.dp_solvers", "--quick", "--out", str(tmp_path)]
+    with mock.patch.object(sys, "argv", argv):
+        runpy.run_module("experiments.bench.dp_solvers", run_name="__main__", alter_sys=True)
     js = json.loads((tmp_path / "dp_solvers.json").read_text())
     assert js["complete"] and js["quick"] and js["device"]
     assert js["parts_done"] == ["sparse_vs_dense", "big", "eps_optimal"]
