@@ -8,10 +8,11 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	# uv installs the same packages as pip (same resolution) in less than half the time;
-	# modules are byte-compiled on first import, not at install time.
+	# uv installs the same packages as pip (same resolution) in half the time. Byte-compiled
+	# here, once: with PYTHONDONTWRITEBYTECODE set, every Python process would otherwise
+	# compile JAX, flax, brax, ... from source again (10 s of imports instead of 4).
 	$(PY) -m pip install -q uv
-	$(PY) -m uv pip install -q --python $(PY) -e ".[dev]"
+	$(PY) -m uv pip install -q --compile-bytecode --python $(PY) -e ".[dev]"
 	touch $(STAMP)
 
 install: $(STAMP)
