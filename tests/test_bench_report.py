@@ -143,7 +143,11 @@ def run_in_process(section, folder, quick, timeout, env) -> dict:
     ok = (folder / f"{section.name}.json").exists()
     skipped = (folder / f"{section.name}.skipped.json").exists()
     status = "ok" if ok else "skipped" if skipped else "error"
-    return {"section": section.name, "status": status, "elapsed_s": round(time.perf_counter() - t0, 1)}
+    return {
+        "section": section.name,
+        "status": status,
+        "elapsed_s": round(time.perf_counter() - t0, 1),
+    }
 
 
 def _quick(tmp_path, only, monkeypatch=None):
