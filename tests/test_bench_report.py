@@ -11,6 +11,7 @@ import sys
 import tarfile
 import textwrap
 import time
+import warnings
 from pathlib import Path
 from unittest import mock
 
@@ -131,15 +132,25 @@ LIGHT = ("rejax_ppo,rejax_dqn,pqn", "tabular,workflow,vi_unroll,suite")
 MJX = "mjx_ppo_ant,mjx_seeds,mjx_ppo_humanoid,mjx_sac,mjx_env"
 
 
+def run_as_main(module: str, args: list[str], env: dict[str, str] | None = None) -> None:
+    """``python -m module *args`` run by ``runpy`` in this test process (the suite's XLA flags
+    are the GPU report's --quick ones), so a benchmark does not pay JAX's imports again."""
+    with (
+        mock.patch.object(sys, "argv", [module, *args]),
+        mock.patch.dict(os.environ, env or {}),
+        warnings.catch_warnings(),
+    ):
+        # re-running a module the tests imported too, as __main__ (a fresh copy: harmless)
+        warnings.filterwarnings("ignore", ".*found in sys.modules after import", RuntimeWarning)
+        runpy.run_module(module, run_name="__main__", alter_sys=True)
+
+
 def run_in_process(section, folder, quick, timeout, env) -> dict:
-    """``gr.run_section`` without the subprocess: ``python -m <module> --out DIR --quick`` run
-    by ``runpy`` in this test process (the suite's XLA flags are the report's --quick ones), so
-    each section does not pay JAX's imports again. Same outcome rules as ``gr.run_section``,
-    whose subprocess, time cap and error records the fake sections above test."""
-    argv = [section.module, "--out", str(folder)] + ["--quick"] * quick
+    """``gr.run_section`` without the subprocess (``run_as_main``). Same outcome rules as
+    ``gr.run_section``, whose subprocess, time cap and error records the fake sections above
+    test."""
     t0 = time.perf_counter()
-    with mock.patch.object(sys, "argv", argv), mock.patch.dict(os.environ, dict(section.env)):
-        runpy.run_module(section.module, run_name="__main__", alter_sys=True)
+    run_as_main(section.module, ["--out", str(folder)] + ["--quick"] * quick, dict(section.env))
     ok = (folder / f"{section.name}.json").exists()
     skipped = (folder / f"{section.name}.skipped.json").exists()
     status = "ok" if ok else "skipped" if skipped else "error"
@@ -179,8 +190,6 @@ def _tail(folder: Path, name: str) -> str:
 
 
 @pytest.mark.slow
-# runpy re-runs a module the tests have imported too, as __main__ (a fresh copy: harmless)
-@pytest.mark.filterwarnings("ignore:.*found in sys.modules after import:RuntimeWarning")
 @pytest.mark.parametrize("sections", LIGHT)
 def test_quick_report_runs_every_light_section_on_cpu(tmp_path, sections, monkeypatch):
     log = _quick(tmp_path, sections, monkeypatch)

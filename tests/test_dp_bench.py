@@ -1,25 +1,15 @@
 """The dp_solvers benchmark runs end to end at --quick sizes and writes the documented JSON."""
 
 import json
-import runpy
-import sys
-from unittest import mock
-
-import pytest
 
 from experiments.bench.dp_solvers import GAMMAS, render_dp_solvers
+from tests.test_bench_report import run_as_main
 
 SOLVERS = {"VI", "PI", "MPI(m=32)", "iPI-GMRES", "anchored VI", "Anderson VI"}
 
 
-# runpy re-runs a module the tests have imported too, as __main__ (a fresh copy: harmless)
-@pytest.mark.filterwarnings("ignore:.*found in sys.modules after import:RuntimeWarning")
 def test_quick_run_writes_json(tmp_path):
-    # `python -m experiments.bench.dp_solvers --quick --out DIR`, run in this test process:
-    # the suite compiles with the XLA flags the GPU report gives its --quick runs
-    argv = ["experiments.bench.dp_solvers", "--quick", "--out", str(tmp_path)]
-    with mock.patch.object(sys, "argv", argv):
-        runpy.run_module("experiments.bench.dp_solvers", run_name="__main__", alter_sys=True)
+    run_as_main("experiments.bench.dp_solvers", ["--quick", "--out", str(tmp_path)])
     js = json.loads((tmp_path / "dp_solvers.json").read_text())
     assert js["complete"] and js["quick"] and js["device"]
     assert js["parts_done"] == ["sparse_vs_dense", "big", "eps_optimal"]
