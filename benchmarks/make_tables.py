@@ -455,6 +455,15 @@ def render_targets(data: dict, device: str | None = None) -> str:
     return table(head, rows)
 
 
+def measured_cell(js: dict) -> str:
+    """``measured in 80 s``; a section resumed over several calls (``calls``) names them, as
+    its ``elapsed_s`` is the last call's time only (``report.json`` has each call's)."""
+    calls, t = js.get("calls", 1), js.get("elapsed_s")
+    if isinstance(calls, int) and calls > 1:
+        return f"measured over {calls} calls" + (f" (the last {fmt(t)} s)" if t else "")
+    return f"measured in {fmt(t)} s" if t else "measured"
+
+
 def render_status(data: dict, bench_dir: Path) -> str:
     """Per section and device folder: measured (with its elapsed time) / error / skipped."""
     from experiments.bench.gpu_report import SECTIONS
@@ -471,8 +480,7 @@ def render_status(data: dict, bench_dir: Path) -> str:
             elif js is not None and incomplete(js):
                 cells.append("incomplete (stopped at its cap)")
             elif js is not None:
-                cells.append(f"measured in {fmt(js.get('elapsed_s'))} s" if js.get("elapsed_s")
-                             else "measured")  # fmt: skip
+                cells.append(measured_cell(js))
             elif (folder / f"{s.name}.error.json").exists():
                 cells.append("error")
             elif (folder / f"{s.name}.skipped.json").exists():

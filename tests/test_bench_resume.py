@@ -11,6 +11,7 @@ import pytest
 from experiments.bench import mjx_brax as bmp
 from experiments.bench import mjx_ppo as mp
 from experiments.bench import vs_rejax as vr
+from experiments.bench.common import calls_so_far
 
 H100 = Path(__file__).resolve().parents[1] / "benchmarks" / "nvidia-h100-80gb-hbm3"
 PAIRS = [(seed, impl) for seed in range(3) for impl in ("jaxrl", "brax")]
@@ -65,16 +66,27 @@ def test_resume_starts_afresh_from_anything_else(previous):
     assert _resume(previous) == ([], PAIRS)
 
 
+def _unfinished(previous: dict, keep: int) -> dict:
+    """A committed JSON as a call cut at its cap after its first ``keep`` rows left it."""
+    return {**previous, "rows": previous["rows"][:keep], "complete": False}
+
+
 def test_committed_h100_rows_resume_with_the_seeds_they_lack():
-    """The committed H100 JSON (seeds 0-1 of Ant, seed 0 of Humanoid, cut at their caps) has
-    the env steps a full-size run plans, so the next GPU call runs only the missing seeds."""
-    for env, done in (("ant", 2), ("humanoid", 1)):
-        previous = json.loads((H100 / f"mjx_ppo_{env}.json").read_text())
+    """The committed H100 JSONs (Ant: all 3 seeds; Humanoid: seed 0, cut at its cap) have the
+    env steps a full-size run plans: cut after any row, the next GPU call runs only the pairs
+    after it, and a finished file runs again from scratch."""
+    for env, rows, complete in (("ant", 6, True), ("humanoid", 2, False)):
+        committed = json.loads((H100 / f"mjx_ppo_{env}.json").read_text())
+        assert len(committed["rows"]) == rows and committed["complete"] is complete
         settings = mp._ppo_settings(env, mp.PPO_STEPS[env], False)
         steps = bmp.env_steps(settings, mp.EPOCHS)
-        kept, todo = mp._resume(previous, False, "ppo", env, steps, PAIRS)
-        assert kept == previous["rows"]
-        assert todo == PAIRS[2 * done :]
+        for keep in range(1, rows + 1):
+            previous = _unfinished(committed, keep)
+            kept, todo = mp._resume(previous, False, "ppo", env, steps, PAIRS)
+            assert kept == previous["rows"] and todo == PAIRS[keep:]
+        if complete:  # Ant: finished over two calls; a rerun starts from scratch
+            assert committed["calls"] == 2
+            assert mp._resume(committed, False, "ppo", env, steps, PAIRS) == ([], PAIRS)
 
 
 def test_env_steps_of_both_libraries():
@@ -222,10 +234,29 @@ def test_rejax_resume_keeps_ppo_variant_rows_by_the_same_rule():
 
 
 def test_committed_h100_rejax_dqn_resumes_with_rejax_at_1024_seeds():
-    """The committed H100 DQN JSON (cut at its cap after jaxrl's 1,024 seeds) has the sizes
-    of a full-size run, so the next GPU call runs only rejax at 1,024 seeds."""
-    previous = json.loads((H100 / "rejax_dqn.json").read_text())
+    """The committed H100 DQN JSON (finished over two calls: the first was cut at its cap
+    after jaxrl's 1,024 seeds) has the sizes of a full-size run: cut there again, the next
+    GPU call would run only rejax at 1,024 seeds, with the kernel counts kept."""
+    committed = json.loads((H100 / "rejax_dqn.json").read_text())
+    assert committed["complete"] is True and committed["calls"] == 2
+    previous = _unfinished(committed, 7)
     kept, todo, kernels = _rejax_resume(previous)
     assert kept == previous["rows"]
     assert todo == [(1024, "rejax", "default")]
     assert kernels == previous["kernels"] and set(kernels) == set(LIBS)
+    assert _rejax_resume(committed) == ([], DQN_PLAN, {})
+
+
+@pytest.mark.parametrize(
+    ("previous", "resumed", "calls"),
+    [
+        (None, False, 1),
+        ({"calls": 3}, False, 1),  # not resumed: its rows are not kept
+        ({"rows": []}, True, 2),  # written before calls were counted: one call
+        ({"calls": 2}, True, 3),
+        ({"calls": "2"}, True, 2),
+        ({"calls": 0}, True, 2),
+    ],
+)
+def test_calls_so_far_counts_the_calls_whose_rows_a_file_holds(previous, resumed, calls):
+    assert calls_so_far(previous, resumed) == calls

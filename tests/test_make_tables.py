@@ -166,3 +166,18 @@ def test_two_folders_of_one_device_get_their_folder_in_the_heading():
         "NVIDIA H200 (benchmarks/nvidia-h200)",
         "cpu",
     ]
+
+
+@pytest.mark.parametrize(
+    ("js", "cell"),
+    [
+        ({"elapsed_s": 80.04}, "measured in 80.0 s"),
+        ({"elapsed_s": 80.04, "calls": 1}, "measured in 80.0 s"),
+        ({"elapsed_s": 155.4, "calls": 3}, "measured over 3 calls (the last 155 s)"),
+        ({"elapsed_s": None, "calls": 2}, "measured over 2 calls"),
+        ({}, "measured"),
+    ],
+)
+def test_a_resumed_section_names_its_calls_not_the_last_ones_time(js, cell):
+    """``elapsed_s`` of a section resumed over several calls is the last call's time only."""
+    assert mt.measured_cell(js) == cell

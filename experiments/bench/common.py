@@ -11,7 +11,9 @@ the section again.
 A section too long for its time cap writes its rows so far after every row
 (:func:`write_partial`, ``complete: false``) and resumes them on its next call
 (:func:`resume`): when that file is unfinished, of the same ``--quick`` setting and every
-row has this run's sizes, its rows are kept and only the missing ones run.
+row has this run's sizes, its rows are kept and only the missing ones run. Its JSON then
+records how many calls its rows come from (``calls``, :func:`calls_so_far`); ``elapsed_s``
+is always the last call's time.
 """
 
 from __future__ import annotations
@@ -154,6 +156,17 @@ def resume(
     return split_done(rows, planned, key)
 
 
+def calls_so_far(previous: Any, resumed: bool) -> int:
+    """How many calls of a section the rows of its JSON come from, this one included: 1 for a
+    fresh run; for a resumed one, one more than the earlier file's ``calls`` (a file written
+    before calls were counted holds one call's rows). A section records it as ``calls``, since
+    ``elapsed_s`` is the time of the last call only (each call's time is in ``report.json``)."""
+    if not resumed:
+        return 1
+    n = previous.get("calls") if isinstance(previous, dict) else None
+    return (n if isinstance(n, int) and n >= 1 else 1) + 1
+
+
 def median_time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
     """Median wall seconds of ``jax.block_until_ready(fn())`` over ``repeats`` calls."""
     import jax
@@ -262,6 +275,7 @@ __all__ = [
     "QUICK_XLA_FLAGS",
     "SectionArgs",
     "Skip",
+    "calls_so_far",
     "compile_timed",
     "enable_compile_cache",
     "device_kind",

@@ -45,6 +45,7 @@ import envs
 from experiments.bench import mjx_brax as bmp
 from experiments.bench.common import (
     SectionArgs,
+    calls_so_far,
     compile_timed,
     enable_compile_cache,
     have,
@@ -181,7 +182,9 @@ def _trainers(args: SectionArgs, section: str, algo: str, env: str) -> dict:
     path = args.out / f"{section}.json"
     pairs = [(seed, impl) for seed in range(seeds) for impl in impls]
     steps = bmp.env_steps(settings, EPOCHS)
-    rows, todo = _resume(read_previous(path), args.quick, algo, name, steps, pairs)
+    previous = read_previous(path)
+    rows, todo = _resume(previous, args.quick, algo, name, steps, pairs)
+    calls = calls_so_far(previous, bool(rows))
     print(f"[{section}] kept {len(rows)} rows of {path}; to run (seed, impl): {todo}", flush=True)
     with tempfile.TemporaryDirectory() as cache:
         enable_compile_cache(cache)
@@ -191,14 +194,14 @@ def _trainers(args: SectionArgs, section: str, algo: str, env: str) -> dict:
             rows.append({**row, "compile_cache": "warm" if impl in ran else "cold"})
             ran.add(impl)
             print(rows[-1], flush=True)
-            write_partial(args, section, _result(rows, algo, name, with_brax))
-    return {**_result(rows, algo, name, with_brax), "complete": with_brax}
+            write_partial(args, section, _result(rows, algo, name, with_brax, calls))
+    return {**_result(rows, algo, name, with_brax, calls), "complete": with_brax}
 
 
-def _result(rows: list[dict], algo: str, env: str, with_brax: bool) -> dict:
+def _result(rows: list[dict], algo: str, env: str, with_brax: bool, calls: int) -> dict:
     summary = _summary(rows)
     result = {"rows": rows, "summary": summary, "targets": _targets(summary, algo, env),
-              "matmul_precision": "highest"}  # fmt: skip
+              "matmul_precision": "highest", "calls": calls}  # fmt: skip
     if not with_brax:
         result["note"] = "skipped: no brax (jaxrl only)"
     return result

@@ -41,6 +41,7 @@ import envs
 from experiments.bench.common import (
     SectionArgs,
     Skip,
+    calls_so_far,
     compile_timed,
     have,
     import_rejax,
@@ -270,7 +271,9 @@ def compare(algo: str, args: SectionArgs) -> dict:
     n_variant = QUICK["variant_seeds"] if args.quick else VARIANT_SEEDS
     planned, variants = plan(algo, seeds, libs, n_variant)
     path = args.out / f"{section}.json"
-    rows, todo, kernels = resume_compare(read_previous(path), args.quick, header, planned)
+    previous = read_previous(path)
+    rows, todo, kernels = resume_compare(previous, args.quick, header, planned)
+    calls = calls_so_far(previous, bool(rows))
     print(f"[{section}] kept {len(rows)} rows of {path}; to run (seeds, lib, variant): {todo}",
           flush=True)  # fmt: skip
     for n, lib, variant in todo:
@@ -289,8 +292,9 @@ def compare(algo: str, args: SectionArgs) -> dict:
             kernels[lib] = kernel_counts(algo, compiled)
         done = sorted({k[0] for k in map(_key, rows) if k[1:] == ("jaxrl", "default")})
         write_partial(args, section, {**header, "rows": rows, "kernels": kernels,
-                                      "targets": targets(algo, rows, done)})  # fmt: skip
-    result = {**header, "rows": rows, "kernels": kernels, "targets": targets(algo, rows, seeds)}
+                                      "targets": targets(algo, rows, done), "calls": calls})  # fmt: skip
+    result = {**header, "rows": rows, "kernels": kernels, "targets": targets(algo, rows, seeds),
+              "calls": calls}  # fmt: skip
     if note:
         result["note"] = note
     result["complete"] = with_peer
