@@ -456,7 +456,7 @@ def render_targets(data: dict, device: str | None = None) -> str:
 
 
 def measured_cell(js: dict) -> str:
-    """``measured in 80 s``; a section resumed over several calls (``calls``) names them, as
+    """``measured in 80.0 s``; a section resumed over several calls (``calls``) names them, as
     its ``elapsed_s`` is the last call's time only (``report.json`` has each call's)."""
     calls, t = js.get("calls", 1), js.get("elapsed_s")
     if isinstance(calls, int) and calls > 1:

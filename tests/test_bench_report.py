@@ -4,21 +4,17 @@ whole report in --quick mode on CPU (so a GPU call never fails on a typo)."""
 from __future__ import annotations
 
 import json
-import os
-import runpy
 import shutil
-import sys
 import tarfile
 import textwrap
 import time
-import warnings
 from pathlib import Path
-from unittest import mock
 
 import pytest
 
 from experiments.bench import gpu_report as gr
 from experiments.bench.hlo import kernels_per_iteration, loop_kernels
+from tests.in_process import run_as_main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -132,31 +128,15 @@ LIGHT = ("rejax_ppo,rejax_dqn,pqn", "tabular,workflow,vi_unroll,suite")
 MJX = "mjx_ppo_ant,mjx_seeds,mjx_ppo_humanoid,mjx_sac,mjx_env"
 
 
-def run_as_main(module: str, args: list[str], env: dict[str, str] | None = None) -> None:
-    """``python -m module *args`` run by ``runpy`` in this test process (the suite's XLA flags
-    are the GPU report's --quick ones), so a benchmark does not pay JAX's imports again."""
-    with (
-        mock.patch.object(sys, "argv", [module, *args]),
-        mock.patch.dict(os.environ, env or {}),
-        warnings.catch_warnings(),
-    ):
-        # re-running a module the tests imported too, as __main__ (a fresh copy: harmless)
-        warnings.filterwarnings("ignore", ".*found in sys.modules after import", RuntimeWarning)
-        runpy.run_module(module, run_name="__main__", alter_sys=True)
-
-
 def run_in_process(section, folder, quick, timeout, env) -> dict:
-    """``gr.run_section`` without the subprocess (``run_as_main``). Same outcome rules as
-    ``gr.run_section``, whose subprocess, time cap and error records the fake sections above
-    test."""
+    """``gr.run_section`` without the subprocess (``run_as_main``), with its outcome rule
+    (``gr.outcome``); the subprocess, time cap and error records are tested with the fake
+    sections above."""
     t0 = time.perf_counter()
     run_as_main(section.module, ["--out", str(folder)] + ["--quick"] * quick, dict(section.env))
-    ok = (folder / f"{section.name}.json").exists()
-    skipped = (folder / f"{section.name}.skipped.json").exists()
-    status = "ok" if ok else "skipped" if skipped else "error"
     return {
         "section": section.name,
-        "status": status,
+        "status": gr.outcome(folder, section.name, 0),  # an exception fails the test
         "elapsed_s": round(time.perf_counter() - t0, 1),
     }
 

@@ -3,7 +3,7 @@
 import json
 
 from experiments.bench.dp_solvers import GAMMAS, render_dp_solvers
-from tests.test_bench_report import run_as_main
+from tests.in_process import run_as_main
 
 SOLVERS = {"VI", "PI", "MPI(m=32)", "iPI-GMRES", "anchored VI", "Anderson VI"}
 

@@ -159,9 +159,7 @@ def run_section(section: Section, folder: Path, quick: bool, timeout: float, env
         proc.wait()
     reader.join(timeout=10)
     elapsed = time.perf_counter() - t0
-    ok = proc.returncode == 0 and (folder / f"{section.name}.json").exists()
-    skipped = (folder / f"{section.name}.skipped.json").exists() and not ok
-    status = "ok" if ok else "skipped" if skipped and proc.returncode == 0 else "error"
+    status = outcome(folder, section.name, proc.returncode)
     error_path = folder / f"{section.name}.error.json"
     if status == "error":
         write_json(error_path, {
@@ -173,6 +171,16 @@ def run_section(section: Section, folder: Path, quick: bool, timeout: float, env
         error_path.unlink()
     return {"section": section.name, "status": status, "elapsed_s": round(elapsed, 1),
             "timed_out": timed_out}  # fmt: skip
+
+
+def outcome(folder: Path, name: str, returncode: int) -> str:
+    """``ok`` (exit 0 and ``<name>.json`` written), ``skipped`` (exit 0 and only
+    ``<name>.skipped.json``) or ``error``: a section's status from its exit and its files."""
+    if returncode != 0:
+        return "error"
+    if (folder / f"{name}.json").exists():
+        return "ok"
+    return "skipped" if (folder / f"{name}.skipped.json").exists() else "error"
 
 
 def finished(path: Path) -> bool:
