@@ -13,6 +13,12 @@
   starts, and into ``JAXRL_TEST_XLA_FLAGS`` so that tests that launch subprocesses with their
   own ``XLA_FLAGS`` pass them on (same compiler, same results). Set
   ``JAXRL_TEST_XLA_FLAGS=""`` (empty) to run the suite with XLA's default options.
+* Those flags are XLA:CPU's, and a CUDA jaxlib aborts at start-up on them: they are set
+  only where the suite's backend (``tests.jax_config.suite_backend``, found once without
+  starting JAX here; ``JAXRL_TEST_BACKEND`` passes it to the workers) is the CPU. On a GPU the
+  suite compiles with XLA's defaults, and every process (xdist workers, CLI subprocesses)
+  allocates GPU memory as it needs it (``XLA_PYTHON_CLIENT_PREALLOCATE=false``). Tests of a
+  CPU-only mechanism are marked ``only_on_cpu`` and skipped elsewhere with the reason.
 * Lowered programs carry no Python tracebacks in their MLIR locations
   (``JAX_INCLUDE_FULL_TRACEBACKS_IN_LOCATIONS=0``, ``JAX_TRACEBACK_IN_LOCATIONS_LIMIT=0``):
   debug metadata only, a few percent of the tracing and lowering time.
@@ -40,9 +46,17 @@ import tempfile
 import pytest
 
 from experiments.bench.common import QUICK_XLA_FLAGS  # imports no JAX
-from tests.jax_config import default_emitters, restored_jax_config
+from tests.jax_config import default_emitters, restored_jax_config, suite_backend
 
-_flags = os.environ.setdefault("JAXRL_TEST_XLA_FLAGS", QUICK_XLA_FLAGS)  # one set for both
+# The backend, found once by the controller; its workers and subprocesses inherit it.
+BACKEND = os.environ.setdefault("JAXRL_TEST_BACKEND", suite_backend())
+# CPU-only flags on the CPU only: a CUDA jaxlib aborts at start-up on an XLA:CPU flag.
+_quick = QUICK_XLA_FLAGS if BACKEND == "cpu" else ""
+_flags = os.environ.setdefault("JAXRL_TEST_XLA_FLAGS", _quick)  # one set for both
+if BACKEND == "gpu":
+    # Several test processes (xdist workers, CLI subprocesses) share one GPU: each takes
+    # memory as it needs it instead of reserving 75% of the device at start-up.
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 if _flags and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_flags}".strip()
 # MLIR locations without Python tracebacks (debug metadata of the lowered programs only;
@@ -55,6 +69,7 @@ os.environ.setdefault("JAXRL_CACHE_DIR", tempfile.mkdtemp(prefix="jaxrl-test-cac
 
 # Modules whose tests take the longest (measured: `--durations`), longest first.
 FIRST = (
+    "test_cli_mjx.py",
     "test_mjx.py",
     "test_bench_report.py",
     "test_onpolicy.py",

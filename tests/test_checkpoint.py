@@ -126,3 +126,47 @@ def test_save_tree_and_load_tree(tmp_path):
     np.testing.assert_array_equal(plain["params"]["w"], carry.params["w"])
     with pytest.raises(CheckpointError, match="No saved tree"):
         load_tree(tmp_path / "nothing")
+
+
+def make_carry_with_empty_leaves(seed: int = 0) -> dict:
+    """A carry with leaves of zero size (MJX's ``Data.act`` for a model without actuator
+    states is ``[B, 0]``), typed keys of zero size among them."""
+    sh = batch_sharding()
+    carry = {
+        "x": jnp.arange(8.0).reshape(4, 2) + seed,
+        "act": jnp.zeros((4, 0), jnp.float32),
+        "mask": jnp.zeros((4, 3, 0), jnp.bool_),
+        "no_keys": jax.random.split(jax.random.key(seed), (4, 0)),
+    }
+    return jax.device_put(carry, sh)
+
+
+def assert_tree_equal(a, b):
+    assert jax.tree.structure(a) == jax.tree.structure(b)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        assert x.shape == y.shape and x.dtype == y.dtype
+        if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
+            x, y = jax.random.key_data(x), jax.random.key_data(y)
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_zero_size_leaves_round_trip(tmp_path):
+    """orbax refuses arrays of zero size; checkpoints and saved trees keep them exactly
+    (shape, dtype, sharding), with and without a restore target."""
+    carry = make_carry_with_empty_leaves(3)
+    target = abstract(carry)
+    assert_tree_equal(from_storable(to_storable(carry), target), carry)
+    ckpt = Checkpointer(tmp_path / "ck", max_to_keep=1)
+    ckpt.save(1, carry, {}, {"chunk": 0})
+    restored, _, meta = ckpt.restore(target)
+    ckpt.close()
+    assert meta == {"chunk": 0}
+    assert_tree_equal(restored, carry)
+    assert restored["act"].sharding == carry["act"].sharding
+    save_tree(tmp_path / "final", carry)
+    assert_tree_equal(load_tree(tmp_path / "final", target), carry)
+    plain = load_tree(tmp_path / "final")  # no target: empty NumPy arrays of the same shape
+    assert plain["act"].shape == (4, 0) and plain["act"].dtype == np.float32
+    assert plain["mask"].shape == (4, 3, 0) and plain["mask"].dtype == np.bool_
+    assert plain["no_keys"].shape == (4, 0, 2) and plain["no_keys"].dtype == np.uint32
+    np.testing.assert_array_equal(plain["x"], carry["x"])

@@ -284,10 +284,12 @@ def test_mismatched_and_damaged_checkpoints(sweep_run, tmp_path, capsys):
 
 def _env(**extra) -> dict[str, str]:
     """The test process's environment; ``XLA_FLAGS``: the suite's compiler flags (conftest)
-    plus ``extra``'s, so a subprocess compiles as the test process does."""
+    plus ``extra``'s, so a subprocess compiles as the test process does, on the same backend
+    (results are compared with in-process runs bit for bit)."""
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     flags = f"{os.environ.get('JAXRL_TEST_XLA_FLAGS', '')} {extra.pop('XLA_FLAGS', '')}".strip()
-    return {**env, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", "XLA_FLAGS": flags, **extra}
+    platform = {"JAX_PLATFORMS": "cpu"} if jax.default_backend() == "cpu" else {}
+    return {**env, "PYTHONPATH": str(ROOT), **platform, "XLA_FLAGS": flags, **extra}
 
 
 def _jaxrl(*args, env=None, timeout=240) -> subprocess.CompletedProcess:
@@ -361,12 +363,17 @@ def test_sigkill_mid_run_resumes_from_last_checkpoint(tmp_path):
 
 def test_sharded_over_four_cpu_devices_equals_one_device(sweep_run, tmp_path):
     """The sweep fixture's 6 runs over 4 CPU devices (chunk padded to 8), with in-program
-    progress callbacks, give the single-device results."""
+    progress callbacks, give the single-device results. (On another backend the one-device
+    reference is a CPU run too: results are compared bit for bit on one backend.)"""
     d4 = tmp_path / "four"
     args = [*TOY, "--grid", "rate=0.1,0.9", "--num-seeds", 3, "--segment-updates", 5]
-    env4 = _env(XLA_FLAGS="--xla_force_host_platform_device_count=4")
+    env4 = _env(XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
     out = _jaxrl("train", *args, "--run-dir", d4, "--progress", "--progress-interval", 2, env=env4)
     assert "Traceback" not in out.stderr and "12/12 updates" in out.stderr
     assert yaml.safe_load((d4 / "environment.json").read_text())["device_count"] == 4
     assert yaml.safe_load((d4 / "config.yaml").read_text())["chunk_size"] == 8  # 6 -> 8
-    assert_same_run(d4, sweep_run)
+    reference = sweep_run
+    if jax.default_backend() != "cpu":
+        reference = tmp_path / "one"
+        _jaxrl("train", *args, "--run-dir", reference, env=_env(JAX_PLATFORMS="cpu"))
+    assert_same_run(d4, reference)

@@ -33,6 +33,7 @@ import pytest
 
 import envs
 from envs.mjx import MJXEnv, stack_params
+from tests.jax_config import cpu_compile_options
 
 brax_envs = pytest.importorskip("brax.envs")
 from brax.base import Motion, Transform  # noqa: E402
@@ -51,13 +52,14 @@ N = 4  # parallel envs (see the module docstring)
 ATOL = 1e-5
 # XLA:CPU options that cut MJX compile time about 3x for these tiny runs (slower code);
 # without loop-invariant code motion (MJX's nested scans) the PPO program compiles in
-# about 2/3 of the time again, the rollouts in about 5/6.
-FAST_COMPILE = {
-    "xla_backend_optimization_level": 0,
-    "xla_cpu_use_fusion_emitters": False,
-    "xla_llvm_disable_expensive_passes": True,
-    "xla_disable_hlo_passes": "while-loop-invariant-code-motion",
-}
+# about 2/3 of the time again, the rollouts in about 5/6. On the CPU only (a GPU compiler
+# rejects CPU options; there these programs compile fast enough with the defaults).
+FAST_COMPILE = cpu_compile_options(
+    xla_backend_optimization_level=0,
+    xla_cpu_use_fusion_emitters=False,
+    xla_llvm_disable_expensive_passes=True,
+    xla_disable_hlo_passes="while-loop-invariant-code-motion",
+)
 jit = functools.partial(jax.jit, compiler_options=FAST_COMPILE)
 
 

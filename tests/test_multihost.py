@@ -13,12 +13,13 @@ import sys
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 import yaml
 
 from jaxrl.cli import main
-from tests.test_cli import TOY, final_leaves, metrics
+from tests.test_cli import TOY, _env, _jaxrl, final_leaves, metrics
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -54,7 +55,10 @@ def test_two_processes_give_the_one_process_results(tmp_path):
     two, one = tmp_path / "two", tmp_path / "one"
     procs = _launch(args, two, tmp_path, timeout=120)
     try:  # the one-process reference runs here while the two processes start up
-        assert main(["train", *TOY, *map(str, args), "--run-dir", str(one)]) == 0
+        if jax.default_backend() == "cpu":
+            assert main(["train", *TOY, *map(str, args), "--run-dir", str(one)]) == 0
+        else:  # the two processes run on the CPU: so does the reference (bit for bit)
+            _jaxrl("train", *TOY, *args, "--run-dir", one, env=_env(JAX_PLATFORMS="cpu"))
         codes = [p.wait(timeout=300) for p in procs]
     finally:
         for p in procs:

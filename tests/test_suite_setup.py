@@ -11,7 +11,9 @@ import jax.numpy as jnp
 import pytest
 from jax._src import compiler
 
-from tests.jax_config import DEFAULT_EMITTERS, default_emitters
+from tests.jax_config import DEFAULT_EMITTERS, default_emitters, only_on_cpu, suite_backend
+
+XLA_CPU = "XLA:CPU's fusion emitters (a CPU compiler option)"
 
 
 def _overrides() -> dict:
@@ -23,11 +25,20 @@ def test_suite_flags_are_in_xla_flags():
     assert flags == "" or flags in os.environ.get("XLA_FLAGS", "")
 
 
+def test_backend_found_before_jax_started_is_jax_s_backend():
+    """conftest chose the XLA flags by this backend (CPU flags on the CPU only)."""
+    assert suite_backend() == jax.default_backend()
+    if jax.default_backend() != "cpu":
+        assert "xla_cpu" not in os.environ.get("XLA_FLAGS", "")
+        assert os.environ.get("XLA_PYTHON_CLIENT_PREALLOCATE") == "false"
+
+
 def test_lowered_programs_carry_no_tracebacks():
     assert not jax.config.jax_include_full_tracebacks_in_locations
     assert jax.config.jax_traceback_in_locations_limit == 0
 
 
+@only_on_cpu(XLA_CPU)
 def test_default_emitters_reaches_each_compilation_and_is_undone():
     assert "xla_cpu_use_fusion_emitters" not in _overrides()
     with default_emitters():

@@ -125,7 +125,10 @@ def test_policies():
     legal = jnp.array([True, False, True, True])
     np.testing.assert_allclose(epsilon_greedy_probs(q, 0.3, legal), [0.1, 0.0, 0.8, 0.1], rtol=1e-6)
     b = boltzmann_probs(q, 2.0)
-    np.testing.assert_allclose(b, np.exp(np.asarray(q) / 2) / np.exp(np.asarray(q) / 2).sum())
+    # float32 softmax: within 1e-6 relative on every backend (the GPU's exp differs from
+    # NumPy's in the last bits: 1.05e-7 relative seen on an H100).
+    expected = np.exp(np.asarray(q) / 2) / np.exp(np.asarray(q) / 2).sum()
+    np.testing.assert_allclose(b, expected, rtol=1e-6)
     assert float(boltzmann_probs(q, 1.0, legal)[1]) == 0.0
     # Inverse CDF: u in [0.05, 0.5) -> 1, [0.5, 0.95) -> 2.
     probs = epsilon_greedy_probs(q, 0.2)

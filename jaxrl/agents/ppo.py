@@ -51,8 +51,9 @@ _BRAX_ALIASES = {
 class PPOConfig(on_policy.ActorCriticConfig):
     """PPO hyperparameters: the fields of :class:`~jaxrl.agents.on_policy.ActorCriticConfig`
     (with PPO's defaults of the first six below), then PPO's own. Defaults: purejaxrl's
-    CartPole settings, except ``learning_rate`` 1e-3 (purejaxrl: 2.5e-4): CartPole-v1 return
-    500 on 16 of 16 seeds after 500k steps.
+    CartPole settings, except ``learning_rate`` 1e-3 (purejaxrl: 2.5e-4). On CartPole-v1 after
+    499,712 steps their greedy return is 500 on 15 of 16 seeds and 354 on the other
+    (``benchmarks/nvidia-h100-80gb-hbm3/suite.json``, an NVIDIA H100).
 
     Structural: ``num_envs, unroll_length, num_unrolls, num_minibatches, update_epochs,
     total_timesteps, normalize_observations, hidden_sizes, activation, anneal_lr,

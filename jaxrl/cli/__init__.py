@@ -1,5 +1,6 @@
 """The ``jaxrl`` command (also ``python -m jaxrl``): train, sweep, eval, bench, plot, list.
 
+    jaxrl --version   # jaxrl, jax and jaxlib versions, the default backend and its devices
     jaxrl train --algo ppo --env CartPole-v1 --num-seeds 8 --grid learning_rate=1e-3,3e-4
     jaxrl train --resume runs/ppo-CartPole-v1-20250101-120000
     jaxrl plot runs/ppo-CartPole-v1-20250101-120000
@@ -10,6 +11,7 @@ Exit status: 0 done; 2 bad input (unknown fields, wrong types, invalid values, a
 or unwritable run directory, mismatched checkpoints, not enough disk), with a one-line message
 naming the problem (``JAXRL_DEBUG=1`` shows the traceback instead); 3 some runs diverged
 (``--allow-divergence``: 0); 4 a process of a multi-host run lost its peers; 130 interrupted.
+``--version`` and ``list`` exit with 2 when JAX cannot start a backend (after printing its error).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from typing import Annotated
 import tyro
 
 USAGE = """usage: jaxrl {train,sweep,eval,bench,plot,list} [OPTIONS]
+       jaxrl --version
 
 commands:
   train   train an algorithm on an environment: seeds x a grid of hyperparameters, in
@@ -34,7 +37,7 @@ commands:
   bench   time the train workflow (segments, progress, checkpoints) against the fully
           fused jit(vmap(trainer)) program
   plot    learning curves (95% bootstrap bands) and aggregate bars of run directories
-  list    environments and algorithms
+  list    the backend and its devices, environments and algorithms
 
 `jaxrl train --help` lists the run options; `jaxrl train --algo NAME --help` adds every
 field of that algorithm's config with its default and meaning."""
@@ -58,10 +61,41 @@ class BenchArgs:
     repeats: int = 3  # timed runs per mode (after compilation)
 
 
+def platform_line() -> tuple[str, bool]:
+    """``("jaxrl 0.1.0 · jax 0.10.2 · jaxlib 0.10.2 · backend cpu · devices: cpu:0 (cpu)",
+    True)``: the versions, JAX's default backend and its local devices grouped by kind, and
+    whether the backend started (when it did not, the line ends with JAX's error instead)."""
+    import jax
+    import jaxlib
+
+    from jaxrl import __version__
+
+    line = f"jaxrl {__version__} · jax {jax.__version__} · jaxlib {jaxlib.__version__}"
+    try:
+        backend, devices = jax.default_backend(), jax.local_devices()
+    except Exception as exc:  # e.g. JAX_PLATFORMS=cuda without a usable GPU or CUDA plugin
+        return f"{line} · backend unavailable: {type(exc).__name__}: {exc}", False
+    kinds: dict[str, list[str]] = {}
+    for d in devices:
+        kinds.setdefault(d.device_kind, []).append(str(d))
+    listed = "; ".join(f"{', '.join(names)} ({kind})" for kind, names in kinds.items())
+    return f"{line} · backend {backend} · devices: {listed}", True
+
+
+def _version() -> int:
+    line, ok = platform_line()
+    print(line)
+    return 0 if ok else 2
+
+
 def _list() -> int:
     import envs
     from jaxrl.algorithms import algorithm_names, get_algorithm
 
+    line, ok = platform_line()
+    print(line)
+    if not ok:  # the learners' modules need a backend too
+        return 2
     print("environments:")
     for name in envs.registered_names():
         print(f"  {name}")
@@ -154,6 +188,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(USAGE)
         return 0 if argv else 2
+    if argv[0] == "--version":
+        return _version()
     command, rest = argv[0], argv[1:]
     commands = {
         "train": lambda: _train(rest, "train"),
@@ -180,4 +216,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
-__all__ = ["EvalArgs", "PlotArgs", "main"]
+__all__ = ["EvalArgs", "PlotArgs", "main", "platform_line"]

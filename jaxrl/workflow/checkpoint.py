@@ -7,9 +7,11 @@ the plan's fingerprint). orbax writes each step into a temporary folder and rena
 complete, so a process killed mid-save leaves the previous steps readable; the manager keeps
 the last ``max_to_keep``.
 
-orbax cannot store typed key arrays (``jax.random.key``), so :func:`to_storable` replaces
-them by their ``uint32`` key data and :func:`from_storable` wraps them again with the impl
-of the restore target.
+orbax cannot store typed key arrays (``jax.random.key``) nor arrays of zero size (MJX's
+``Data.act`` is ``[..., 0]`` for a model without actuator states), so :func:`to_storable`
+replaces a key array by its ``uint32`` key data and an array of zero size by a small record of
+its shape and dtype; :func:`from_storable` turns both back into what the restore target has
+(the impl of its keys; an empty array of its shape, dtype and sharding).
 
     ckpt = Checkpointer(run_dir / "checkpoints", max_to_keep=3)
     ckpt.save(step, carry, history, {"chunk": 0, "updates_done": 40, "fingerprint": fp})
@@ -19,6 +21,7 @@ of the restore target.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import threading
 from pathlib import Path
@@ -50,9 +53,34 @@ def _is_key(x: Any) -> bool:
     return hasattr(x, "dtype") and jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
 
 
+# An array of zero size is stored as {_EMPTY_SHAPE: its shape, _EMPTY_DTYPE: a scalar of its
+# dtype}: two small arrays orbax can store, readable without a restore target too.
+_EMPTY_SHAPE = "_jaxrl_empty_shape"
+_EMPTY_DTYPE = "_jaxrl_empty_dtype"
+
+
+def _is_empty(x: Any) -> bool:
+    return hasattr(x, "shape") and hasattr(x, "dtype") and math.prod(x.shape) == 0
+
+
+def _is_empty_record(x: Any) -> bool:
+    return isinstance(x, dict) and set(x) == {_EMPTY_SHAPE, _EMPTY_DTYPE}
+
+
+def _empty_record(shape: tuple[int, ...], dtype: Any) -> dict[str, np.ndarray]:
+    return {_EMPTY_SHAPE: np.asarray(shape, np.int64), _EMPTY_DTYPE: np.zeros((), dtype)}
+
+
 def to_storable(tree: Any) -> Any:
-    """Replace typed key arrays by their ``uint32`` key data (same sharding)."""
-    return jax.tree.map(lambda x: jax.random.key_data(x) if _is_key(x) else x, tree)
+    """Replace typed key arrays by their ``uint32`` key data (same sharding), and arrays of
+    zero size by a record of their shape and dtype."""
+
+    def leaf(x):
+        if _is_key(x):
+            x = jax.random.key_data(x)
+        return _empty_record(x.shape, x.dtype) if _is_empty(x) else x
+
+    return jax.tree.map(leaf, tree)
 
 
 def _key_impl(abstract: Any) -> Any:
@@ -68,27 +96,57 @@ def _key_impl(abstract: Any) -> Any:
 
 
 def storable_target(abstract: Any) -> Any:
-    """Restore target for :func:`to_storable` output: key leaves become their key data."""
+    """Restore target for :func:`to_storable` output: key leaves become their key data, and
+    leaves of zero size the record :func:`to_storable` writes for them."""
 
     def leaf(x):
-        if not _is_key(x):
-            return x
-        _, data = _key_impl(jax.ShapeDtypeStruct(x.shape, x.dtype))
-        return jax.ShapeDtypeStruct(data.shape, data.dtype, sharding=getattr(x, "sharding", None))
+        sharding = getattr(x, "sharding", None)
+        if _is_key(x):
+            _, x = _key_impl(jax.ShapeDtypeStruct(x.shape, x.dtype))
+        if _is_empty(x):
+            return _empty_record(x.shape, x.dtype)
+        return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
 
     return jax.tree.map(leaf, abstract)
 
 
+def _empty_like(a: Any) -> jax.Array:
+    """An array of ``a``'s shape and dtype (zero size), on ``a``'s sharding if it has one."""
+    sharding = getattr(a, "sharding", None)
+    if isinstance(sharding, jax.sharding.Sharding):
+        host = np.zeros(a.shape, a.dtype)
+        return jax.make_array_from_callback(a.shape, sharding, lambda index: host[index])
+    return jax.numpy.zeros(a.shape, a.dtype)
+
+
 def from_storable(tree: Any, abstract: Any) -> Any:
-    """Invert :func:`to_storable`: wrap key data where ``abstract`` has key arrays."""
+    """Invert :func:`to_storable`: wrap key data where ``abstract`` has key arrays, and make
+    arrays of zero size where it has them."""
 
-    def leaf(x, a):
-        if not _is_key(a):
-            return x
-        impl, _ = _key_impl(jax.ShapeDtypeStruct(a.shape, a.dtype))
-        return jax.random.wrap_key_data(x, impl=impl)
+    def leaf(a, x):
+        key = _is_key(a)
+        impl, data = _key_impl(jax.ShapeDtypeStruct(a.shape, a.dtype)) if key else (None, a)
+        if _is_empty(a):
+            x = _empty_like(jax.ShapeDtypeStruct(data.shape, data.dtype, sharding=_sharding(a)))
+        return jax.random.wrap_key_data(x, impl=impl) if key else x
 
-    return jax.tree.map(leaf, tree, abstract)
+    return jax.tree.map(leaf, abstract, tree)
+
+
+def _sharding(a: Any) -> Any:
+    sharding = getattr(a, "sharding", None)
+    return sharding if isinstance(sharding, jax.sharding.Sharding) else None
+
+
+def _plain_empty(tree: Any) -> Any:
+    """Records of arrays of zero size (read without a target) back to empty NumPy arrays."""
+    return jax.tree.map(
+        lambda x: (
+            np.zeros(tuple(x[_EMPTY_SHAPE]), x[_EMPTY_DTYPE].dtype) if _is_empty_record(x) else x
+        ),
+        tree,
+        is_leaf=_is_empty_record,
+    )
 
 
 def _describe(exc: BaseException) -> str:
@@ -282,7 +340,7 @@ def load_tree(path: str | os.PathLike, abstract: Any | None = None) -> Any:
                     tree,
                     is_leaf=lambda m: hasattr(m, "shape") and hasattr(m, "dtype"),
                 )
-                return ckptr.restore(path, target)
+                return _plain_empty(ckptr.restore(path, target))
             return from_storable(ckptr.restore(path, storable_target(abstract)), abstract)
     except CheckpointError:
         raise
