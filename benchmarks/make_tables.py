@@ -13,8 +13,13 @@ The JSON is ``benchmarks/<device-slug>/<section>.json`` as written by
 ``python -m experiments.bench.gpu_report`` (older single-script outputs such as
 ``bench_rejax.json`` and ``bench_tabular.json`` are read too). Every table names its device,
 JAX version, date, command and JSON file; a section without JSON renders as *pending*.
-``NAME`` picks a renderer from :data:`RENDERERS`; an unknown NAME that matches a section gets
-the generic renderer (its ``rows`` as a table). ``--check`` exits 1 if a file would change.
+``NAME`` picks a renderer from :data:`RENDERERS` (``targets``, ``sections`` and ``status``
+are the report's overviews); an unknown NAME that matches a section gets the generic
+renderer (its ``rows`` as a table). ``--check`` exits 1 if a file would change.
+
+Nothing is left blank: an unknown NAME, an unreadable JSON, a JSON without the fields its
+renderer reads or a module a renderer needs that cannot be imported stops the run with a
+:class:`TableError` naming the table and the file (exit status 2), and no file is written.
 """
 
 from __future__ import annotations
@@ -37,6 +42,12 @@ MARKER = re.compile(
 LEGACY = {"rejax_ppo": "bench_rejax.json", "rejax_dqn": "bench_rejax.json",
           "tabular": "bench_tabular.json", "mjx_ppo_ant": "mjx_ppo_ant_1seed.json"}  # fmt: skip
 NOT_SECTIONS = {"report"}
+OVERVIEWS = ("targets", "sections", "status")
+
+
+class TableError(Exception):
+    """A table cannot be generated (its JSON or a module it needs is missing or malformed)."""
+
 
 # Every target of issue 12 (and the DP / tabular ones it reruns), by section: shown as
 # pending until a device's JSON has it.
@@ -57,9 +68,9 @@ EXPECTED_TARGETS: dict[str, list[tuple[str, str, str]]] = {
             (f"ppo_{env}_{k}", f"PPO {env}: {label}", goal)
             for k, label, goal in (
                 ("speed", "steady-state env steps/s vs brax", ">= 1.2x"),
-                ("return", "greedy eval return vs brax, same budget (>= 3 seeds asked)", ">= brax"),
+                ("return", "greedy return vs brax, 3 seeds at brax's published budget", ">= brax"),
                 ("first_epoch", "time to the first epoch vs brax", "<= 0.5x"),
-                ("first_epoch_cached", "time to the first epoch, warm cache, vs brax", "<= 0.5x"),
+                ("first_epoch_cached", "first epoch vs brax, both with a warm cache", "<= 0.5x"),
             )
         ]
         for env in ("ant", "humanoid")
@@ -96,6 +107,8 @@ EXPECTED_TARGETS: dict[str, list[tuple[str, str, str]]] = {
 
 def load(bench_dir: Path) -> dict[str, dict[str, dict]]:
     """``{device_slug: {section: json}}`` of every device folder under ``bench_dir``."""
+    if not Path(bench_dir).is_dir():
+        raise TableError(f"no benchmark folder {bench_dir}")
     out: dict[str, dict[str, dict]] = {}
     for folder in sorted(p for p in Path(bench_dir).iterdir() if p.is_dir()):
         sections = {}
@@ -105,8 +118,8 @@ def load(bench_dir: Path) -> dict[str, dict[str, dict]]:
                 continue
             try:
                 data = json.loads(path.read_text())
-            except json.JSONDecodeError:
-                continue
+            except json.JSONDecodeError as e:
+                raise TableError(f"{path}: not valid JSON ({e})") from e
             data.setdefault("_path", str(path.relative_to(Path(bench_dir).parent)))
             sections[name] = data
         for section, legacy in LEGACY.items():
@@ -138,7 +151,7 @@ def legacy_targets(section: str, js: dict) -> dict:
     from experiments.bench.common import target
 
     if section == "tabular":
-        best = max(js["jax"]["steps"], key=lambda r: r["num_seeds"])
+        best = max(js["modes"]["steps"], key=lambda r: r["num_seeds"])
         return {
             "tabular_steps_per_s": target("", ">= 2e9", best["steps_per_s"],
                                           best["steps_per_s"] >= 2e9),
@@ -205,15 +218,29 @@ def table(header: list[str], rows: list[list]) -> str:
     return "\n".join(lines)
 
 
+def command_text(js: dict) -> str:
+    """The command a JSON records (and the report that launched it), or that it has none."""
+    cmd = js.get("command")
+    if not cmd:
+        return "not recorded (the JSON's `command_note` says why)"
+    text = f"`{cmd}`"
+    if js.get("report_command"):
+        text += f", launched by `{js['report_command']}`"
+    if js.get("command_note"):
+        text += f" ({js['command_note']})"
+    return text
+
+
 def caption(js: dict, section: str) -> str:
     device = js.get("device", "unknown device")
     bits = [f"**{device}**"]
-    if js.get("jax"):
-        bits.append(f"jax {js['jax']}" if isinstance(js["jax"], str) else "")
+    version = js.get("jax") or js.get("jax_version")
+    if version:
+        bits.append(f"jax {version}")
     if js.get("date"):
         bits.append(js["date"][:10])
-    cmd = js.get("command") or js.get("command_detail") or f"(older script: {js.get('_path')})"
-    text = ", ".join(b for b in bits if b) + f". Command: `{cmd}`; JSON: `{js.get('_path')}`."
+    text = (", ".join(bits) + f". Command: {command_text(js)}; JSON: `{js.get('_path')}`."
+            + (" *Older script.*" if js.get("_legacy") else ""))  # fmt: skip
     if js.get("quick"):
         text += " *Quick (smoke-test) sizes: not a measurement.*"
     if incomplete(js):
@@ -239,9 +266,9 @@ def pending(section: str) -> str:
 
 def render_rows(js: dict) -> str:
     """Generic: the JSON's ``rows`` (list of flat dicts) as a table of their scalar fields."""
-    rows = js.get("rows") or []
+    rows = js["rows"]
     if not rows:
-        return "*(no rows)*"
+        raise ValueError("no rows")
     keys: list[str] = []
     for r in rows:
         keys += [k for k, v in r.items() if k not in keys and not isinstance(v, (list, dict))]
@@ -250,9 +277,9 @@ def render_rows(js: dict) -> str:
 
 
 def render_rejax(js: dict, algo: str) -> str:
-    rows = [r for r in js.get("rows", []) if r.get("algo", algo) == algo]
+    rows = [r for r in js["rows"] if r.get("algo", algo) == algo]
     if not rows:
-        return "*(no rows for this algorithm)*"
+        raise ValueError(f"no {algo} rows")
     ret = "greedy_return_mean" if "greedy_return_mean" in rows[0] else "final_return_mean"
     out = []
     for n in sorted({r["seeds"] for r in rows}):
@@ -298,15 +325,20 @@ def render_ppo_schemes(js: dict) -> str:
 
     return table(["library", "variant", "seeds", "greedy return (± s.e.)", "sampled return"],
                  [[r["lib"], r["variant"], r["seeds"], pm(r, "greedy"), pm(r, "sampled")]
-                  for r in js.get("rows", [])])  # fmt: skip
+                  for r in js["rows"]])  # fmt: skip
 
 
 def render_tabular(js: dict) -> str:
-    rows = js.get("jax", {}).get("steps", [])
+    rows = js["modes"]["steps"]
     text = table(["seeds", "compile s", "run s", "env steps/s", "x NumPy loop"],
                  [[r["num_seeds"], r["compile_s"], r["run_s"], r["steps_per_s"],
                    r["speedup_vs_numpy"]] for r in rows])  # fmt: skip
     return text + f"\n\nNumPy loop on the same host: {fmt(js.get('numpy_steps_per_s'))} steps/s."
+
+
+def _steady_rows(js: dict) -> list[dict]:
+    """The workflow's steady-state rows; a run stopped before them (launches only) has none."""
+    return js.get("steady_state", []) if incomplete(js) else js["steady_state"]
 
 
 def render_workflow(js: dict) -> str:
@@ -315,7 +347,7 @@ def render_workflow(js: dict) -> str:
                  [[r["mode"], r["compile_s"], r["run_s"], r["env_steps_per_s"],
                    f"{r['overhead_pct']:+.1f}%",
                    f"{r['overhead_no_ckpt_pct']:+.1f}%" if "overhead_no_ckpt_pct" in r else "-"]
-                  for r in js.get("steady_state", [])])  # fmt: skip
+                  for r in _steady_rows(js)])  # fmt: skip
     ck = js.get("checkpoints")
     if ck and ck.get("per_checkpoint_s") is not None:
         text += (f"\n\nA checkpoint after every segment: {ck['checkpoints_written']:g} written "
@@ -337,11 +369,11 @@ def render_mjx_env(js: dict) -> str:
                    r["env_steps_per_s"],
                    f"{r['speed_vs_brax']:.2f}x" if r.get("speed_vs_brax") else None,
                    f"{fmt(r['reset_compile_s'])} / {fmt(r['step_compile_s'])}"]
-                  for r in js.get("rows", [])])  # fmt: skip
+                  for r in js["rows"]])  # fmt: skip
 
 
 def render_mjx_trainers(js: dict) -> str:
-    summary = js.get("summary", {})
+    summary = js["summary"]
     return table(
         ["algo / env / impl", "seeds", "steady env steps/s", "compile s (cold)",
          "first epoch s (cold / warm cache)", "wall s (cold)", "env steps", "eval return"],
@@ -357,7 +389,7 @@ def render_pqn(js: dict) -> str:
                   "compile s", "config"],
                  [[r["agent"], r["time_to_475_s"], r["env_steps_to_475"],
                    r["final_greedy_mean"], r["compile_s"], r["config_source"]]
-                  for r in js.get("rows", [])])  # fmt: skip
+                  for r in js["rows"]])  # fmt: skip
 
 
 def render_suite(js: dict) -> str:
@@ -367,30 +399,27 @@ def render_suite(js: dict) -> str:
                    f"{fmt(p['eval']['ci95'][0])} - {fmt(p['eval']['ci95'][1])}",
                    p["eval"]["iqm"], p.get("target"), p.get("reached_target"),
                    p.get("run_seconds"), p.get("compile_seconds")]
-                  for p in js.get("pairs", [])])  # fmt: skip
+                  for p in js["pairs"]])  # fmt: skip
 
 
 def render_vi_unroll(js: dict) -> str:
-    text = ""
-    la = js.get("large_dense")
-    if la:
-        text += table(
-            ["S x A", "P bytes", "jaxrl ms/sweep", "NumPy ms/sweep", "x NumPy", "device GB/s",
-             "host GB/s"],
-            [[f"{la['S']} x {la['A']}", la["P_bytes"], la["jaxrl_ms"], la["numpy_ms"],
-              f"{la['speedup_vs_numpy']:.1f}x", la["device_GBps"], la["host_GBps"]]],
-        )  # fmt: skip
-    return text
+    la = js["large_dense"]
+    return table(
+        ["S x A", "P bytes", "jaxrl ms/sweep", "NumPy ms/sweep", "x NumPy", "device GB/s",
+         "host GB/s"],
+        [[f"{la['S']} x {la['A']}", la["P_bytes"], la["jaxrl_ms"], la["numpy_ms"],
+          f"{la['speedup_vs_numpy']:.1f}x", la["device_GBps"], la["host_GBps"]]],
+    )  # fmt: skip
 
 
 def render_dp_solvers(js: dict) -> str:
-    """The DP engineer's renderer when ``experiments.bench.dp_solvers`` provides one."""
+    """The renderer of ``experiments.bench.dp_solvers`` (the section owns its tables)."""
+    module = "experiments.bench.dp_solvers"
     try:
-        mod = importlib.import_module("experiments.bench.dp_solvers")
-    except Exception:
-        mod = None
-    fn = getattr(mod, "render_dp_solvers", None)
-    return fn(js) if callable(fn) else render_rows(js)
+        fn = importlib.import_module(module).render_dp_solvers
+    except (ImportError, AttributeError) as e:
+        raise TableError(f"{module}.render_dp_solvers is needed: {type(e).__name__}: {e}") from e
+    return fn(js)
 
 
 RENDERERS: dict[str, Callable[[dict], str]] = {
@@ -418,10 +447,30 @@ def render_section(name: str, data: dict, device: str | None) -> str:
         js = data[d][name]
         try:
             body = renderer(js)
-        except (KeyError, TypeError, ValueError, ZeroDivisionError) as e:
-            body = f"*(cannot render {js.get('_path')}: {type(e).__name__}: {e})*"
+        except TableError:
+            raise
+        except Exception as e:  # a field the renderer reads is missing or malformed
+            raise TableError(f"table {name}: cannot render {js.get('_path')}: "
+                             f"{type(e).__name__}: {e}") from e  # fmt: skip
         parts.append(caption(js, name) + "\n\n" + body)
     return "\n\n".join(parts) if parts else pending(name)
+
+
+def target_cell(t: dict | None) -> str:
+    """``met (1.23)``, ``missed (0.8)``, ``pending``; an inconclusive target names what it
+    rests on: ``inconclusive, n=3 at 12% of the budget (216)``."""
+    if not t:
+        return "pending"
+    if t["value"] is None:
+        return t["status"]
+    value = f"({fmt(t['value'])})"
+    if t["status"] != "inconclusive":
+        return f"{t['status']} {value}"
+    seeds, asked = t.get("seeds"), t.get("seeds_asked")
+    bits = [f"n={seeds}" + (f" of {asked} asked" if asked and (seeds or 0) < asked else "")]
+    if t.get("budget_asked") and (t.get("budget") or 0) < t["budget_asked"]:
+        bits.append(f"at {100 * (t.get('budget') or 0) / t['budget_asked']:.0f}% of the budget")
+    return f"inconclusive, {' '.join(bits)} {value}"
 
 
 def render_targets(data: dict, device: str | None = None) -> str:
@@ -445,8 +494,7 @@ def render_targets(data: dict, device: str | None = None) -> str:
             for d in devices:
                 js = data[d].get(section, {})
                 t = None if js.get("quick") else (js.get("targets") or {}).get(key)
-                cell = (f"{t['status']} ({fmt(t['value'])})" if t and t["value"] is not None
-                        else (t["status"] if t else "pending"))  # fmt: skip
+                cell = target_cell(t)
                 cells.append(f"{cell}, incomplete run" if t and incomplete(js) else cell)
             rows.append([section, label, goal, *cells] if devices else [section, label, goal,
                                                                           "pending"])  # fmt: skip
@@ -456,12 +504,28 @@ def render_targets(data: dict, device: str | None = None) -> str:
 
 
 def measured_cell(js: dict) -> str:
-    """``measured in 80.0 s``; a section resumed over several calls (``calls``) names them, as
-    its ``elapsed_s`` is the last call's time only (``report.json`` has each call's)."""
+    """``measured in 80.0 s``; a section resumed over several runs (``calls``) names them, as
+    its ``elapsed_s`` is the last run's time only (``report.json`` has each run's)."""
     calls, t = js.get("calls", 1), js.get("elapsed_s")
     if isinstance(calls, int) and calls > 1:
-        return f"measured over {calls} calls" + (f" (the last {fmt(t)} s)" if t else "")
+        return f"measured over {calls} runs" + (f" (the last {fmt(t)} s)" if t else "")
     return f"measured in {fmt(t)} s" if t else "measured"
+
+
+def render_sections() -> str:
+    """Every section of the GPU report: what it measures, how to run it alone, whether it
+    resumes, and its expected time on one H100 (``gpu_report.SECTIONS``)."""
+    from experiments.bench.gpu_report import SECTIONS
+
+    total = sum(s.expected_s for s in SECTIONS)
+    return table(
+        ["section", "what it measures", "run alone", "resumable", "expected time (one H100)"],
+        [[f"`{s.name}`", s.about, f"`python -m {s.module} --out DIR`", s.resumable,
+          f"about {s.expected_s} s" + (" (estimate)" if s.estimate else "")]
+         for s in SECTIONS]
+        + [["all", "the whole report", "`make bench-gpu`", "-",
+            f"about {total:,} s ({total / 60:.0f} min)"]],
+    )  # fmt: skip
 
 
 def render_status(data: dict, bench_dir: Path) -> str:
@@ -478,7 +542,7 @@ def render_status(data: dict, bench_dir: Path) -> str:
             if js is not None and js.get("_legacy"):
                 cells.append("older script (pending)")
             elif js is not None and incomplete(js):
-                cells.append("incomplete (stopped at its cap)")
+                cells.append("incomplete (stopped before its end)")
             elif js is not None:
                 cells.append(measured_cell(js))
             elif (folder / f"{s.name}.error.json").exists():
@@ -487,16 +551,24 @@ def render_status(data: dict, bench_dir: Path) -> str:
                 cells.append("skipped")
             else:
                 cells.append("pending")
-        rows.append([s.name, s.call, s.cap_s, *cells])
+        rows.append([s.name, *cells])
     names = device_names(data, devices)
-    return table(["section", "GPU call", "cap s", *names], rows)
+    return table(["section", *names], rows)
 
 
 def render(name: str, device: str | None, data: dict, bench_dir: Path) -> str:
-    if name == "targets":
-        return render_targets(data, device)
-    if name == "status":
-        return render_status(data, bench_dir)
+    known = set(RENDERERS) | {s for d in data.values() for s in d}
+    if name not in known and name not in OVERVIEWS:
+        raise TableError(f"unknown table {name!r}: no renderer and no JSON of that name")
+    try:
+        if name == "targets":
+            return render_targets(data, device)
+        if name == "sections":
+            return render_sections()
+        if name == "status":
+            return render_status(data, bench_dir)
+    except ImportError as e:  # the report's own module lists the sections
+        raise TableError(f"table {name} needs experiments.bench.gpu_report: {e}") from e
     return render_section(name, data, device)
 
 
@@ -504,21 +576,25 @@ def regenerate(bench_dir: Path = ROOT / "benchmarks", docs: Path = ROOT / "docs"
                check: bool = False) -> list[Path]:  # fmt: skip
     """Rewrite every marked table in ``docs/*.md``; returns the files that changed."""
     bench_dir, docs = Path(bench_dir), Path(docs)
-    data = load(bench_dir) if bench_dir.exists() else {}
-    changed = []
+    data = load(bench_dir)
+    new_texts = {}
     for path in sorted(docs.glob("*.md")):
         text = path.read_text()
 
-        def sub(m: re.Match) -> str:
-            body = render(m["name"], m["device"], data, bench_dir)
+        def sub(m: re.Match, path=path) -> str:
+            try:
+                body = render(m["name"], m["device"], data, bench_dir)
+            except TableError as e:
+                raise TableError(f"{path}: {e}") from e
             return f"{m['open']}\n{body}\n{m['close']}"
 
         new = MARKER.sub(sub, text)
         if new != text:
-            changed.append(path)
-            if not check:
-                path.write_text(new)
-    return changed
+            new_texts[path] = new
+    if not check:  # every table rendered: only now is any file written
+        for path, new in new_texts.items():
+            path.write_text(new)
+    return list(new_texts)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -527,7 +603,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--docs", type=Path, default=ROOT / "docs")
     p.add_argument("--check", action="store_true", help="exit 1 if a table is out of date")
     args = p.parse_args(argv)
-    changed = regenerate(args.bench_dir, args.docs, args.check)
+    try:
+        changed = regenerate(args.bench_dir, args.docs, args.check)
+    except TableError as e:
+        print(f"make_tables: error: {e}", file=sys.stderr)
+        return 2
     for path in changed:
         print(("out of date: " if args.check else "updated: ") + str(path))
     return 1 if args.check and changed else 0

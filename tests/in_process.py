@@ -9,6 +9,13 @@ import warnings
 from unittest import mock
 
 
+def pythonpath(root) -> str:
+    """``PYTHONPATH`` for a subprocess: the repository first, then the caller's (packages
+    installed there, e.g. with ``pip install --target``, stay importable)."""
+    rest = os.environ.get("PYTHONPATH", "")
+    return os.pathsep.join([str(root), *([rest] if rest else [])])
+
+
 def run_as_main(module: str, args: list[str], env: dict[str, str] | None = None) -> None:
     """``python -m module *args`` run by ``runpy`` in this test process (the suite's XLA flags
     are the GPU report's --quick ones), so a benchmark does not pay JAX's imports again."""

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import tarfile
 import textwrap
 import time
 from pathlib import Path
@@ -13,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from experiments.bench import gpu_report as gr
+from experiments.bench.common import device_slug
 from experiments.bench.hlo import kernels_per_iteration, loop_kernels
 from tests.in_process import run_as_main
 
@@ -37,9 +37,7 @@ def fake_sections(tmp_path, monkeypatch):
         (pkg / f"{name}.py").write_text(textwrap.dedent(code) + "\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("PYTHONPATH", str(tmp_path))
-    sections = tuple(
-        gr.Section(n, f"fakepkg.{n}", 1 if n == "fake_slow" else 30, 1, n) for n in FAKES
-    )
+    sections = tuple(gr.Section(n, f"fakepkg.{n}", 1 if n == "fake_slow" else 30, n) for n in FAKES)
     monkeypatch.setattr(gr, "SECTIONS", sections)
     monkeypatch.setattr(gr, "BY_NAME", {s.name: s for s in sections})
     monkeypatch.setattr(gr, "detect_slug", lambda env: "testdev")
@@ -48,8 +46,7 @@ def fake_sections(tmp_path, monkeypatch):
 
 def test_failures_are_isolated_recorded_and_finished_sections_skipped(fake_sections, tmp_path):
     out = fake_sections
-    archive = tmp_path / "report.tar.gz"
-    log = gr.main(["--out", str(out), "--no-tables", "--archive", str(archive)])
+    log = gr.main(["--out", str(out), "--no-tables"])
     status = {e["section"]: e["status"] for e in log}
     assert status == {
         "fake_ok": "ok",
@@ -61,9 +58,7 @@ def test_failures_are_isolated_recorded_and_finished_sections_skipped(fake_secti
     fail = json.loads((folder / "fake_fail.error.json").read_text())
     assert fail["returncode"] == 3 and not fail["timed_out"] and "boom" in fail["output_tail"]
     slow = json.loads((folder / "fake_slow.error.json").read_text())
-    assert slow["timed_out"] and slow["elapsed_s"] < 30
-    with tarfile.open(archive) as tar:
-        assert "testdev/fake_ok.json" in tar.getnames()
+    assert slow["timed_out"] and slow["elapsed_s"] < 30  # stopped after 4 x its expected 1 s
     # second call: the finished section is skipped; failed and incomplete ones are retried
     log = gr.main(["--out", str(out), "--no-tables", "--only", "fake_ok,fake_partial,fake_fail"])
     assert [e["status"] for e in log] == ["present", "ok", "error"]
@@ -74,8 +69,8 @@ def test_failures_are_isolated_recorded_and_finished_sections_skipped(fake_secti
 def test_time_budget_skips_sections_that_do_not_fit(fake_sections):
     log = gr.main(["--out", str(fake_sections), "--no-tables", "--time-budget", "10"])
     status = {e["section"]: e["status"] for e in log}
-    assert status["fake_ok"] == "skipped_for_time"  # half its cap (15 s) > 10 s left
-    assert status["fake_slow"] == "error"  # cap 1 s fits: started, timed out
+    assert status["fake_ok"] == "skipped_for_time"  # half its expected 30 s > 10 s left
+    assert status["fake_slow"] == "error"  # expected 1 s fits: started, stopped
 
 
 def test_bad_arguments_fail_before_running_anything():
@@ -89,13 +84,12 @@ def test_bad_arguments_fail_before_running_anything():
     ]  # report order, not argument order
 
 
-def test_every_section_module_exists_and_caps_fit_their_gpu_calls():
+def test_every_section_module_exists_and_has_an_expected_time():
     from experiments.bench.common import have
 
     for s in gr.SECTIONS:
         assert have(s.module), s.module
-    for call in {s.call for s in gr.SECTIONS}:  # --time-budget 480 in a 600 s device call
-        assert sum(s.cap_s for s in gr.SECTIONS if s.call == call) <= 480
+        assert s.expected_s > 0, s.name
 
 
 def test_loop_kernel_counts_find_loops_by_trip_count():
@@ -150,12 +144,15 @@ def _quick(tmp_path, only, monkeypatch=None):
         monkeypatch.setattr(gr, "run_section", run_in_process)
     log = gr.main(["--quick", "--out", str(out), "--only", only, "--docs", str(docs)])
     folder = out / "cpu"
+    # --quick sections run as subprocesses on the CPU; in this process (``run_in_process``)
+    # on the test process's device, whichever it is (the folder is named "cpu" either way).
+    slug = device_slug() if monkeypatch is not None else "cpu"
     for e in log:
         name = e["section"]
         assert e["status"] in ("ok", "skipped"), (name, e, _tail(folder, name))
         if e["status"] == "ok":
             js = json.loads((folder / f"{name}.json").read_text())
-            assert js["quick"] and js["device_slug"] == "cpu" and js["elapsed_s"] > 0
+            assert js["quick"] and js["device_slug"] == slug and js["elapsed_s"] > 0
         else:  # a missing peer or learner: the reason is recorded
             why = json.loads((folder / f"{name}.skipped.json").read_text())["skipped"]
             assert why.startswith("no ")

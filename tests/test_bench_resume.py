@@ -1,9 +1,12 @@
 """Resuming an unfinished section (experiments.bench.common.resume): which (seed, impl)
 pairs the MJX trainer sections (experiments.bench.mjx_ppo) and which (seeds, lib, variant)
-rows the rejax sections (experiments.bench.vs_rejax) run again, and which rows the MJX
-summary takes as cold / warm compile cache. No trainer runs."""
+rows the rejax sections (experiments.bench.vs_rejax) run again, which rows the MJX summary
+takes as cold / warm compile cache and what its targets claim; and what every section's JSON
+records of where it comes from (experiments.bench.common.section_main). No trainer runs."""
 
 import json
+import sys
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -11,7 +14,8 @@ import pytest
 from experiments.bench import mjx_brax as bmp
 from experiments.bench import mjx_ppo as mp
 from experiments.bench import vs_rejax as vr
-from experiments.bench.common import calls_so_far
+from experiments.bench.common import REPORT_COMMAND_ENV, calls_so_far
+from tests.in_process import run_as_main
 
 H100 = Path(__file__).resolve().parents[1] / "benchmarks" / "nvidia-h100-80gb-hbm3"
 PAIRS = [(seed, impl) for seed in range(3) for impl in ("jaxrl", "brax")]
@@ -146,6 +150,26 @@ def test_summary_of_the_committed_rows_is_the_committed_summary(env):
     """Rows written before the ``compile_cache`` field summarise as they did when written."""
     js = json.loads((H100 / f"mjx_ppo_{env}.json").read_text())
     assert mp._summary(js["rows"]) == js["summary"]
+    assert mp._targets(js["summary"], "ppo", env) == js["targets"]  # the targets' own rules
+
+
+def test_targets_compare_warm_with_warm_and_settle_no_return_below_the_asked_evidence():
+    rows = [_timed("jaxrl", 0, 40.0), _timed("brax", 0, 70.0),
+            _timed("jaxrl", 1, 10.0), _timed("brax", 1, 40.0)]  # fmt: skip
+    t = mp._targets(mp._summary(rows), "ppo", "ant")
+    assert t["ppo_ant_first_epoch"]["value"] == pytest.approx(40 / 70)  # both cold
+    assert t["ppo_ant_first_epoch_cached"]["value"] == pytest.approx(10 / 40)  # both warm
+    ret = t["ppo_ant_return"]  # 2 seeds of 100 steps: short of 3 seeds at brax's 50M
+    assert (ret["status"], ret["observed"], ret["seeds"], ret["seeds_asked"]) == (
+        "inconclusive",
+        "met",
+        2,
+        mp.SEEDS,
+    )
+    assert ret["budget_asked"] == mp.published_budget("ppo", "ant") == 50_000_000
+    # brax without a warm row: the warm comparison is pending, not jaxrl warm vs brax cold
+    t = mp._targets(mp._summary(rows[:3]), "ppo", "ant")
+    assert t["ppo_ant_first_epoch_cached"]["status"] == "pending"
 
 
 # rejax sections (experiments.bench.vs_rejax): (seeds, lib, variant) rows kept / left to run.
@@ -260,3 +284,45 @@ def test_committed_h100_rejax_dqn_resumes_with_rejax_at_1024_seeds():
 )
 def test_calls_so_far_counts_the_calls_whose_rows_a_file_holds(previous, resumed, calls):
     assert calls_so_far(previous, resumed) == calls
+
+
+# What a section's JSON records (experiments.bench.common.section_main / meta).
+
+FAKE_SECTION = """
+from experiments.bench.common import section_main
+
+if __name__ == "__main__":
+    section_main("fake", lambda args: {"rows": [1], **RESULT})
+"""
+
+
+def _run_fake(tmp_path, monkeypatch, result, env=None):
+    pkg = tmp_path / "fakebench"
+    pkg.mkdir(exist_ok=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "fake.py").write_text(f"RESULT = {result!r}\n" + textwrap.dedent(FAKE_SECTION))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    for name in ("fakebench", "fakebench.fake"):  # another test's copy, from its own folder
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    run_as_main("fakebench.fake", ["--out", str(tmp_path / "out" / "dev"), "--quick"], env)
+    return json.loads((tmp_path / "out" / "dev" / "fake.json").read_text())
+
+
+def test_a_section_records_the_command_that_ran_and_the_report_that_launched_it(
+    tmp_path, monkeypatch
+):
+    report = "python -m experiments.bench.gpu_report --only fake --quick"
+    js = _run_fake(tmp_path, monkeypatch, {}, {REPORT_COMMAND_ENV: report})
+    # from sys.argv; the output folder relative to the working directory, not absolute
+    assert js["command"] == "python -m fakebench.fake --out out/dev --quick"
+    assert js["report_command"] == report
+    assert isinstance(js["jax"], str) and js["device"] and js["date"] and js["rows"] == [1]
+    monkeypatch.delenv(REPORT_COMMAND_ENV, raising=False)
+    assert _run_fake(tmp_path, monkeypatch, {})["report_command"] is None  # run alone
+
+
+@pytest.mark.parametrize("key", ["jax", "device", "command"])
+def test_a_section_cannot_hide_its_provenance_under_its_own_keys(tmp_path, monkeypatch, key):
+    with pytest.raises(ValueError, match=f"must not set \\['{key}'\\]"):
+        _run_fake(tmp_path, monkeypatch, {key: {"steps": []}})

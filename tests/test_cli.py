@@ -25,6 +25,7 @@ from jaxrl.cli import main
 from jaxrl.config import check_positive_int, check_range
 from jaxrl.training import Trainer
 from jaxrl.workflow.runs import RunDir, sort_rows
+from tests.in_process import pythonpath
 
 ROOT = Path(__file__).resolve().parent.parent
 TOY = [
@@ -289,7 +290,7 @@ def _env(**extra) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     flags = f"{os.environ.get('JAXRL_TEST_XLA_FLAGS', '')} {extra.pop('XLA_FLAGS', '')}".strip()
     platform = {"JAX_PLATFORMS": "cpu"} if jax.default_backend() == "cpu" else {}
-    return {**env, "PYTHONPATH": str(ROOT), **platform, "XLA_FLAGS": flags, **extra}
+    return {**env, "PYTHONPATH": pythonpath(ROOT), **platform, "XLA_FLAGS": flags, **extra}
 
 
 def _jaxrl(*args, env=None, timeout=240) -> subprocess.CompletedProcess:

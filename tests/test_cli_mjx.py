@@ -36,7 +36,7 @@ TINY = ["--algo", "ppo", "--num-seeds", "2", "--total-timesteps", "1024", "--num
 # On the CPU, MJX's nested scans compile in about 2/3 of the time without loop-invariant code
 # motion (a generic HLO pass: the programs compute the same).
 FAST = {"xla_disable_hlo_passes": "while-loop-invariant-code-motion"}
-HEAVY_ON_CPU = pytest.mark.heavy if suite_backend() == "cpu" else ()
+HEAVY_ON_CPU = [pytest.mark.heavy] if suite_backend() == "cpu" else []
 
 
 def _train(env: str, run_dir, *extra) -> None:
@@ -80,8 +80,10 @@ def test_hopper_train_stop_resume_eval_load(tmp_path):
         _check_outputs(run_dir, "hopper")
 
 
-@HEAVY_ON_CPU
-@pytest.mark.parametrize("env", ["ant", "halfcheetah", "walker2d", "humanoid"])
+@pytest.mark.parametrize(
+    "env",
+    [pytest.param(e, marks=HEAVY_ON_CPU) for e in ("ant", "halfcheetah", "walker2d", "humanoid")],
+)
 def test_mjx_env_trains_evaluates_and_loads(tmp_path, env):
     with compile_options(FAST if jax.default_backend() == "cpu" else {}):
         _train(env, tmp_path / env)

@@ -23,6 +23,7 @@ import pytest
 from jaxrl.cli import main
 from jaxrl.cli.lock import RunLock
 from jaxrl.workflow.runs import RunDir, read_csv, sort_rows
+from tests.in_process import pythonpath
 
 ROOT = Path(__file__).resolve().parent.parent
 TOY = ["--algo", "tests.test_cli", "--env", "chain", "--no-compile-cache", "--no-progress",
@@ -119,7 +120,7 @@ def test_stale_lock_of_a_killed_process_does_not_block_resume(tmp_path, referenc
         f"RunLock({str(d / '.jaxrl-lock')!r}).acquire(); print('locked', flush=True); "
         "time.sleep(600)"
     )
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "PYTHONPATH": pythonpath(ROOT)}
     proc = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE,
                             text=True)  # fmt: skip
     try:

@@ -50,6 +50,13 @@ REAL_BRAX = ("ant",)  # envs also compared with brax's jitted env, physics inclu
 T = 3  # steps per rollout
 N = 4  # parallel envs (see the module docstring)
 ATOL = 1e-5
+# Observations and rewards against brax's code: 1e-5 on the CPU. On a GPU the two programs
+# fuse differently and float32 matrix products may run in TF32 (JAX's default precision
+# there): Humanoid's reset observation (com-based inertia and velocities) differed by up to
+# 6.4e-5 absolute, 3.2e-4 relative on an H100.
+OBS_TOL = (
+    {"rtol": 1e-5, "atol": ATOL} if jax.default_backend() == "cpu" else {"rtol": 1e-3, "atol": 1e-4}
+)
 # XLA:CPU options that cut MJX compile time about 3x for these tiny runs (slower code);
 # without loop-invariant code motion (MJX's nested scans) the PPO program compiles in
 # about 2/3 of the time again, the rollouts in about 5/6. On the CPU only (a GPU compiler
@@ -204,10 +211,10 @@ def _check_brax_code(env, brax_code, obs0, state0, traj):
     for e in (0, 3):  # default physics
         np.testing.assert_allclose(state0.data.qpos[e], b_q, rtol=1e-6, atol=1e-7)
         np.testing.assert_allclose(state0.data.qvel[e], b_qd, rtol=1e-6, atol=1e-7)
-        np.testing.assert_allclose(obs0[e], b_obs0, rtol=1e-5, atol=ATOL, err_msg="reset obs")
+        np.testing.assert_allclose(obs0[e], b_obs0, **OBS_TOL, err_msg="reset obs")
         np.testing.assert_allclose(data.ctrl[:, e], b_ctrl[:, e], rtol=1e-6, atol=1e-6)
-        np.testing.assert_allclose(obs[:, e], b_obs[:, e], rtol=1e-5, atol=ATOL, err_msg="obs")
-        np.testing.assert_allclose(reward[:, e], b_reward[:, e], rtol=1e-5, atol=ATOL)
+        np.testing.assert_allclose(obs[:, e], b_obs[:, e], **OBS_TOL, err_msg="obs")
+        np.testing.assert_allclose(reward[:, e], b_reward[:, e], **OBS_TOL)
         np.testing.assert_array_equal(terminated[:, e], b_done[:, e] > 0)
 
 

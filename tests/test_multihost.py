@@ -19,6 +19,7 @@ import pytest
 import yaml
 
 from jaxrl.cli import main
+from tests.in_process import pythonpath
 from tests.test_cli import TOY, _env, _jaxrl, final_leaves, metrics
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -33,7 +34,7 @@ def _port() -> int:
 def _launch(args, run_dir: Path, logs: Path, timeout: int) -> list[subprocess.Popen]:
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     env.update(
-        PYTHONPATH=str(ROOT),
+        PYTHONPATH=pythonpath(ROOT),
         JAX_PLATFORMS="cpu",
         XLA_FLAGS=f"{os.environ.get('JAXRL_TEST_XLA_FLAGS', '')} "
         "--xla_force_host_platform_device_count=1",

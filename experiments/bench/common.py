@@ -3,17 +3,19 @@
 A *section* is a module ``experiments.bench.<module>`` with a ``run(args) -> dict`` function
 (``args``: :class:`SectionArgs`) and ``if __name__ == "__main__": section_main(NAME, run)``.
 :func:`section_main` gives it the command line ``--out DIR [--quick]`` and writes
-``DIR/<NAME>.json``: the dict ``run`` returned plus the device, the JAX version, the command
-and the elapsed time. ``run`` may raise :class:`Skip` (a peer library or a learner is missing):
-``DIR/<NAME>.skipped.json`` records why and no ``<NAME>.json`` is written, so a later call runs
-the section again.
+``DIR/<NAME>.json``: the dict ``run`` returned plus :func:`meta` (the device, the JAX
+version, the date, the command line that ran and, when the GPU report launched the section,
+the report's own command line) and the elapsed time. A key of ``run``'s dict that
+:func:`meta` writes too is an error: a section cannot hide its provenance. ``run`` may raise
+:class:`Skip` (a peer library or a learner is missing): ``DIR/<NAME>.skipped.json`` records
+why and no ``<NAME>.json`` is written, so a later run tries the section again.
 
-A section too long for its time cap writes its rows so far after every row
-(:func:`write_partial`, ``complete: false``) and resumes them on its next call
-(:func:`resume`): when that file is unfinished, of the same ``--quick`` setting and every
-row has this run's sizes, its rows are kept and only the missing ones run. Its JSON then
-records how many calls its rows come from (``calls``, :func:`calls_so_far`); ``elapsed_s``
-is always the last call's time.
+A *resumable* section writes its rows so far after every row (:func:`write_partial`,
+``complete: false``), so that a run stopped early keeps them, and resumes them on its next
+run (:func:`resume`): when that file is unfinished, of the same ``--quick`` setting and
+every row has this run's sizes, its rows are kept and only the missing ones run. Its JSON
+then records how many runs its rows come from (``calls``, :func:`calls_so_far`);
+``elapsed_s`` is always the last run's time.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import importlib.util
 import json
 import os
 import re
+import shlex
 import statistics
 import sys
 import time
@@ -36,10 +39,42 @@ from experiments import cli
 # Compile fast on CPU for quick (smoke) runs: the numbers then mean nothing anyway. (LLVM code
 # generation in one piece: splitting a small program for parallel codegen costs more CPU time,
 # measured 15-25% of the compile time of a PPO program and of the DP solvers, same results.)
+# CPU-only flags: a CUDA jaxlib aborts at start-up on them, so they go into XLA_FLAGS only for
+# a process whose backend is the CPU (:func:`quick_xla_flags`).
 QUICK_XLA_FLAGS = (
     "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true "
     "--xla_cpu_use_fusion_emitters=false --xla_cpu_parallel_codegen_split_count=1"
 )
+
+
+REPORT_COMMAND_ENV = "JAXRL_BENCH_REPORT_COMMAND"  # set by the GPU report for its sections
+
+
+def quick_xla_flags(platforms: str | None) -> str:
+    """:data:`QUICK_XLA_FLAGS` for a process whose ``JAX_PLATFORMS`` is ``platforms`` when
+    that selects the CPU alone, else ``""`` (GPU/TPU XLA rejects the CPU-only flags)."""
+    return QUICK_XLA_FLAGS if (platforms or "").strip().lower() == "cpu" else ""
+
+
+def portable(arg: str) -> str:
+    """``arg`` with an absolute path inside the current directory made relative to it (also
+    in ``--flag=PATH``), so that a recorded command names no folder of the producing machine."""
+    flag, eq, value = arg.rpartition("=") if arg.startswith("-") else ("", "", arg)
+    here = Path.cwd().resolve()
+    if os.path.isabs(value) and Path(value).resolve().is_relative_to(here):
+        value = str(Path(value).resolve().relative_to(here))  # else: kept as given
+    return flag + eq + value
+
+
+def command_line(argv: list[str] | None = None, module: str | None = None) -> str:
+    """The command line that is running, as typed: ``python -m MODULE ARGS`` (``MODULE``: the
+    ``__main__`` module's unless given; ``ARGS``: ``argv``, default ``sys.argv[1:]``), paths
+    made :func:`portable`; the interpreter is written ``python`` (its path is the machine's)."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    module = module or (spec.name if spec is not None else None)
+    head = ["-m", module] if module else [portable(sys.argv[0])]
+    args = sys.argv[1:] if argv is None else list(argv)
+    return shlex.join(["python", *head, *map(portable, args)])
 
 
 class Skip(Exception):
@@ -188,10 +223,31 @@ def compile_timed(fn: Callable, *args: Any) -> tuple[Any, float]:
     return compiled, time.perf_counter() - t0
 
 
-def target(label: str, goal: str, value: float | None, met: bool | None, **extra: Any) -> dict:
-    """One target of issue 12: ``status`` is met / missed / pending (no value)."""
+def target(
+    label: str,
+    goal: str,
+    value: float | None,
+    met: bool | None,
+    *,
+    seeds: int | None = None,
+    seeds_asked: int | None = None,
+    budget: int | None = None,
+    budget_asked: int | None = None,
+    **extra: Any,
+) -> dict:
+    """One target: ``status`` is met / missed, pending (no value), or *inconclusive* when the
+    measurement rests on fewer seeds than ``seeds_asked`` or fewer env steps than
+    ``budget_asked`` (then ``observed`` keeps what it would have been: met / missed)."""
     status = "pending" if value is None or met is None else ("met" if met else "missed")
-    return {"label": label, "goal": goal, "value": value, "status": status, **extra}
+    evidence = {"seeds": seeds, "seeds_asked": seeds_asked, "budget": budget,
+                "budget_asked": budget_asked}  # fmt: skip
+    evidence = {k: v for k, v in evidence.items() if v is not None}
+    short = (seeds_asked is not None and (seeds or 0) < seeds_asked) or (
+        budget_asked is not None and (budget or 0) < budget_asked
+    )
+    if status != "pending" and short:
+        evidence["observed"], status = status, "inconclusive"
+    return {"label": label, "goal": goal, "value": value, "status": status, **evidence, **extra}
 
 
 def write_json(path: Path, obj: Any) -> None:
@@ -219,7 +275,12 @@ def _json_default(x: Any) -> Any:
     return str(x)
 
 
-def meta(name: str, quick: bool, elapsed_s: float) -> dict[str, Any]:
+def meta(
+    name: str, quick: bool, elapsed_s: float | None, argv: list[str] | None = None
+) -> dict[str, Any]:
+    """Provenance of a section's JSON: device, JAX version, date, the command line of this
+    process (:func:`command_line` of ``argv``) and the GPU report's that launched it (None
+    when the section ran alone)."""
     import jax
 
     return {
@@ -231,20 +292,31 @@ def meta(name: str, quick: bool, elapsed_s: float) -> dict[str, Any]:
         "jax": jax.__version__,
         "python": sys.version.split()[0],
         "quick": quick,
-        "command": f"python -m experiments.bench.gpu_report --only {name}"
-        + (" --quick" if quick else ""),
+        "command": command_line(argv),
+        "report_command": os.environ.get(REPORT_COMMAND_ENV),
         "elapsed_s": elapsed_s,
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }
 
 
+def with_meta(
+    name: str, quick: bool, elapsed_s: float | None, result: dict, argv: list[str] | None = None
+) -> dict:
+    """``meta(...)`` followed by ``result``; a key of ``result`` that :func:`meta` writes too
+    raises ``ValueError`` (it would hide the device, JAX version or command)."""
+    head = meta(name, quick, elapsed_s, argv)
+    clash = sorted(set(head) & set(result))
+    if clash:
+        raise ValueError(f"section {name}: its result must not set {clash} (written by meta)")
+    return {**head, **result}
+
+
 def write_partial(args: SectionArgs, name: str, result: dict) -> None:
     """Write what a section has measured so far as ``DIR/<name>.json`` with ``complete:
-    false``: a section killed at its time cap keeps its finished rows (the report reruns an
-    incomplete section on its next call; the tables show the rows with the device named)."""
-    write_json(
-        args.out / f"{name}.json", {**meta(name, args.quick, None), **result, "complete": False}
-    )
+    false``: a section stopped before its end keeps its finished rows (the report reruns an
+    incomplete section on its next run; the tables show the rows with the device named)."""
+    write_json(args.out / f"{name}.json", {**with_meta(name, args.quick, None, result),
+                                           "complete": False})  # fmt: skip
 
 
 def section_main(name: str, run: Callable[[SectionArgs], dict], argv: list[str] | None = None):
@@ -262,10 +334,11 @@ def section_main(name: str, run: Callable[[SectionArgs], dict], argv: list[str] 
     try:
         result = run(args)
     except Skip as e:
-        write_json(a.out / f"{name}.skipped.json", {**meta(name, a.quick, 0.0), "skipped": str(e)})
+        skipped = with_meta(name, a.quick, 0.0, {"skipped": str(e)}, argv)
+        write_json(a.out / f"{name}.skipped.json", skipped)
         print(f"[{name}] skipped: {e}", flush=True)
         return None
-    result = {**meta(name, a.quick, time.perf_counter() - t0), **result}
+    result = with_meta(name, a.quick, time.perf_counter() - t0, result, argv)
     write_json(a.out / f"{name}.json", result)
     print(f"[{name}] wrote {a.out / f'{name}.json'}", flush=True)
     return result
@@ -273,9 +346,11 @@ def section_main(name: str, run: Callable[[SectionArgs], dict], argv: list[str] 
 
 __all__ = [
     "QUICK_XLA_FLAGS",
+    "REPORT_COMMAND_ENV",
     "SectionArgs",
     "Skip",
     "calls_so_far",
+    "command_line",
     "compile_timed",
     "enable_compile_cache",
     "device_kind",
@@ -284,6 +359,8 @@ __all__ = [
     "import_rejax",
     "median_time",
     "meta",
+    "portable",
+    "quick_xla_flags",
     "read_json",
     "read_previous",
     "require",
@@ -294,5 +371,6 @@ __all__ = [
     "slugify",
     "split_done",
     "target",
+    "with_meta",
     "write_json",
 ]

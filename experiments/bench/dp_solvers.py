@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -49,7 +48,7 @@ from experiments.bench.common import (
     median_time,
     section_main,
     target,
-    write_json,
+    write_partial,
 )
 from jaxrl import dp
 from jaxrl.dp.backup import q_from
@@ -387,15 +386,13 @@ def run(args: SectionArgs) -> dict:
         return time.perf_counter() - t_start
 
     notes: list[str] = []
-    result: dict = dict(complete=False, config={k: v for k, v in cfg.items()}, notes=notes,
-                        device=jax.devices()[0].device_kind, jax=jax.__version__)  # fmt: skip
-    path = Path(args.out) / f"{NAME}.json"
+    # the device, JAX version and elapsed time are the section's (common.meta)
+    result: dict = dict(complete=False, config={k: v for k, v in cfg.items()}, notes=notes)
 
     def save(part: str):
         result.setdefault("parts_done", []).append(part)
-        result["elapsed_s"] = clock()
         result["targets"] = targets(result, cfg, args.quick)
-        write_json(path, result)
+        write_partial(args, NAME, result)
         print(f"[{NAME}] {part} done at {clock():.1f} s", flush=True)
 
     result["sparse_vs_dense"] = sparse_vs_dense(cfg)
@@ -406,7 +403,7 @@ def run(args: SectionArgs) -> dict:
         result["big"] = dict(error=str(err))
     save("big")
     result["eps_optimal"] = []
-    eps_optimal(cfg, clock, notes, result["eps_optimal"], lambda: write_json(path, result))
+    eps_optimal(cfg, clock, notes, result["eps_optimal"], lambda: write_partial(args, NAME, result))
     save("eps_optimal")
     result["complete"] = True
     result["targets"] = targets(result, cfg, args.quick)

@@ -1,29 +1,30 @@
-"""The GPU report: every benchmark section in one command, resumable across device calls.
+"""The GPU report: every benchmark section in one command, resumable across runs.
 
-    python -m experiments.bench.gpu_report [--quick] [--out benchmarks] [--only A,B]
-        [--time-budget SECONDS] [--archive PATH.tar.gz]
+    python -m experiments.bench.gpu_report [--only A,B] [--time-budget SECONDS] [--quick]
+        [--out benchmarks] [--force] [--stop-after FACTOR]
 
 Sections (:data:`SECTIONS`, in this order) run one at a time, each in its own Python process
 (``python -m <module> --out benchmarks/<device-slug> [--quick]``), so that a crash, an
-out-of-memory error or a time-out in one leaves the others running and every section starts
+out-of-memory error or a hang in one leaves the others running and every section starts
 with the whole accelerator. Each writes ``<section>.json`` (and a PNG where cheap) as soon as
-it finishes. A section whose ``<section>.json`` is already there (and complete: not run
-without its peer library) is skipped, so a second call over the same folder finishes what
-the first could not. A failed section leaves
-``<section>.error.json`` (exit status, time-out, the last lines of its output); a section
-that cannot run here (a peer library or a learner is missing) leaves
+it finishes. A section whose ``<section>.json`` is already there (and complete: not stopped
+early, not run without its peer library) is skipped, so running the report again over the
+same folder finishes what an earlier run could not. A failed section leaves
+``<section>.error.json`` (exit status, whether it was stopped, the last lines of its
+output); a section that cannot run here (a peer library or a learner is missing) leaves
 ``<section>.skipped.json``. Neither blocks a later retry.
 
-``--time-budget`` bounds the whole call: a section gets ``min(its cap, time left)`` and is
-not started when less than half its cap is left (recorded as skipped for time); smaller
-sections after it still run. ``report.json`` in the device folder lists what each call did.
-``--archive`` rewrites one ``.tar.gz`` of the device folder after every section (a device
-whose output folder returns few files gets everything in one file, even when the call is
-cut short). At the end the Markdown tables in ``docs/*.md`` are regenerated from the JSON
-(:mod:`benchmarks.make_tables`).
+Every section has an expected time (``expected_s``: seconds on one H100). ``--time-budget``
+bounds the whole run: a section is not started when less than half its expected time is
+left (recorded as skipped for time; shorter sections after it still run) and is stopped when
+the budget runs out. A section is also stopped after ``--stop-after`` times its expected time
+(default 4; a hang, or a device much slower than an H100). The *resumable* sections write
+their finished rows as they go and the next run continues them instead of starting over.
+``report.json`` in the device folder lists what each run did. At the end the Markdown tables
+in ``docs/*.md`` are regenerated from the JSON (:mod:`benchmarks.make_tables`).
 
 ``--quick`` runs every section on the CPU with tiny sizes (the test suite does this), so a
-GPU call never fails on a typo.
+GPU run never fails on a typo.
 """
 
 from __future__ import annotations
@@ -33,60 +34,76 @@ import collections
 import dataclasses
 import datetime
 import json
+import math
 import os
+import shlex
 import signal
 import subprocess
 import sys
-import tarfile
 import threading
 import time
 from pathlib import Path
 
-from experiments.bench.common import QUICK_XLA_FLAGS, have, slugify, write_json
+from experiments.bench.common import (
+    REPORT_COMMAND_ENV,
+    command_line,
+    have,
+    portable,
+    quick_xla_flags,
+    slugify,
+    write_json,
+)
 
 
 @dataclasses.dataclass(frozen=True)
 class Section:
     name: str
     module: str  # run as ``python -m module --out DIR [--quick]``
-    cap_s: int  # time cap on a GPU (seconds; the subprocess is killed after it)
-    call: int  # which GPU call it is planned for (docs/benchmarks.md): caps sum <= 480 s
+    expected_s: int  # expected seconds on one H100 (the time budget plans with it)
     about: str
+    resumable: bool = False  # writes rows as it goes; a later run continues them
+    estimate: bool = False  # expected_s not yet measured in one run of the whole section
     env: tuple[tuple[str, str], ...] = ()  # extra environment variables of its process
 
 
+# expected_s: the section's time in the committed H100 runs (benchmarks/nvidia-h100-80gb-hbm3,
+# report.json), rounded up; an estimate where no run did the whole section at once.
 SECTIONS: tuple[Section, ...] = (
-    Section("rejax_ppo", "experiments.bench.vs_rejax_ppo", 235, 1,
-            "PPO 500k steps on CartPole-v1 vs rejax at 1/16/256/1024 seeds; kernel counts"),
-    Section("rejax_dqn", "experiments.bench.vs_rejax_dqn", 420, 2,
-            "DQN 100k steps on CartPole-v1 vs rejax at 1/16/256/1024 seeds; kernel counts"),
-    Section("pqn", "experiments.bench.pqn", 60, 1,
+    Section("rejax_ppo", "experiments.bench.vs_rejax_ppo", 170,
+            "PPO 500k steps on CartPole-v1 vs rejax at 1/16/256/1024 seeds; kernel counts",
+            resumable=True),
+    Section("rejax_dqn", "experiments.bench.vs_rejax_dqn", 600,
+            "DQN 100k steps on CartPole-v1 vs rejax at 1/16/256/1024 seeds; kernel counts",
+            resumable=True, estimate=True),
+    Section("pqn", "experiments.bench.pqn", 45,
             "PQN vs DQN vs PPO: wall-clock to a greedy 475 on CartPole-v1, 16 seeds"),
-    Section("tabular", "experiments.bench.tabular", 40, 1,
+    Section("tabular", "experiments.bench.tabular", 30,
             "tabular Q-learning steps/s at 1..131072 seeds vs a NumPy loop"),
-    Section("workflow", "experiments.bench.workflow", 100, 1,
+    Section("workflow", "experiments.bench.workflow", 90,
             "segments + progress overhead vs the fused program; compile-cache relaunch",
             # it launches `jaxrl train` processes while holding the device itself
             env=(("XLA_PYTHON_CLIENT_PREALLOCATE", "false"),)),
-    Section("mjx_ppo_ant", "experiments.bench.mjx_ppo_ant", 380, 3,
-            "PPO Ant vs brax's trainer, 3 seeds: speed, compile, first epoch, return"),
-    Section("mjx_seeds", "experiments.bench.mjx_seeds", 100, 3,
+    Section("mjx_ppo_ant", "experiments.bench.mjx_ppo_ant", 520,
+            "PPO Ant vs brax's trainer, 3 seeds: speed, compile, first epoch, return",
+            resumable=True, estimate=True),
+    Section("mjx_seeds", "experiments.bench.mjx_seeds", 85,
             "8 seeds of Ant PPO in one program vs 1 seed (wall-clock)"),
-    Section("vi_unroll", "experiments.bench.vi_unroll", 30, 1,
+    Section("vi_unroll", "experiments.bench.vi_unroll", 10,
             "value iteration with unroll: one large dense MDP vs NumPy"),
-    Section("mjx_ppo_humanoid", "experiments.bench.mjx_ppo_humanoid", 420, 4,
-            "PPO Humanoid vs brax's trainer, 3 seeds: speed, compile, first epoch, return"),
-    Section("mjx_sac", "experiments.bench.mjx_sac", 300, 6,
-            "SAC Hopper vs brax's trainer, 2 seeds"),
-    Section("dp_solvers", "experiments.bench.dp_solvers", 180, 5,
+    Section("mjx_ppo_humanoid", "experiments.bench.mjx_ppo_humanoid", 780,
+            "PPO Humanoid vs brax's trainer, 3 seeds: speed, compile, first epoch, return",
+            resumable=True, estimate=True),
+    Section("mjx_sac", "experiments.bench.mjx_sac", 300,
+            "SAC Hopper vs brax's trainer, 2 seeds", resumable=True, estimate=True),
+    Section("dp_solvers", "experiments.bench.dp_solvers", 90,
             "DP solvers to an eps-optimal policy; S = 2^24; sparse vs dense with unroll"),
-    Section("suite", "experiments.bench.suite", 300, 5,
+    Section("suite", "experiments.bench.suite", 200,
             "classic-control suite, every agent, 16 seeds"),
-    Section("mjx_env", "experiments.bench.mjx_env", 180, 6,
+    Section("mjx_env", "experiments.bench.mjx_env", 180,
             "raw and wrapped MJX env steps/s at 4096 envs, Ant and Humanoid, vs brax"),
 )  # fmt: skip
 BY_NAME = {s.name: s for s in SECTIONS}
-QUICK_CAP_S = 1200  # per section in --quick mode (CPU compile times dominate)
+QUICK_EXPECTED_S = 300  # per section in --quick mode (CPU compile times dominate)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -94,8 +111,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="CPU, tiny sizes (smoke run)")
     p.add_argument("--out", type=Path, default=Path("benchmarks"), help="root of device folders")
     p.add_argument("--only", default=None, help="comma-separated sections (default: all)")
-    p.add_argument("--time-budget", type=float, default=float("inf"), help="seconds, whole call")
-    p.add_argument("--archive", type=Path, default=None, help="tar.gz of the device folder")
+    p.add_argument("--time-budget", type=float, default=float("inf"), help="seconds, whole run")
+    p.add_argument("--stop-after", type=float, default=4.0, metavar="FACTOR",
+                   help="stop a section after FACTOR x its expected time (0: never)")  # fmt: skip
     p.add_argument("--force", action="store_true", help="rerun sections whose JSON exists")
     p.add_argument("--docs", type=Path, default=Path("docs"), help="docs to regenerate tables in")
     p.add_argument("--no-tables", action="store_true", help="do not regenerate the docs tables")
@@ -111,16 +129,24 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         args.sections = list(SECTIONS)
     if args.time_budget <= 0:
         raise SystemExit("--time-budget must be > 0 seconds")
+    if args.stop_after < 0:
+        raise SystemExit("--stop-after must be >= 0 (0: never stop a section)")
     return args
 
 
-def child_env(quick: bool) -> dict[str, str]:
+def child_env(quick: bool, command: str | None = None) -> dict[str, str]:
+    """The sections' environment: the checkout on ``PYTHONPATH``, the report's ``command``
+    (recorded in each section's JSON); ``--quick``: the CPU backend and, since the backend is
+    the CPU, the quick CPU compiler flags."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     root = str(Path(__file__).resolve().parents[2])
     env["PYTHONPATH"] = os.pathsep.join(x for x in (root, env.get("PYTHONPATH", "")) if x)
-    if quick:
+    if command is not None:
+        env[REPORT_COMMAND_ENV] = command
+    if quick:  # the CPU backend, hence its quick compiler flags
         env["JAX_PLATFORMS"] = "cpu"
-        env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {QUICK_XLA_FLAGS}".strip()
+        flags = quick_xla_flags(env["JAX_PLATFORMS"])
+        env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {flags}".strip()
     return env
 
 
@@ -133,9 +159,13 @@ def detect_slug(env: dict[str, str]) -> str:
     return slugify(out.stdout.strip().splitlines()[-1])
 
 
-def run_section(section: Section, folder: Path, quick: bool, timeout: float, env) -> dict:
-    """Run one section in a subprocess; stream its output; record errors."""
-    cmd = [sys.executable, "-m", section.module, "--out", str(folder)] + (["--quick"] * quick)
+def run_section(
+    section: Section, folder: Path, quick: bool, timeout: float | None, env: dict[str, str]
+) -> dict:
+    """Run one section in a subprocess (stopped after ``timeout`` seconds; None: never);
+    stream its output; record errors."""
+    args = ["-m", section.module, "--out", str(folder)] + (["--quick"] * quick)
+    cmd = [sys.executable, *args]
     tail: collections.deque[str] = collections.deque(maxlen=80)
     t0 = time.perf_counter()
     proc = subprocess.Popen(
@@ -157,15 +187,18 @@ def run_section(section: Section, folder: Path, quick: bool, timeout: float, env
         timed_out = True
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
+    except KeyboardInterrupt:  # the section runs in a session of its own: stop it as well
+        os.killpg(proc.pid, signal.SIGKILL)
+        raise
     reader.join(timeout=10)
     elapsed = time.perf_counter() - t0
     status = outcome(folder, section.name, proc.returncode)
     error_path = folder / f"{section.name}.error.json"
     if status == "error":
         write_json(error_path, {
-            "section": section.name, "command": " ".join(cmd), "returncode": proc.returncode,
-            "timed_out": timed_out, "timeout_s": timeout, "elapsed_s": elapsed,
-            "output_tail": list(tail),
+            "section": section.name, "command": shlex.join(["python", *map(portable, args)]),
+            "returncode": proc.returncode, "timed_out": timed_out, "timeout_s": timeout,
+            "elapsed_s": elapsed, "output_tail": [scrub_paths(x) for x in tail],
         })  # fmt: skip
     elif error_path.exists():
         error_path.unlink()
@@ -191,19 +224,30 @@ def finished(path: Path) -> bool:
         return False
 
 
-def archive(folder: Path, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with tarfile.open(tmp, "w:gz") as tar:
-        tar.add(folder, arcname=folder.name)
-    os.replace(tmp, path)
+def scrub_paths(text: str) -> str:
+    """``text`` (a line of a section's output) without the folders of this machine: the
+    current directory becomes ``.``, the Python installation ``<python>``, the home ``~``."""
+    for path, name in ((Path.cwd(), "."), (Path(sys.prefix), "<python>"),
+                       (Path(sys.base_prefix), "<python>"), (Path.home(), "~")):  # fmt: skip
+        if str(path) not in ("", "/"):
+            text = text.replace(str(path), name)
+    return text
+
+
+def section_timeout(section: Section, left: float, quick: bool, stop_after: float) -> float | None:
+    """Seconds a section may run: what is left of the budget, and at most ``stop_after`` x its
+    expected time (0: no such limit); None when neither bounds it."""
+    expected = QUICK_EXPECTED_S if quick else section.expected_s
+    limit = min(left, stop_after * expected if stop_after > 0 else math.inf)
+    return None if math.isinf(limit) else limit
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
     args = parse_args(argv)
     args.started = datetime.datetime.now(datetime.UTC).isoformat()
+    args.command = command_line(argv, "experiments.bench.gpu_report")
     start = time.perf_counter()
-    env = child_env(args.quick)
+    env = child_env(args.quick, args.command)
     slug = "cpu" if args.quick else detect_slug(env)  # --quick: JAX_PLATFORMS=cpu (child_env)
     folder = args.out / slug
     folder.mkdir(parents=True, exist_ok=True)
@@ -212,31 +256,29 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for section in args.sections:
         done = folder / f"{section.name}.json"
         left = args.time_budget - (time.perf_counter() - start)
-        cap = QUICK_CAP_S if args.quick else section.cap_s
+        expected = QUICK_EXPECTED_S if args.quick else section.expected_s
         if finished(done) and not args.force:
             entry = {"section": section.name, "status": "present"}
         elif not have(section.module):
             write_json(folder / f"{section.name}.skipped.json",
                        {"section": section.name, "skipped": f"no module {section.module}"})  # fmt: skip
             entry = {"section": section.name, "status": "skipped", "why": "module missing"}
-        elif left < 0.5 * cap:
+        elif left < 0.5 * expected:
             entry = {"section": section.name, "status": "skipped_for_time", "left_s": left}
         else:
-            print(f"== {section.name} (cap {min(cap, left):.0f} s): {section.about}", flush=True)
-            entry = run_section(section, folder, args.quick, min(cap, left), env)
+            timeout = section_timeout(section, left, args.quick, args.stop_after)
+            limit = "" if timeout is None else f", stopped after {timeout:.0f} s"
+            print(f"== {section.name} (expected {expected} s{limit}): {section.about}", flush=True)
+            entry = run_section(section, folder, args.quick, timeout, env)
         log.append(entry)
         print(f"== {section.name}: {entry['status']}"
               + (f" in {entry['elapsed_s']:.1f} s" if "elapsed_s" in entry else ""), flush=True)  # fmt: skip
         _write_log(folder, log, args)
-        if args.archive:
-            archive(folder, args.archive)
     if not args.no_tables:
         _tables(args)
     print(f"report done in {time.perf_counter() - start:.0f} s:")
     for e in log:
         print(f"  {e['section']:12s} {e['status']:16s} {e.get('elapsed_s', '')}")
-    if args.archive:
-        archive(folder, args.archive)
     return log
 
 
@@ -245,8 +287,8 @@ def _write_log(folder: Path, log: list[dict], args: argparse.Namespace) -> None:
     history = json.loads(path.read_text()).get("calls", []) if path.exists() else []
     if history and history[-1].get("started") == args.started:
         history = history[:-1]  # this call's own earlier entry
-    call = {"started": args.started, "quick": args.quick, "time_budget_s": args.time_budget,
-            "sections": log}  # fmt: skip
+    call = {"started": args.started, "command": args.command, "quick": args.quick,
+            "time_budget_s": args.time_budget, "sections": log}  # fmt: skip
     write_json(path, {"calls": history + [call]})
 
 
@@ -256,8 +298,8 @@ def _tables(args: argparse.Namespace) -> None:
 
         changed = make_tables.regenerate(args.out, args.docs)
         print(f"docs tables regenerated: {', '.join(map(str, changed)) or 'no change'}")
-    except Exception as e:  # the JSON is what matters; tables can be redone locally
-        print(f"docs tables not regenerated: {type(e).__name__}: {e}")
+    except Exception as e:  # the JSON is what matters; `make_tables.py` redoes the tables
+        print(f"docs tables NOT regenerated: {type(e).__name__}: {e}", file=sys.stderr)
 
 
 if __name__ == "__main__":

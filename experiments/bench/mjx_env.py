@@ -152,9 +152,7 @@ def run(args: SectionArgs) -> dict:
     with_brax = have("brax")
     rows = measure(c, with_brax)
     _plot(rows, args.out / "mjx_env.png")
-    sizes = " ".join(f"{k}={v}" for k, v in c.items())
-    result = {"rows": rows, "complete": with_brax,
-              "command_detail": f"python -m experiments.bench.mjx_env ({sizes})"}  # fmt: skip
+    result = {"rows": rows, "complete": with_brax, "sizes": c}
     if not with_brax:
         result["note"] = "skipped: no brax (jaxrl only)"
     return result

@@ -9,13 +9,14 @@ PPO/SAC vs brax's trainers on MJX with brax's published settings
 * ``mjx_seeds``: 8 seeds of Ant PPO as one ``jit(vmap(train))`` program vs 1 seed
   (4 updates = 1.3M env steps per seed), wall-clock of the compiled program.
 
-The budgets are what fits the sections' time caps on one H100 (brax's published budget is
-50M steps for Ant/Humanoid PPO): throughput, compile time and time to the first epoch do
-not depend on the budget; the evaluation returns compare the libraries at that budget only.
+The budgets are a fraction of brax's published ones (50M steps for Ant/Humanoid PPO), so the
+sections run in minutes: throughput, compile time and time to the first epoch do not depend
+on the budget; the evaluation returns compare the libraries at that budget only, and the
+return target says *inconclusive* below the published budget or the seeds it asks.
 
 A row is one library's run of one seed (seed 0 of jaxrl, seed 0 of brax, seed 1 of jaxrl,
 ...). The three trainer sections write ``<section>.json`` with ``complete: false`` after
-every row, so a section killed at its time cap keeps what it finished. The next run of the
+every row, so a section stopped before its end keeps what it finished. The next run of the
 section resumes from that file: when it is ``complete: false``, of the same ``--quick``
 setting, and every row has this run's algorithm, env and planned env steps
 (:func:`experiments.bench.mjx_brax.env_steps`), its rows are kept and only the missing
@@ -108,25 +109,39 @@ def _summary(rows: list[dict]) -> dict:
     return out
 
 
+def published_budget(algo: str, env: str) -> int:
+    """brax's published env-step budget of ``algo`` on ``env`` (:mod:`experiments.mjx.configs`):
+    what the return target asks (a return at a smaller budget does not settle it)."""
+    return (ppo_settings if algo == "ppo" else sac_settings)(env).num_timesteps
+
+
 def _targets(summary: dict, algo: str, env: str) -> dict:
+    """The targets of one (algo, env) from :func:`_summary`. The return target asks for
+    :data:`SEEDS` (SAC: :data:`SAC_SEEDS`) seeds of each library at brax's published budget
+    and is *inconclusive* on less; the warm-cache first epoch compares both libraries' first
+    warm-cache rows (pending until both have one)."""
     ours, theirs = summary.get(f"{algo}/{env}/jaxrl"), summary.get(f"{algo}/{env}/brax")
     if ours is None or theirs is None:
         return {}
     speed = ours["steady_env_steps_per_s"] / theirs["steady_env_steps_per_s"]
     ret, peer_ret = ours["eval_return_mean"], theirs["eval_return_mean"]
     first = ours["time_to_first_epoch_s_cold"] / theirs["time_to_first_epoch_s_cold"]
-    warm = ours["time_to_first_epoch_s_warm"]
-    first_warm = warm / theirs["time_to_first_epoch_s_cold"] if warm else None
-    name, seeds = f"{algo.upper()} {env}", ours["seeds"]
+    warm, peer_warm = ours["time_to_first_epoch_s_warm"], theirs["time_to_first_epoch_s_warm"]
+    first_warm = warm / peer_warm if warm and peer_warm else None
+    name = f"{algo.upper()} {env}"
+    seeds = min(ours["seeds"], theirs["seeds"])
+    evidence = dict(seeds=seeds, seeds_asked=SEEDS if algo == "ppo" else SAC_SEEDS,
+                    budget=min(ours["env_steps"], theirs["env_steps"]),
+                    budget_asked=published_budget(algo, env))  # fmt: skip
     out = {
         f"{algo}_{env}_return": target(
             f"{name}: greedy eval return vs brax, {seeds} seeds, {ours['env_steps']:,} steps",
-            ">= brax", ret, ret >= peer_ret, peer=peer_ret),
+            ">= brax", ret, ret >= peer_ret, peer=peer_ret, **evidence),
         f"{algo}_{env}_first_epoch": target(
             f"{name}: time to the first finished epoch vs brax (both cold)", "<= 0.5x",
             first, first <= 0.5),
         f"{algo}_{env}_first_epoch_cached": target(
-            f"{name}: time to the first epoch, jaxrl with a warm compile cache vs brax cold",
+            f"{name}: time to the first epoch vs brax, both with a warm compile cache",
             "<= 0.5x", first_warm, None if first_warm is None else first_warm <= 0.5),
     }  # fmt: skip
     if algo == "ppo":
@@ -260,4 +275,4 @@ def run_seeds(args: SectionArgs) -> dict:
     }
 
 
-__all__ = ["run_ppo_ant", "run_ppo_humanoid", "run_sac", "run_seeds"]
+__all__ = ["published_budget", "run_ppo_ant", "run_ppo_humanoid", "run_sac", "run_seeds"]

@@ -34,7 +34,7 @@ import numpy as np
 import optax
 
 from experiments import cli
-from experiments.bench.common import have, meta, write_json
+from experiments.bench.common import have, with_meta, write_json
 from experiments.bench.vs_rejax import EVAL_EPISODES, STEPS, ours, peer
 
 
@@ -132,11 +132,9 @@ def main(argv: list[str] | None = None) -> dict:
         row = evaluate_variant(peer("ppo", args.steps, args.episodes), args.seeds,
                                contextlib.nullcontext)  # fmt: skip
         rows.append({"lib": "rejax", "variant": "rejax", **row})
-    result = {**meta("ppo_schemes", False, time.perf_counter() - t0), "steps": args.steps,
-              "eval_episodes": args.episodes, "rows": rows}  # fmt: skip
-    result["command"] = f"python -m experiments.bench.ppo_schemes --seeds {args.seeds}" + (
-        f" --variants {args.variants}" if args.variants != ",".join(DEFAULT_VARIANTS) else ""
-    )
+    result = with_meta("ppo_schemes", False, time.perf_counter() - t0,
+                       {"steps": args.steps, "eval_episodes": args.episodes, "rows": rows},
+                       argv)  # fmt: skip
     write_json(args.out / "ppo_schemes.json", result)
     return result
 

@@ -25,7 +25,7 @@ from jaxrl.evaluate import evaluate
 ENV, GOAL = "CartPole-v1", 475.0
 AGENTS = ("pqn", "dqn", "ppo")
 SEEDS, SEGMENTS, EVAL_EPISODES, MAX_STEPS = 16, 20, 32, 500
-# quick: every learner, so that each one's GPU configuration is built and run before a GPU call
+# quick: every learner, so that each one's GPU configuration is built and run before a GPU run
 QUICK = dict(agents=AGENTS, seeds=2, segments=2, eval_episodes=2, max_steps=20)
 
 

@@ -32,6 +32,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 import envs
 from envs.tabular import garnet
 from experiments import cli
+from experiments.bench.common import with_meta, write_json
 from jaxrl import dp
 from jaxrl.agents import ppo
 from jaxrl.workflow.sweep import _make_batched, config_fn, plan_sweep, run_chunk
@@ -125,6 +126,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--dp-env", default=None)
     p.add_argument("--repeats", type=int, default=3)
     args = p.parse_args(argv)
+    t0 = time.perf_counter()
     all_devices = jax.devices()
     counts = args.devices or [n for n in (1, 2, 4, 8) if n <= len(all_devices)]
     if args.quick:
@@ -171,8 +173,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
         rows.append(row)
         print(json.dumps(row))
     args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / "bench_scaling.json", "w") as f:
-        json.dump({"device": all_devices[0].device_kind, "sizes": sizes, "rows": rows}, f, indent=1)
+    result = {"sizes": sizes, "rows": rows}
+    write_json(args.out / "bench_scaling.json",
+               with_meta("scaling", args.quick, time.perf_counter() - t0, result, argv))  # fmt: skip
     print("\n| N | sweep steps/s | eff. | equal | DP steps/s | eff. | VI sweeps/s | eff. |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:

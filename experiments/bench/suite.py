@@ -33,8 +33,7 @@ def run(args: SectionArgs) -> dict:
                 pairs=len(summaries),
             ),
         },  # fmt: skip
-        "command_detail": "python -m experiments.classic_control.suite "
-        + " ".join(QUICK if args.quick else FULL),
+        "suite_args": QUICK if args.quick else FULL,  # of classic_control.suite.main, in-process
     }
 
 

@@ -22,7 +22,6 @@ Writes ``DIR/tabular.json`` and ``DIR/tabular.png``.
 
 from __future__ import annotations
 
-import platform
 import time
 from pathlib import Path
 
@@ -121,9 +120,9 @@ def time_jax(env: TabularEnv, cfg: TabularConfig, num_seeds: int, repeats: int) 
 
 
 def measure(c: dict) -> dict:
-    """Every (mode, seed count) of ``c`` and the NumPy loop; the rows under ``"jax"``."""
+    """Every (mode, seed count) of ``c`` and the NumPy loop; the rows of each mode under
+    ``"modes"`` (the device and JAX version are the section's, :func:`common.meta`)."""
     env = make_env()
-    device = jax.devices()[0].device_kind
     np_sps, np_ret = numpy_q_learning(env, c["numpy_steps"])
     print(f"NumPy loop: {np_sps:.3g} steps/s (mean return of the last 20 episodes {np_ret:.1f})")
     cfgs = configs(c)
@@ -137,12 +136,10 @@ def measure(c: dict) -> dict:
                   f"{r['run_s']:.4f} s, {r['steps_per_s']:.3g} steps/s "
                   f"({r['speedup_vs_numpy']:.1f}x NumPy)", flush=True)  # fmt: skip
     return {
-        "device": device, "backend": jax.default_backend(), "jax_version": jax.__version__,
-        "host": platform.node(),
         "env": f"{SIZE}x{SIZE} gridworld, TabularEnv (time limit {TIME_LIMIT})",
         "algorithm": f"q_learning, epsilon {EPSILON}, alpha {ALPHA}",
         "args": {k: str(v) for k, v in c.items()},
-        "numpy_steps_per_s": np_sps, "jax": rows,
+        "numpy_steps_per_s": np_sps, "modes": rows,
     }  # fmt: skip
 
 
@@ -152,15 +149,16 @@ def plot(result: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows, np_sps = result["jax"], result["numpy_steps_per_s"]
+    rows, np_sps = result["modes"], result["numpy_steps_per_s"]
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for mode, label in (("steps", "jaxrl step mode"), ("episodes", "jaxrl episode mode")):
         if rows.get(mode):
             ax.plot([r["num_seeds"] for r in rows[mode]], [r["steps_per_s"] for r in rows[mode]],
                     "o-", label=label)  # fmt: skip
     ax.axhline(np_sps, color="k", ls="--", label=f"NumPy loop ({np_sps:.2g} steps/s)")
+    device = jax.devices()[0].device_kind
     ax.set(yscale="log", xlabel="parallel seeds", ylabel="environment steps / s",
-           title=f"Tabular Q-learning, {SIZE}x{SIZE} gridworld ({result['device']})")  # fmt: skip
+           title=f"Tabular Q-learning, {SIZE}x{SIZE} gridworld ({device})")  # fmt: skip
     ax.set_xscale("log", base=2)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
@@ -172,7 +170,7 @@ def plot(result: dict, path: Path) -> None:
 def run(args: SectionArgs) -> dict:
     result = measure(QUICK if args.quick else FULL)
     plot(result, args.out / f"{NAME}.png")
-    best = max(result["jax"]["steps"], key=lambda r: r["num_seeds"])
+    best = max(result["modes"]["steps"], key=lambda r: r["num_seeds"])
     result["targets"] = {
         "tabular_steps_per_s": target(
             f"tabular Q-learning env steps/s at {best['num_seeds']:,} seeds", ">= 2e9",
@@ -181,7 +179,6 @@ def run(args: SectionArgs) -> dict:
             "tabular Q-learning vs the NumPy loop", ">= 10,000x",
             best["speedup_vs_numpy"], best["speedup_vs_numpy"] >= 1e4),
     }  # fmt: skip
-    result["command_detail"] = "python -m experiments.bench.tabular" + " --quick" * args.quick
     return result
 
 

@@ -20,7 +20,7 @@ libraries: kernels per environment step (the rollout loop, ``num_steps`` iterati
 SGD step (the minibatch loop) for PPO; per iteration of the training loop for DQN.
 
 A row is one library's program at one seed count (or one PPO variant). The section writes
-``rejax_<algo>.json`` with ``complete: false`` after every row, so a run cut at its time cap
+``rejax_<algo>.json`` with ``complete: false`` after every row, so a run stopped early
 keeps what it finished, and the next run resumes from that file: when it is ``complete:
 false``, of the same ``--quick`` setting, algorithm, step budget and evaluation episodes,
 and every row has a planned variant, its rows (and the kernel counts of the libraries whose

@@ -218,9 +218,15 @@ def print_launches(la: dict) -> None:
           f"(trace+compile phase {la['compile_phase_speedup']:.1f}x)")  # fmt: skip
 
 
+def device_name() -> str:
+    import jax
+
+    return f"{jax.devices()[0].device_kind} x{jax.device_count()}"
+
+
 def print_steady(result: dict) -> None:
     rows, args = result["steady_state"], result["args"]
-    print(f"\nSteady state ({result['device']}; {args['algo']} on {args['env']}, "
+    print(f"\nSteady state ({device_name()}; {args['algo']} on {args['env']}, "
           f"{args['num_seeds']} seeds, {rows[0]['num_updates']} updates, segments of "
           f"{rows[0]['segment_updates']}):")  # fmt: skip
     print("| mode | compile s | run s | env steps/s | overhead | w/o the final checkpoint |")
@@ -276,7 +282,7 @@ def plot(result: dict, path: Path) -> None:
     ax.barh([r["mode"] for r in rows], [r["env_steps_per_s"] for r in rows], color="C0")
     ax.set_xlabel("env steps / s (steady state)")
     ax.invert_yaxis()
-    ax.set_title(result["device"])
+    ax.set_title(device_name())
     if "launches" in result:
         ax = axes[0, 1]
         la = result["launches"]
@@ -293,12 +299,9 @@ def plot(result: dict, path: Path) -> None:
 def measure(args: Settings, save=None) -> dict:
     """Both measurements (launches first); prints their tables, calls ``save(result)`` after
     each step, returns the result of the section (``targets`` included)."""
-    import jax
-
-    device = f"{jax.devices()[0].device_kind} x{jax.device_count()}"
-    # ("complete": False makes gpu_report run the section again on its next call)
-    result = {"device": device, "args": dataclasses.asdict(args), "partial": True,
-              "complete": False}  # fmt: skip
+    # ("complete": False makes gpu_report run the section again on its next run; the device
+    # and its count are the section's provenance, common.meta)
+    result = {"args": dataclasses.asdict(args), "partial": True, "complete": False}
 
     def step():
         result["targets"] = targets(result)
