@@ -412,6 +412,35 @@ def render_vi_unroll(js: dict) -> str:
     )  # fmt: skip
 
 
+def render_test_run(js: dict) -> str:
+    """``experiments.bench.test_run``: one row per recorded run of the suite."""
+    header = ["command", "passed", "failed", "errors", "skipped", "pytest s", "wall s"]
+    keys = ["passed", "failed", "errors", "skipped", "pytest_s", "wall_s"]
+    return table(header, [[f"`{r['ran']}`", *[r[k] for k in keys]] for r in js["rows"]])
+
+
+def render_determinism(js: dict) -> str:
+    """``experiments.bench.determinism``: repeats bit for bit, and the deterministic-ops cost
+    (steady-state median against the same workload with XLA's defaults)."""
+    default = {r["workload"]: r.get("median_s") for r in js["rows"] if r["mode"] == "default"}
+    header = ["workload", "XLA_FLAGS", "seeds", "env steps", "runs compared", "bit for bit",
+              "compile s", "median s", "vs default"]  # fmt: skip
+    rows = []
+    for r in js["rows"]:
+        if "error" in r:
+            rows.append([r["workload"], r["xla_flags"] or "-", *["-"] * 6, f"error: {r['error']}"])
+            continue
+        base = default.get(r["workload"])
+        ratio = f"{r['median_s'] / base:.2f}x" if base else "-"
+        rows.append([r["workload"], f"`{r['xla_flags']}`" if r["xla_flags"] else "(defaults)",
+                     r["seeds"], r["total_timesteps"], r["repeats"],
+                     "yes" if r["bit_for_bit"] else f"no (max diff {r['max_abs_diff']:.3g})",
+                     r["compile_s"], r["median_s"], ratio])  # fmt: skip
+    earlier = js.get("earlier_commands") or []
+    note = "".join(f"Rows kept from an earlier run: `{c}`.\n\n" for c in earlier)
+    return note + table(header, rows)
+
+
 def render_dp_solvers(js: dict) -> str:
     """The renderer of ``experiments.bench.dp_solvers`` (the section owns its tables)."""
     module = "experiments.bench.dp_solvers"
@@ -437,6 +466,8 @@ RENDERERS: dict[str, Callable[[dict], str]] = {
     "suite": render_suite,
     "vi_unroll": render_vi_unroll,
     "dp_solvers": render_dp_solvers,
+    "test_run": render_test_run,
+    "determinism": render_determinism,
 }
 
 

@@ -30,9 +30,12 @@ pytestmark = [
 ]
 
 # A tiny PPO budget: 4 updates of 8 envs x 32 steps, each update one segment (a checkpoint).
+# Episodes are truncated at 50 steps, so that every run finishes training episodes (also on
+# HalfCheetah, which never terminates) and an evaluation is 50 steps, not 1,000.
 TINY = ["--algo", "ppo", "--num-seeds", "2", "--total-timesteps", "1024", "--num-envs", "8",
         "--unroll-length", "32", "--segment-updates", "1", "--eval-every", "2",
-        "--eval-episodes", "2", "--no-progress", "--no-plots"]  # fmt: skip
+        "--eval-episodes", "2", "--env-kwargs", "max_steps=50", "--no-progress",
+        "--no-plots"]  # fmt: skip
 # On the CPU, MJX's nested scans compile in about 2/3 of the time without loop-invariant code
 # motion (a generic HLO pass: the programs compute the same).
 FAST = {"xla_disable_hlo_passes": "while-loop-invariant-code-motion"}
@@ -49,6 +52,7 @@ def _check_outputs(run_dir, env: str) -> None:
     assert summary["complete"] and summary["diverged_runs"] == 0 and summary["num_runs"] == 2
     (config,) = summary["configs"]
     assert config["finished"] == 2 and np.isfinite(config["mean"])
+    assert config["eval"]["evaluated"] == 2 and np.isfinite(config["eval"]["mean"])
     assert (run_dir / "final" / "chunk_0000").is_dir()
     assert main(["eval", str(run_dir), "--episodes", "2"]) == 0
     evaluated = json.loads((run_dir / "eval.json").read_text())
@@ -56,7 +60,7 @@ def _check_outputs(run_dir, env: str) -> None:
     policy = jaxrl.load_policy(run_dir, run=1)
     import envs
 
-    e, params = envs.make(env)
+    e, params = envs.make(env, max_steps=50)
     obs, _ = e.reset(jax.random.key(0), params)
     action = np.asarray(policy(obs))
     assert action.shape == e.action_space(params).shape and np.all(np.isfinite(action))

@@ -7,7 +7,9 @@ Each workload (PPO on CartPole-v1 at its suite settings and DQN on CartPole-v1 a
 settings but 100k steps, each with 16 seeds in one ``jit(vmap(train))`` program; PPO on MJX
 Hopper with brax-sized batches, 4 updates) is compiled
 and run ``repeats`` times in a child process, once with XLA's defaults and once with
-``XLA_FLAGS=--xla_gpu_deterministic_ops=true``. Recorded per workload and mode: whether every
+``XLA_FLAGS=--xla_gpu_deterministic_ops=true``. ``--only`` reruns some workloads and keeps
+the other rows of this device's JSON (``earlier_commands`` names what measured them).
+Recorded per workload and mode: whether every
 repeat's final carry equals the first's bit for bit (and the largest difference if not), the
 compile time and the median steady-state time of one run. On a CPU the flag does nothing
 (XLA:CPU is deterministic): ``--quick`` is a smoke run of the mechanism. Writes
@@ -26,7 +28,7 @@ import time
 from typing import Any
 
 from experiments import cli
-from experiments.bench.common import device_slug, quick_xla_flags, with_meta, write_json
+from experiments.bench.common import quick_xla_flags, with_meta, write_json
 
 NAME = "determinism"
 WORKLOADS = ("ppo_cartpole", "dqn_cartpole", "ppo_hopper")
@@ -129,6 +131,19 @@ def _run_child(workload: str, mode: str, repeats: int, quick: bool, out: str) ->
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _kept_rows(path, rerun: list[str], quick: bool) -> tuple[list[dict], list[str]]:
+    """Rows of an earlier run of this device's JSON (same ``--quick``) for the workloads not
+    run again now, and the commands that measured them: ``--only`` adds to a record."""
+    if not path.exists():
+        return [], []
+    previous = json.loads(path.read_text())
+    if previous.get("quick") != quick:
+        return [], []
+    kept = [r for r in previous.get("rows", []) if r["workload"] not in rerun]
+    commands = [*previous.get("earlier_commands", []), previous.get("command")] if kept else []
+    return kept, commands
+
+
 def main(argv: list[str] | None = None) -> dict | None:
     p = cli.parser(__doc__, __spec__.name, out=cli.REQUIRED, quick="tiny sizes (CPU smoke run)")
     p.add_argument("--child", choices=WORKLOADS, help=argparse.SUPPRESS)
@@ -139,17 +154,18 @@ def main(argv: list[str] | None = None) -> dict | None:
         print(json.dumps(_child(a.child, a.repeats, a.quick)), flush=True)
         return None
     t0 = time.perf_counter()
-    rows = []
     path = a.out / f"{NAME}.json"
+    rows, earlier = _kept_rows(path, a.only, a.quick)
     for workload in a.only:
         for mode in MODES:
             row = {"workload": workload, "mode": mode, "xla_flags": MODES[mode]}
             row.update(_run_child(workload, mode, a.repeats, a.quick, str(a.out)))
             rows.append(row)
             print(json.dumps(row), flush=True)
-            partial = {"rows": rows, "complete": False}
+            partial = {"rows": rows, "complete": False, "earlier_commands": earlier}
             write_json(path, with_meta(NAME, a.quick, time.perf_counter() - t0, partial, argv))
-    result = {"rows": rows, "complete": True, "device_slug_checked": device_slug()}
+    done = {r["workload"] for r in rows if "error" not in r}
+    result = {"rows": rows, "complete": done >= set(WORKLOADS), "earlier_commands": earlier}
     write_json(path, with_meta(NAME, a.quick, time.perf_counter() - t0, result, argv))
     return result
 
