@@ -98,3 +98,25 @@ def test_tabular_summarize_chunks_agree_with_one_aggregate():
         np.testing.assert_allclose(got.mean, whole.mean)
         np.testing.assert_allclose(got.iqm, whole.iqm)
         np.testing.assert_array_equal(got.num_diverged, 0)
+
+
+MACHINE_PATH = re.compile(r"(?<![\w.~])/(?:work|root|home|opt|mnt|scratch|Users)/\w")
+
+
+def test_no_committed_file_names_a_folder_of_a_machine():
+    """Code, docs and data name paths inside the repository (or a user's own), never a folder
+    of the machine they were written on."""
+    import subprocess
+
+    listed = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True)
+    if listed.returncode != 0:
+        pytest.skip("not a git checkout")
+    bad = []
+    for name in listed.stdout.splitlines():
+        path = ROOT / name
+        if path.suffix in (".png", ".npz") or not path.is_file():
+            continue
+        for i, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            if MACHINE_PATH.search(line) and "MACHINE_PATH" not in line:
+                bad.append(f"{name}:{i}: {line.strip()[:100]}")
+    assert bad == []

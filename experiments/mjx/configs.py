@@ -5,7 +5,7 @@ numbers drive both ``brax.training.agents.*.train`` (``.brax_kwargs()``) and jax
 (``.ppo_config()`` through ``PPOConfig.from_brax``, ``.sac_config()``). Sources:
 
 * Ant / Humanoid / HalfCheetah PPO and Hopper / Walker2d SAC: brax's training notebook
-  (``brax/training/learner.ipynb``; see ``/work/shared/REFERENCES.md``).
+  (``brax/training/learner.ipynb`` in the brax repository).
 * Hopper / Walker2d PPO: not published by brax; ours, HalfCheetah's settings with
   Ant's discount (0.97) and 4096 envs (untuned).
 
