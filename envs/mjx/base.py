@@ -25,10 +25,10 @@ import flax.struct
 import jax
 import jax.numpy as jnp
 import mujoco
-from mujoco import mjx
 
 from envs.core import Environment, StepResult
 from envs.mjx.assets import init_qpos, load_mj_model, unbounded_ranges
+from envs.mjx.quiet_import import mjx
 from envs.spaces import Box
 
 

@@ -14,9 +14,9 @@ import math
 import flax.struct
 import jax
 import jax.numpy as jnp
-from mujoco import mjx
 
 from envs.mjx.base import HealthyParams, MJXEnv, reset_qvel_normal
+from envs.mjx.quiet_import import mjx
 
 
 @flax.struct.dataclass

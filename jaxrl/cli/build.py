@@ -95,6 +95,7 @@ def make_trainer_fn(spec):
     env, env_params = make_env(spec.env, spec.env_kwargs)
     if not spec.eval_every:
         return lambda cfg: algo.make_train(cfg, env, env_params)
+    from jaxrl.cli.preflight import EVAL_MAX_STEPS
     from jaxrl.evaluate import with_evaluation
 
     make_policy = policy_maker(algo)
@@ -102,7 +103,9 @@ def make_trainer_fn(spec):
     def make(cfg):
         trainer = algo.make_train(cfg, env, env_params)
         act = make_policy(cfg, env, env_params)
-        return with_evaluation(trainer, act, env, env_params, spec.eval_every, spec.eval_episodes)
+        return with_evaluation(
+            trainer, act, env, env_params, spec.eval_every, spec.eval_episodes, EVAL_MAX_STEPS
+        )
 
     return make
 

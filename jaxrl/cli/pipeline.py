@@ -89,10 +89,11 @@ def run_chunk(driver, c: int) -> dict[str, np.ndarray]:
     t0, c0 = time.perf_counter(), driver._compile_total()
     prior = 0.0
     if driver.spec.fused:
-        if driver.progress:
-            driver.progress.start_chunk(c)
         if driver.main:  # (process 0 owns metrics.csv)
             driver.log.truncate(driver.committed)
+        if driver.progress:
+            driver.progress.start_chunk(c)
+            driver.progress.start_clock(driver._compile_total)
         carry, metrics = seg.run_fused(inputs)
         driver._mark_train_start()
         history = {k: v[:n] for k, v in fetch(metrics).items()}
@@ -114,6 +115,7 @@ def run_chunk(driver, c: int) -> dict[str, np.ndarray]:
         if driver.progress:
             steps = history["env_steps"][:, -1].sum() if start and "env_steps" in history else 0
             driver.progress.start_chunk(c, start, float(steps))
+            driver.progress.start_clock(driver._compile_total)  # (the first segment is timed)
         driver._chunk_clock = (t0, c0, prior)
         carry = driver._segments(c, inputs, carry, history, start)
     elapsed = driver._chunk_elapsed((t0, c0, 0.0))  # this launch's time on the chunk

@@ -1,5 +1,7 @@
-"""Checks and figures before anything compiles: writable outputs, the size of a sweep and the
-disk it will take (``jaxrl train`` refuses, exit 2, when that exceeds the free space)."""
+"""Checks and figures before anything compiles: writable outputs, the size of a sweep, the
+disk it will take (``jaxrl train`` refuses, exit 2, when that exceeds the free space) and the
+env steps of its in-program evaluation against training's (a warning when evaluation's are
+more)."""
 
 from __future__ import annotations
 
@@ -17,6 +19,10 @@ import numpy as np
 # Bytes per (run, update, column) cell of the metrics: CSV text (~12), metrics.npz (8),
 # metrics.parquet (~8), the chunk's npz and checkpoint histories (4 each).
 CELL_BYTES = 36
+
+# The step limit of one in-program evaluation episode (``make_trainer_fn``'s
+# ``with_evaluation``), on top of the env's own time limit.
+EVAL_MAX_STEPS = 1000
 
 
 def format_bytes(n: float) -> str:
@@ -76,8 +82,82 @@ def check_run_dir(rd: Any, resume: bool, overwrite: bool) -> None:
 
 
 @dataclasses.dataclass(frozen=True)
+class EvalCost:
+    """Env steps of one run's training and of its in-program evaluation, from the config and
+    the env's time limit (nothing is compiled).
+
+    Evaluation: ``evaluations x episodes x episode_steps``, with ``episode_steps`` the env's
+    time limit capped at :data:`EVAL_MAX_STEPS`: an upper bound, as episodes that terminate
+    early stop early. Training: ``num_updates x`` the env steps of one update (``None``: the
+    learner's config does not say; ``train_bound``: an upper bound, as for tabular episodes).
+    """
+
+    eval_every: int
+    episodes: int  # per evaluation
+    episode_steps: int  # upper bound of one evaluation episode
+    num_updates: int
+    train_steps: int | None
+    train_bound: bool = False
+
+    @property
+    def evaluations(self) -> int:
+        """Every ``eval_every`` updates and after the last."""
+        return -(-self.num_updates // self.eval_every)
+
+    @property
+    def eval_steps(self) -> int:
+        return self.evaluations * self.episodes * self.episode_steps
+
+    @property
+    def ratio(self) -> float:
+        """Evaluation's env steps over training's (``nan``: training's unknown)."""
+        return self.eval_steps / self.train_steps if self.train_steps else math.nan
+
+    @property
+    def share(self) -> float:
+        """Evaluation's share of all env steps of a run (``nan``: training's unknown)."""
+        return self.ratio / (1 + self.ratio)
+
+    def describe(self) -> str:
+        where = (
+            f"{self.evaluations:,} evaluations x {self.episodes:,} episodes x up to "
+            f"{self.episode_steps:,} steps"
+        )
+        if self.train_steps is None:
+            return f"evaluation up to {self.eval_steps:,} ({where})"
+        bound = "up to " if self.train_bound else ""
+        return (
+            f"training {bound}{self.train_steps:,}, evaluation up to {self.eval_steps:,} "
+            f"({where}; {self.share:.0%} of all)"
+        )
+
+    def warning(self) -> str | None:
+        """One line when evaluation may take more env steps than training, else ``None``."""
+        if self.train_steps is None or self.eval_steps <= self.train_steps:
+            return None
+        per_eval = self.episodes * self.episode_steps
+        fits = self.train_steps // per_eval  # evaluations that fit in training's env steps
+        remedy = (
+            f"--eval-every {-(-self.num_updates // fits):,} or more keeps evaluation within "
+            "training's env steps"
+            if fits
+            else "one evaluation alone takes more env steps than training: lower --eval-episodes"
+        )
+        return (
+            f"evaluation may take up to {_ratio(self.ratio)}x the env steps of training "
+            f"({self.eval_steps:,} vs {self.train_steps:,} per run): ~{self.share:.0%} of the "
+            "run's time if an evaluation step costs what a training step does (estimated from "
+            f"env steps alone); {remedy} (docs/workflow.md, Evaluation)"
+        )
+
+
+def _ratio(x: float) -> str:
+    return f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
+
+
+@dataclasses.dataclass(frozen=True)
 class Estimate:
-    """The size of a run, computed from shapes only (nothing is compiled)."""
+    """The size of a run, computed from shapes and configs only (nothing is compiled)."""
 
     num_points: int
     num_seeds: int
@@ -87,6 +167,7 @@ class Estimate:
     checkpoint_bytes: int
     final_bytes: int
     metrics_bytes: int
+    evaluation: EvalCost | None = None  # the group where evaluation weighs most
 
     @property
     def runs(self) -> int:
@@ -98,12 +179,63 @@ class Estimate:
 
     def describe(self) -> str:
         groups = f", {self.num_groups} structural groups" if self.num_groups > 1 else ""
+        steps = ""
+        if self.evaluation:
+            which = " (the group where evaluation weighs most)" if self.num_groups > 1 else ""
+            steps = f"; env steps per run{which}: {self.evaluation.describe()}"
         return (
             f"{self.runs:,} runs ({self.num_points:,} configs x {self.num_seeds:,} seeds{groups}),"
-            f" up to {self.num_updates:,} updates each; disk ~{format_bytes(self.disk_bytes)} "
-            f"(checkpoints {format_bytes(self.checkpoint_bytes)}, final carries "
-            f"{format_bytes(self.final_bytes)}, metrics {format_bytes(self.metrics_bytes)})"
+            f" up to {self.num_updates:,} updates each{steps}; disk "
+            f"~{format_bytes(self.disk_bytes)} (checkpoints {format_bytes(self.checkpoint_bytes)}"
+            f", final carries {format_bytes(self.final_bytes)}, metrics "
+            f"{format_bytes(self.metrics_bytes)})"
         )
+
+    def warning(self) -> str | None:
+        """The evaluation warning (:meth:`EvalCost.warning`), if any."""
+        return self.evaluation.warning() if self.evaluation else None
+
+
+def episode_limit(env_params: Any) -> int | None:
+    """The time limit an env's params state: ``max_steps_in_episode`` (classic control,
+    tabular, gymnax) or ``max_steps`` (MJX); ``None`` when they name none."""
+    for name in ("max_steps_in_episode", "max_steps"):
+        value = getattr(env_params, name, None)
+        if value is not None and np.ndim(value) == 0:
+            return int(value)
+    return None
+
+
+def update_env_steps(config: Any, time_limit: int | None) -> tuple[int | None, bool]:
+    """``(env steps of one update of config's learner, whether that is an upper bound)``: its
+    ``steps_per_update`` (on- and off-policy learners, tabular step mode); REINFORCE's
+    ``num_envs x rollout_length``; a tabular episode's ``max_episode_steps`` or the env's
+    time limit if lower (a bound); ``None`` for a config that states none of these."""
+    from jaxrl.agents.reinforce import ReinforceConfig
+    from jaxrl.tabular import TabularConfig
+
+    if isinstance(config, TabularConfig) and config.num_steps is None:
+        return min(config.max_episode_steps, time_limit or config.max_episode_steps), True
+    if isinstance(config, ReinforceConfig):
+        return config.num_envs * config.rollout_length, False
+    steps = getattr(config, "steps_per_update", None)
+    return (steps if isinstance(steps, int) else None), False
+
+
+def eval_cost(
+    config: Any, num_updates: int, eval_every: int, eval_episodes: int, time_limit: int | None
+) -> EvalCost:
+    """:class:`EvalCost` of one run of ``config`` (``num_updates`` updates) evaluated every
+    ``eval_every`` updates on ``eval_episodes`` episodes of an env with ``time_limit``."""
+    per_update, bound = update_env_steps(config, time_limit)
+    return EvalCost(
+        eval_every,
+        eval_episodes,
+        min(time_limit or EVAL_MAX_STEPS, EVAL_MAX_STEPS),
+        num_updates,
+        None if per_update is None else num_updates * per_update,
+        bound,
+    )
 
 
 def _tree_bytes(tree: Any) -> int:
@@ -119,9 +251,12 @@ def _tree_bytes(tree: Any) -> int:
 def estimate_run(make_trainer, base_config: Any, grid: dict, opts: Any, spec: Any) -> Estimate:
     """Carry and metric shapes of one run per structural group (``jax.eval_shape``), scaled
     to the sweep: ``keep_checkpoints + 1`` checkpoints of the largest chunk (orbax keeps
-    the old ones until a new one is complete), every run's final carry, and the metrics."""
+    the old ones until a new one is complete), every run's final carry, and the metrics.
+    With ``spec.eval_every``, the :class:`EvalCost` of the group where evaluation weighs most
+    against training."""
     import jax
 
+    import envs
     from jaxrl.workflow.sweep import normalize_grid, points, structural_fields
 
     grid = normalize_grid(base_config, grid)
@@ -129,14 +264,21 @@ def estimate_run(make_trainer, base_config: Any, grid: dict, opts: Any, spec: An
     groups = points({n: grid[n] for n in structural})
     num_points = math.prod(len(v) for v in grid.values())
     per_group = num_points // max(1, len(groups))
-    carry_bytes, num_updates, columns = 0, 0, 0
+    time_limit = (
+        episode_limit(envs.make(spec.env, **spec.env_kwargs)[1]) if spec.eval_every else None
+    )
+    carry_bytes, num_updates, columns, costs = 0, 0, 0, []
     for static in groups:
-        trainer = make_trainer(dataclasses.replace(base_config, **static))
+        config = dataclasses.replace(base_config, **static)
+        trainer = make_trainer(config)
         carry = jax.eval_shape(trainer.init, jax.random.key(0))
         _, metrics = jax.eval_shape(trainer.update, carry)
         carry_bytes = max(carry_bytes, _tree_bytes(carry))
         num_updates = max(num_updates, trainer.num_updates)
         columns = max(columns, len(metrics) + len(grid) + 4)
+        if spec.eval_every:
+            every, episodes = spec.eval_every, spec.eval_episodes
+            costs.append(eval_cost(config, trainer.num_updates, every, episodes, time_limit))
     runs = num_points * spec.num_seeds
     chunk = min(spec.chunk_size or per_group * spec.num_seeds, per_group * spec.num_seeds)
     checkpoints = 0
@@ -147,8 +289,14 @@ def estimate_run(make_trainer, base_config: Any, grid: dict, opts: Any, spec: An
     metrics = runs * num_updates * columns * CELL_BYTES
     return Estimate(
         num_points, spec.num_seeds, len(groups), num_updates, carry_bytes, checkpoints,
-        final, metrics,
+        final, metrics, max(costs, key=_weight, default=None),
     )  # fmt: skip
+
+
+def _weight(cost: EvalCost) -> float:
+    """How much evaluation weighs: its ratio to training, or its env steps when training's
+    are unknown (as they are for every group of the learner then)."""
+    return cost.ratio if cost.train_steps else cost.eval_steps
 
 
 def folder_bytes(path: Path) -> int:
@@ -176,10 +324,15 @@ def check_disk(estimate: Estimate, run_dir: Path, force: bool) -> tuple[int, int
 
 
 __all__ = [
+    "EVAL_MAX_STEPS",
     "Estimate",
+    "EvalCost",
     "check_disk",
     "check_run_dir",
     "check_writable",
+    "episode_limit",
     "estimate_run",
+    "eval_cost",
     "format_bytes",
+    "update_env_steps",
 ]

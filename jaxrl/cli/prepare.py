@@ -62,7 +62,8 @@ def print_config(driver) -> None:
 
 
 def preflight(driver) -> None:
-    """Print the size of the run; refuse a disk estimate over the free space (``--force``)."""
+    """Print the size of the run (and a warning when evaluation may outweigh training); refuse
+    a disk estimate over the free space (``--force``)."""
     from jaxrl.cli.preflight import check_disk, estimate_run, format_bytes
 
     est = estimate_run(
@@ -71,6 +72,8 @@ def preflight(driver) -> None:
     need, free = check_disk(est, driver.rd.path, driver.opts.force)
     driver.estimate = est
     driver.say(f"[jaxrl] {est.describe()}; free {format_bytes(free)}")
+    if est.warning():
+        driver.say(f"[jaxrl] warning: {est.warning()}")
     if need > free:
         driver.say("[jaxrl] warning: the disk estimate exceeds the free space (--force)")
 

@@ -5,7 +5,9 @@ Both read the tidy metrics table of one or several runs (:mod:`jaxrl.workflow.ru
 ``episode_return`` against ``env_steps``) with its 95% percentile-bootstrap band; bars show
 the final score per configuration (mean over the last 10% of updates, per seed), its mean
 and IQM over seeds, with 95% bootstrap intervals. Runs that diverged (the ``diverged`` column)
-are left out of both, and the legend says how many per configuration.
+are left out of both, and the legend says how many per configuration; a configuration
+with no usable run (every seed diverged, or no episode finished) gets a legend entry and a
+text in place of its bar that say so, and empty axes say why they are empty.
 
     jaxrl plot runs/ppo-a runs/ppo-b --out plots/
 """
@@ -29,6 +31,7 @@ from jaxrl.workflow.runs import (
     iqm_ci,
 )
 from jaxrl.workflow.stats import aggregate, bootstrap_ci
+from jaxrl.workflow.summary import no_usable_runs
 
 
 def _smooth(y: np.ndarray, window: int) -> np.ndarray:
@@ -126,6 +129,17 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def _say(ax, text: str) -> None:
+    """``text`` in the middle of empty axes."""
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", color="0.3")
+
+
+def _nothing(bars: list, metric: str) -> str:
+    """What empty axes say: the reasons of the configurations, or that there are none."""
+    reasons = sorted({why for _, _, why in bars if why is not None})
+    return "; ".join(reasons) if reasons else f"no runs with {metric} values"
+
+
 def _bar(scores: np.ndarray, kind: str) -> tuple[float, float, float]:
     """(centre, ci_low, ci_high) of the mean or the IQM of ``scores`` ``[S]``."""
     agg = aggregate(scores[None], axis=1)
@@ -167,47 +181,71 @@ def plot_runs(
         labels = _labels(run, columns, several)
         columns, diverged = without_diverged(columns)
         for c, k in diverged.items():
-            labels[c] = f"{labels[c]}, {k} diverged excluded"
-        tables.append((run, columns, labels))
+            if c in np.asarray(columns["config"]):  # (else the label says no usable runs)
+                labels[c] = f"{labels[c]}, {k} diverged excluded"
+        tables.append((run, columns, labels, diverged))
         total_diverged += sum(diverged.values())
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    bars = []  # (label, scores [S])
-    for _, columns, labels in tables:
-        if not len(columns["config"]):
-            continue
-        configs, scores = final_scores(columns, metric, fraction)
-        bars += [(labels[int(c)], scores[i]) for i, c in enumerate(configs)]
-        for c, (xs, y) in curves(columns, metric, x).items():
-            window = smooth if smooth is not None else max(1, y.shape[1] // 50)
-            y = _smooth(y, window)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                mean = np.nanmean(y, axis=0)
-            (line,) = ax.plot(xs, mean, label=f"{labels[c]} (n={y.shape[0]})")
-            if y.shape[0] > 1:
-                lo, hi = bootstrap_ci(y, axis=0)
-                ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
+    bars = []  # (label, scores [S], why there is no score or None)
+    drawn = 0  # curves with at least one value
+    for _, columns, labels, diverged in tables:
+        scored = {}
+        if len(columns["config"]):
+            configs, scores = final_scores(columns, metric, fraction)
+            scored = {int(c): scores[i] for i, c in enumerate(configs)}
+            for c, (xs, y) in curves(columns, metric, x).items():
+                window = smooth if smooth is not None else max(1, y.shape[1] // 50)
+                y = _smooth(y, window)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    mean = np.nanmean(y, axis=0)
+                if np.isnan(mean).all():  # (a legend entry without a line)
+                    ax.plot([], [], " ", label=f"{labels[c]}: no finished episodes")
+                    continue
+                drawn += 1
+                (line,) = ax.plot(xs, mean, label=f"{labels[c]} (n={y.shape[0]})")
+                if y.shape[0] > 1:
+                    lo, hi = bootstrap_ci(y, axis=0)
+                    ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
+        for c in sorted(labels):
+            scores, bad = scored.get(c, np.zeros(0)), diverged.get(c, 0)
+            why = no_usable_runs(scores.size + bad, int(np.sum(~np.isnan(scores))), bad)
+            if c not in scored:  # every seed diverged
+                ax.plot([], [], " ", label=f"{labels[c]}: {why}")
+            bars.append((labels[c], scores, why))
     ax.set_xlabel(x)
     ax.set_ylabel(metric)
     note = f" ({total_diverged} diverged runs left out)" if total_diverged else ""
     ax.set_title(f"{metric}: mean over seeds, 95% bootstrap band{note}")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if not drawn:
+        _say(ax, _nothing(bars, metric))
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     paths = [_save(fig, out / "learning_curves.png")]
     plt.close(fig)
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 0.5 * len(bars) + 1.5), sharey=True)
     pos = np.arange(len(bars))
     for ax, kind in zip(axes, ("mean", "IQM"), strict=True):
-        centre, lo, hi = np.asarray([_bar(s, kind) for _, s in bars]).T
-        centre, lo, hi = (np.nan_to_num(np.asarray(v), nan=0.0) for v in (centre, lo, hi))
-        err = np.stack([np.maximum(centre - lo, 0), np.maximum(hi - centre, 0)])
-        ax.barh(pos, centre, xerr=err, capsize=3, color="C0", alpha=0.8)
         ax.set_title(f"final {metric}: {kind} (95% CI)")
         ax.grid(alpha=0.3, axis="x")
-    axes[0].set_yticks(pos, [label for label, _ in bars], fontsize=8)
-    axes[0].invert_yaxis()
+        ok = [i for i, (_, _, why) in enumerate(bars) if why is None]
+        if ok:
+            centre, lo, hi = np.asarray([_bar(bars[i][1], kind) for i in ok]).T
+            err = np.stack([np.maximum(centre - lo, 0), np.maximum(hi - centre, 0)])
+            ax.barh(pos[ok], centre, xerr=np.nan_to_num(err), capsize=3, color="C0",
+                    alpha=0.8)  # fmt: skip
+        for i, (_, _, why) in enumerate(bars):
+            if why is not None:  # (a text where the bar would be)
+                ax.text(0.02, i, why, transform=ax.get_yaxis_transform(), va="center",
+                        fontsize=8, color="0.3")  # fmt: skip
+        if not bars:
+            _say(ax, _nothing(bars, metric))
+    if bars:
+        axes[0].set_yticks(pos, [label for label, _, _ in bars], fontsize=8)
+        axes[0].set_ylim(len(bars) - 0.5, -0.5)  # (the first configuration on top)
     paths.append(_save(fig, out / "aggregate.png"))
     plt.close(fig)
     return paths

@@ -6,6 +6,12 @@ updates done in the current chunk, the batch's mean ``env_steps`` per run and it
 ``episode_return``. The driver also calls :meth:`Progress.report` between segments. On a
 terminal it draws a tqdm bar (updates done, env steps, steps/s over all runs, ETA, latest
 mean return); otherwise it prints a line at most every ``log_every_s`` seconds.
+
+Rates and the ETA count only the work done while the clock runs: the driver starts it
+(:meth:`Progress.start_clock`) when it dispatches a chunk's first update, so the first
+report's rate covers the first segment's whole time, and the clock stops at the chunk's end.
+Steps of chunks or checkpoints restored from disk, and compile time spent while it runs
+(``paused``), are left out, as in the run's measured ``env_steps_per_s``.
 """
 
 from __future__ import annotations
@@ -15,8 +21,8 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Mapping, Sequence
-from typing import Any, TextIO
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, NamedTuple, TextIO
 
 import numpy as np
 
@@ -26,6 +32,21 @@ def _si(x: float) -> str:
         if abs(x) >= scale:
             return f"{x / scale:.3g}{unit}"
     return f"{x:.3g}"
+
+
+# tqdm without its own rate and ETA, which would count restored updates as done just now
+# and compile time as work: the postfix has ours.
+_BAR_FORMAT = "{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]"
+
+
+class _Clock(NamedTuple):
+    """A running interval of :class:`Progress`'s clock: where it started."""
+
+    t0: float  # perf_counter
+    paused0: float  # paused() then
+    paused: Callable[[], float] | None
+    steps0: float  # env steps (over all runs) then
+    done0: int  # updates (per run) then
 
 
 class Progress:
@@ -62,9 +83,8 @@ class Progress:
         self._bar = None
         self._base_steps = 0.0  # env steps of finished chunks
         self._lock = threading.Lock()
-        self._t0: float | None = None  # rates count from the first report (after compiling)
-        self._done0 = 0
-        self._steps0 = 0.0
+        self._clock: _Clock | None = None  # the running interval (start_clock .. finish_chunk)
+        self._timed = (0.0, 0.0, 0)  # seconds, env steps and updates of finished intervals
         self._last_log = 0.0
         self._logged_final = False
 
@@ -76,9 +96,26 @@ class Progress:
             self._base_steps = self.env_steps
             self._set(int(self._offsets[chunk]) + updates_done, self.env_steps + env_steps)
 
+    def start_clock(self, paused: Callable[[], float] | None = None) -> None:
+        """Start timing the work from now (call when the chunk's first update is dispatched,
+        after :meth:`start_chunk`); ``paused()``: seconds not to count (compile time, growing
+        while the clock runs). :meth:`finish_chunk` stops it."""
+        with self._lock:
+            now, off = time.perf_counter(), paused() if paused else 0.0
+            self._clock = _Clock(now, off, paused, self.env_steps, self.done)
+            if self._use_bar and self._bar is None:
+                from tqdm.auto import tqdm
+
+                self._bar = tqdm(total=self.total, initial=self.done, unit="upd",
+                                 file=self.stream, dynamic_ncols=True,
+                                 bar_format=_BAR_FORMAT)  # fmt: skip
+
     def finish_chunk(self) -> None:
         with self._lock:
-            self._set(int(self._offsets[self.chunk + 1]), self.env_steps)
+            self._set(int(self._offsets[self.chunk + 1]), self.env_steps, closing=True)
+            if self._clock is not None:
+                self._timed = self._elapsed()
+                self._clock = None
 
     def __call__(self, updates_done: Any, env_steps: Any, episode_return: Any) -> None:
         """Called from the program (arrays) or the host (numbers)."""
@@ -91,47 +128,59 @@ class Progress:
             done = int(self._offsets[self.chunk]) + updates_done
             if done < self.done:  # a late callback from an earlier point: ignore
                 return
-            if self._t0 is None:
-                self._t0, self._done0, self._steps0 = time.perf_counter(), self.done, self.env_steps
-                if self._use_bar:
-                    from tqdm.auto import tqdm
-
-                    self._bar = tqdm(total=self.total, initial=self.done, unit="upd",
-                                     file=self.stream, dynamic_ncols=True)  # fmt: skip
             if not math.isnan(episode_return):
                 self.episode_return = episode_return
             runs = self.runs_per_chunk[self.chunk]
             self._set(done, self._base_steps + mean_env_steps * runs)
 
-    def steps_per_second(self) -> float:
-        dt = time.perf_counter() - self._t0 if self._t0 is not None else 0.0
-        return (self.env_steps - self._steps0) / dt if dt > 0 else math.nan
+    def _elapsed(self) -> tuple[float, float, int]:
+        """Seconds, env steps and updates (per run) timed so far, the running interval's
+        included."""
+        seconds, steps, updates = self._timed
+        k = self._clock
+        if k is None:
+            return self._timed
+        off = (k.paused() if k.paused else 0.0) - k.paused0
+        seconds += max(time.perf_counter() - k.t0 - off, 0.0)
+        return seconds, steps + self.env_steps - k.steps0, updates + self.done - k.done0
 
-    def _set(self, done: int, env_steps: float) -> None:
+    def steps_per_second(self) -> float:
+        """Env steps per second over all runs, of the timed work (NaN before any)."""
+        seconds, steps, _ = self._elapsed()
+        return steps / seconds if seconds > 0 and steps > 0 else math.nan
+
+    def eta_seconds(self) -> float:
+        """Seconds left at the timed rate of updates (NaN before any update was timed)."""
+        seconds, _, updates = self._elapsed()
+        if updates <= 0 or seconds <= 0:
+            return math.nan
+        return (self.total - self.done) * seconds / updates
+
+    def _set(self, done: int, env_steps: float, closing: bool = False) -> None:
+        """Record and show ``done`` updates; the log's last line is printed when the last
+        chunk closes (``closing``), so that its rate covers that chunk's checkpoints too."""
         self.done, self.env_steps = done, env_steps
-        sps = self.steps_per_second()
+        sps, eta = self.steps_per_second(), self.eta_seconds()
         fields = {"steps": _si(env_steps), "steps/s": _si(sps) if sps == sps else "-",
                   "return": f"{self.episode_return:.4g}"}  # fmt: skip
+        if eta == eta and done < self.total:
+            fields["eta"] = time.strftime("%H:%M:%S", time.gmtime(eta))
         if self._bar is not None:
             self._bar.n = done
             self._bar.set_postfix(fields, refresh=False)
             self._bar.refresh()
             return
-        if self._use_bar or self._t0 is None:
+        if self._use_bar or self._clock is None:
             return
         now = time.perf_counter()
         final = done >= self.total
-        if (final and self._logged_final) or (
+        if (final and (self._logged_final or not closing)) or (
             not final and now - self._last_log < self.log_every_s
         ):
             return
         self._logged_final, self._last_log = final, now
-        eta = ""
-        if done > self._done0 and done < self.total:
-            rate = (done - self._done0) / max(now - self._t0, 1e-9)
-            eta = f" eta {time.strftime('%H:%M:%S', time.gmtime((self.total - done) / rate))}"
         text = " ".join(f"{k} {v}" for k, v in fields.items())
-        print(f"[jaxrl] {done}/{self.total} updates {text}{eta}", file=self.stream, flush=True)
+        print(f"[jaxrl] {done}/{self.total} updates {text}", file=self.stream, flush=True)
 
     def close(self) -> None:
         if self._bar is not None:

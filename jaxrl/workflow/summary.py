@@ -245,7 +245,23 @@ def format_value(v: Any) -> str:
     return str(v)
 
 
-def _ci(r: Mapping[str, float]) -> tuple[str, str]:
+def no_usable_runs(num_seeds: int, usable: int, diverged: int) -> str | None:
+    """Why a configuration has no statistic (``None``: it has ``usable`` seeds): ``"no usable
+    runs (2 diverged)"``, ``"no usable runs (1 diverged, 1 without a finished episode)"`` or
+    ``"no finished episodes"``."""
+    if usable > 0:
+        return None
+    if not diverged:
+        return "no finished episodes"
+    rest = num_seeds - diverged
+    return f"no usable runs ({diverged} diverged" + (
+        f", {rest} without a finished episode)" if rest else ")"
+    )
+
+
+def _ci(r: Mapping[str, float], why: str | None) -> tuple[str, str]:
+    if why is not None:
+        return why, "-"
     return (
         f"{r['mean']:.4g} [{r['ci_low']:.4g}, {r['ci_high']:.4g}]",
         f"{r['iqm']:.4g} [{r['iqm_ci_low']:.4g}, {r['iqm_ci_high']:.4g}]",
@@ -253,7 +269,10 @@ def _ci(r: Mapping[str, float]) -> tuple[str, str]:
 
 
 def format_summary(rows: list[dict[str, Any]], grid_names: tuple[str, ...], metric: str) -> str:
-    """A Markdown table of :func:`summarize` rows, with a line on diverged runs."""
+    """A Markdown table of :func:`summarize` rows, with a line on diverged runs; a
+    configuration without usable seeds says why in its cells (:func:`no_usable_runs`)."""
+    if not rows:
+        return f"no runs to summarize (no {metric} values)"
     with_eval = any("eval" in r for r in rows)
     head = ["config", *grid_names, "seeds", "finished", "diverged"]
     head += [f"final {metric} mean [95% CI]", "IQM [95% CI]"]
@@ -261,10 +280,14 @@ def format_summary(rows: list[dict[str, Any]], grid_names: tuple[str, ...], metr
         head += ["eval_return mean [95% CI]", "eval IQM [95% CI]"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        cells = [str(r["config"]), *(format_value(r[n]) for n in grid_names)]
-        cells += [str(r["num_seeds"]), str(r["finished"]), str(r["diverged"]), *_ci(r)]
+        n, bad = r["num_seeds"], r["diverged"]
+        cells = [str(r["config"]), *(format_value(r[name]) for name in grid_names)]
+        cells += [str(n), str(r["finished"]), str(bad)]
+        cells += _ci(r, no_usable_runs(n, r["finished"], bad))
         if with_eval:
-            cells += list(_ci(r["eval"])) if "eval" in r else ["-", "-"]
+            ev = r.get("eval")
+            why = no_usable_runs(n, ev["evaluated"], bad) if ev else None
+            cells += list(_ci(ev, why)) if ev else ["-", "-"]
         lines.append("| " + " | ".join(cells) + " |")
     total = sum(r["num_seeds"] for r in rows)
     bad = sum(r["diverged"] for r in rows)
@@ -288,6 +311,7 @@ __all__ = [
     "format_value",
     "iqm_ci",
     "last_values",
+    "no_usable_runs",
     "sort_rows",
     "summarize",
     "tidy_metrics",
