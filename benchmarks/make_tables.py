@@ -402,6 +402,19 @@ def render_suite(js: dict) -> str:
                   for p in js["pairs"]])  # fmt: skip
 
 
+def render_suite_robustness(js: dict) -> str:
+    """``experiments.bench.suite_robustness``: per pair, the per-seed greedy returns, their
+    mean and the worst window of ``block`` consecutive seeds against the criterion."""
+    header = ["agent", "env", "env steps", "seeds", "greedy return per seed", "mean", "target",
+              "worst block (seeds)", "floor", "robust"]  # fmt: skip
+    rows = [[r["agent"], r["env"], r["budget"], r["seeds"],
+             " ".join(f"{x:.0f}" for x in r["per_seed"]), r["mean"], r["target"],
+             f"{fmt(r['min_block_mean'])} ({r['min_block_seeds'][0]}-{r['min_block_seeds'][1]})",
+             r["block_floor"], "yes" if r["robust"] else "no"]
+            for r in js["rows"]]  # fmt: skip
+    return table(header, rows)
+
+
 def render_vi_unroll(js: dict) -> str:
     la = js["large_dense"]
     return table(
@@ -464,6 +477,7 @@ RENDERERS: dict[str, Callable[[dict], str]] = {
     "mjx_seeds": render_rows,
     "pqn": render_pqn,
     "suite": render_suite,
+    "suite_robustness": render_suite_robustness,
     "vi_unroll": render_vi_unroll,
     "dp_solvers": render_dp_solvers,
     "test_run": render_test_run,

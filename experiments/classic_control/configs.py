@@ -133,13 +133,17 @@ _REINFORCE_ACROBOT = dataclasses.replace(
 
 # rl-baselines3-zoo's CartPole DQN made batch-friendly (4 envs x 64 steps, then 128 SGD
 # steps; jaxrl's off-policy helper's version), made steadier for the final greedy policy:
-# double-DQN targets, a soft target update (tau 0.02) every SGD step, lr 5e-4 instead of
-# 2.3e-3, a buffer that keeps every transition, 300k steps. CPU, 4 seeds: 500, 489, 500,
-# 500 (at 200k steps one of them was at 137; with the zoo settings one of 4 ends at 125).
+# double-DQN targets, a soft target update (tau 0.02) every SGD step, lr 1e-3 instead of
+# 2.3e-3, a buffer that keeps every transition, 300k steps. Judged on 16 seeds and every 4
+# consecutive ones (experiments.bench.suite_robustness, benchmarks/cpu): lr 1e-3: mean 497.5,
+# worst 4 490 (seeds 16-31: 482, worst 4 433); lr 5e-4 (the earlier setting, picked on 4
+# seeds): mean 480, worst 4 437 (H100: 445 and 348; the earlier random stream, seeds 16-31:
+# 420 and 371), and which seeds fail moves with float rounding (XLA flags, seeds per program,
+# device); lr 2.5e-4 with tau 0.01 and clipping at 10: mean 363 (too slow for the budget).
 _DQN_CARTPOLE = DQNConfig(
     num_envs=4,
     total_timesteps=300_000,
-    learning_rate=5e-4,
+    learning_rate=1e-3,
     batch_size=64,
     buffer_size=300_000,
     learning_starts=1_000,
