@@ -29,6 +29,7 @@ from typing import Any
 
 from experiments import cli
 from experiments.bench.common import quick_xla_flags, with_meta, write_json
+from jaxrl.workflow.checkpoint import to_storable
 
 NAME = "determinism"
 WORKLOADS = ("ppo_cartpole", "dqn_cartpole", "ppo_hopper")
@@ -93,8 +94,7 @@ def _child(workload: str, repeats: int, quick: bool) -> dict:
         t0 = time.perf_counter()
         carry, _ = jax.block_until_ready(compiled(keys))
         times.append(time.perf_counter() - t0)
-        leaves = jax.tree.leaves(carry)
-        outs.append([np.asarray(jax.random.key_data(x) if _is_key(x) else x) for x in leaves])
+        outs.append([np.asarray(x) for x in jax.tree.leaves(to_storable(carry))])  # keys: data
     first = outs[0]
     max_diff, equal = 0.0, True
     for other in outs[1:]:
@@ -111,12 +111,6 @@ def _child(workload: str, repeats: int, quick: bool) -> dict:
         "compile_s": round(compile_s, 2),
         "median_s": round(float(np.median(times[1:])), 4),
     }
-
-
-def _is_key(x: Any) -> bool:
-    import jax
-
-    return jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key)
 
 
 def _run_child(workload: str, mode: str, repeats: int, quick: bool, out: str) -> dict:

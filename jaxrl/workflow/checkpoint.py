@@ -110,13 +110,12 @@ def storable_target(abstract: Any) -> Any:
     return jax.tree.map(leaf, abstract)
 
 
-def _empty_like(a: Any) -> jax.Array:
-    """An array of ``a``'s shape and dtype (zero size), on ``a``'s sharding if it has one."""
-    sharding = getattr(a, "sharding", None)
+def _empty(shape: tuple[int, ...], dtype: Any, sharding: Any) -> jax.Array:
+    """An array of zero size, on ``sharding`` if it is a ``jax.sharding.Sharding``."""
     if isinstance(sharding, jax.sharding.Sharding):
-        host = np.zeros(a.shape, a.dtype)
-        return jax.make_array_from_callback(a.shape, sharding, lambda index: host[index])
-    return jax.numpy.zeros(a.shape, a.dtype)
+        host = np.zeros(shape, dtype)
+        return jax.make_array_from_callback(shape, sharding, lambda index: host[index])
+    return jax.numpy.zeros(shape, dtype)
 
 
 def from_storable(tree: Any, abstract: Any) -> Any:
@@ -127,15 +126,10 @@ def from_storable(tree: Any, abstract: Any) -> Any:
         key = _is_key(a)
         impl, data = _key_impl(jax.ShapeDtypeStruct(a.shape, a.dtype)) if key else (None, a)
         if _is_empty(a):
-            x = _empty_like(jax.ShapeDtypeStruct(data.shape, data.dtype, sharding=_sharding(a)))
+            x = _empty(data.shape, data.dtype, getattr(a, "sharding", None))
         return jax.random.wrap_key_data(x, impl=impl) if key else x
 
     return jax.tree.map(leaf, abstract, tree)
-
-
-def _sharding(a: Any) -> Any:
-    sharding = getattr(a, "sharding", None)
-    return sharding if isinstance(sharding, jax.sharding.Sharding) else None
 
 
 def _plain_empty(tree: Any) -> Any:
