@@ -48,6 +48,7 @@ QUICK_XLA_FLAGS = (
 
 
 REPORT_COMMAND_ENV = "JAXRL_BENCH_REPORT_COMMAND"  # set by the GPU report for its sections
+DEADLINE_ENV = "JAXRL_BENCH_DEADLINE"  # Unix seconds a section must finish by (GPU report)
 
 
 def quick_xla_flags(platforms: str | None) -> str:
@@ -345,6 +346,7 @@ def section_main(name: str, run: Callable[[SectionArgs], dict], argv: list[str] 
 
 
 __all__ = [
+    "DEADLINE_ENV",
     "QUICK_XLA_FLAGS",
     "REPORT_COMMAND_ENV",
     "SectionArgs",

@@ -16,8 +16,10 @@ output); a section that cannot run here (a peer library or a learner is missing)
 
 Every section has an expected time (``expected_s``: seconds on one H100). ``--time-budget``
 bounds the whole run: a section is not started when less than half its expected time is
-left (recorded as skipped for time; shorter sections after it still run) and is stopped when
-the budget runs out. A section is also stopped after ``--stop-after`` times its expected time
+left (a section that runs in units, ``unit_s``: less than its shortest unit; recorded as
+skipped for time; shorter sections after it still run) and is stopped when the budget runs
+out. The deadline goes to each section as ``JAXRL_BENCH_DEADLINE`` (Unix seconds), so a
+section made of units does not start a unit that cannot finish before it. A section is also stopped after ``--stop-after`` times its expected time
 (default 4; a hang, or a device much slower than an H100). The *resumable* sections write
 their finished rows as they go and the next run continues them instead of starting over.
 ``report.json`` in the device folder lists what each run did. At the end the Markdown tables
@@ -45,6 +47,7 @@ import time
 from pathlib import Path
 
 from experiments.bench.common import (
+    DEADLINE_ENV,
     REPORT_COMMAND_ENV,
     command_line,
     have,
@@ -64,6 +67,7 @@ class Section:
     resumable: bool = False  # writes rows as it goes; a later run continues them
     estimate: bool = False  # expected_s not yet measured in one run of the whole section
     env: tuple[tuple[str, str], ...] = ()  # extra environment variables of its process
+    unit_s: int | None = None  # resumable in units: the shortest unit's expected seconds
 
 
 # expected_s: the section's time in the committed H100 runs (benchmarks/nvidia-h100-80gb-hbm3,
@@ -83,16 +87,16 @@ SECTIONS: tuple[Section, ...] = (
             "segments + progress overhead vs the fused program; compile-cache relaunch",
             # it launches `jaxrl train` processes while holding the device itself
             env=(("XLA_PYTHON_CLIENT_PREALLOCATE", "false"),)),
-    Section("mjx_ppo_ant", "experiments.bench.mjx_ppo_ant", 520,
-            "PPO Ant vs brax's trainer, 3 seeds: speed, compile, first epoch, return",
-            resumable=True, estimate=True),
+    Section("mjx_ppo_ant", "experiments.bench.mjx_ppo_ant", 1550,
+            "PPO Ant at brax's 50M budget: 5 jaxrl seeds in one program vs 5 brax runs",
+            resumable=True, estimate=True, unit_s=60),
     Section("mjx_seeds", "experiments.bench.mjx_seeds", 85,
             "8 seeds of Ant PPO in one program vs 1 seed (wall-clock)"),
     Section("vi_unroll", "experiments.bench.vi_unroll", 10,
             "value iteration with unroll: one large dense MDP vs NumPy"),
-    Section("mjx_ppo_humanoid", "experiments.bench.mjx_ppo_humanoid", 780,
-            "PPO Humanoid vs brax's trainer, 3 seeds: speed, compile, first epoch, return",
-            resumable=True, estimate=True),
+    Section("mjx_ppo_humanoid", "experiments.bench.mjx_ppo_humanoid", 2650,
+            "PPO Humanoid at brax's 50M budget: 5 jaxrl seeds in one program vs 5 brax runs",
+            resumable=True, estimate=True, unit_s=100),
     Section("mjx_sac", "experiments.bench.mjx_sac", 300,
             "SAC Hopper vs brax's trainer, 2 seeds", resumable=True, estimate=True),
     Section("dp_solvers", "experiments.bench.dp_solvers", 90,
@@ -139,6 +143,7 @@ def child_env(quick: bool, command: str | None = None) -> dict[str, str]:
     (recorded in each section's JSON); ``--quick``: the CPU backend and, since the backend is
     the CPU, the quick CPU compiler flags."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env.pop(DEADLINE_ENV, None)
     root = str(Path(__file__).resolve().parents[2])
     env["PYTHONPATH"] = os.pathsep.join(x for x in (root, env.get("PYTHONPATH", "")) if x)
     if command is not None:
@@ -263,13 +268,14 @@ def main(argv: list[str] | None = None) -> list[dict]:
             write_json(folder / f"{section.name}.skipped.json",
                        {"section": section.name, "skipped": f"no module {section.module}"})  # fmt: skip
             entry = {"section": section.name, "status": "skipped", "why": "module missing"}
-        elif left < 0.5 * expected:
+        elif left < (section.unit_s if section.unit_s and not args.quick else 0.5 * expected):
             entry = {"section": section.name, "status": "skipped_for_time", "left_s": left}
         else:
             timeout = section_timeout(section, left, args.quick, args.stop_after)
             limit = "" if timeout is None else f", stopped after {timeout:.0f} s"
             print(f"== {section.name} (expected {expected} s{limit}): {section.about}", flush=True)
-            entry = run_section(section, folder, args.quick, timeout, env)
+            deadline = {} if timeout is None else {DEADLINE_ENV: str(time.time() + timeout)}
+            entry = run_section(section, folder, args.quick, timeout, {**env, **deadline})
         log.append(entry)
         print(f"== {section.name}: {entry['status']}"
               + (f" in {entry['elapsed_s']:.1f} s" if "elapsed_s" in entry else ""), flush=True)  # fmt: skip

@@ -44,6 +44,7 @@ import numpy as np
 
 import envs
 from experiments.bench import mjx_brax as bmp
+from experiments.bench import mjx_budget
 from experiments.bench.common import (
     SectionArgs,
     calls_so_far,
@@ -223,11 +224,13 @@ def _result(rows: list[dict], algo: str, env: str, with_brax: bool, calls: int) 
 
 
 def run_ppo_ant(args: SectionArgs) -> dict:
-    return _trainers(args, "mjx_ppo_ant", "ppo", "ant")
+    """Ant at brax's full budget: :func:`experiments.bench.mjx_budget.run_section`."""
+    return mjx_budget.run_section(args, "mjx_ppo_ant", "ant")
 
 
 def run_ppo_humanoid(args: SectionArgs) -> dict:
-    return _trainers(args, "mjx_ppo_humanoid", "ppo", "humanoid")
+    """Humanoid at brax's full budget: :func:`experiments.bench.mjx_budget.run_section`."""
+    return mjx_budget.run_section(args, "mjx_ppo_humanoid", "humanoid")
 
 
 def run_sac(args: SectionArgs) -> dict:

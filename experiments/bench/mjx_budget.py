@@ -1,0 +1,506 @@
+"""Sections ``mjx_ppo_ant`` / ``mjx_ppo_humanoid``: jaxrl's PPO against brax's at brax's
+published budget, five seeds each, learning curves against env steps and wall-clock.
+
+Settings: :mod:`experiments.mjx.configs` (brax's training notebook: 50M env steps,
+``num_evals=10``), so both libraries train :data:`EPOCHS` equal epochs of ``k`` updates
+(``k = ceil(50M / (EPOCHS * steps per update))``) and evaluate :data:`EVAL_EPISODES`
+episodes of the deterministic policy before training and after every epoch. The work is
+split into *units*, each one row of the JSON, run in this order:
+
+* ``jaxrl``: :data:`SEEDS` seeds as **one program**, ``jit(vmap(...))`` over the seeds
+  (seed ``i`` trains from ``jax.random.key(i)``, as it would alone). Wall-clock from before
+  the ahead-of-time compilation of its programs to the end of the last evaluation.
+* ``brax`` seed 0 .. 4: ``brax.training.agents.ppo.train`` as its users run it (its default
+  ``network_factory``: policy 4x32, value 5x256, swish; one run after another, each
+  compiling its own programs), timed through ``progress_fn`` from the call to its return.
+* ``jaxrl_1seed``: one jaxrl seed for :data:`SPEED_EPOCHS` epochs: the single-run steady
+  speed and cold compile time (no evaluation).
+* ``brax_matched`` seed 0 .. 1: brax with jaxrl's networks (``hidden_sizes`` for policy
+  and value): the like-for-like throughput figure.
+
+Per run: the curve (env steps, seconds since the start, greedy return and episode length
+per seed, and for jaxrl the training episode return of the epoch), the steady env steps/s
+(last epoch, evaluation excluded), the compile time, the final stochastic-policy return and,
+for jaxrl, the final return with the exploration noise scaled by :data:`NOISE_SCALES`
+(``u = atanh(greedy) + s (atanh(sampled) - atanh(greedy))``, action ``tanh(u)``: 0 is the
+greedy policy, 1 the sampled one), which shows whether a greedy policy that falls short
+of the sampled one is brittle or broken.
+
+Resumable: the section writes its JSON after every unit (``complete: false``) and a later
+run continues an unfinished file of the same sizes, so the units can be spread over several
+calls (``calls`` counts them). A unit is not started when its expected time
+(:data:`EXPECTED_S`, one H100) does not fit before the deadline in the environment variable
+``JAXRL_BENCH_DEADLINE`` (Unix seconds; the GPU report sets it from ``--time-budget``).
+No persistent compilation cache is enabled: every run compiles cold, as a user's first run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import os
+import time
+import types
+import warnings
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from experiments.bench import mjx_brax as bmp
+from experiments.bench.common import (
+    DEADLINE_ENV,
+    SectionArgs,
+    calls_so_far,
+    have,
+    read_previous,
+    resume,
+    target,
+    write_partial,
+)
+from experiments.mjx.configs import BraxPPO, ppo_settings
+from experiments.mjx.train import sized
+from jaxrl.agents import ppo
+from jaxrl.evaluate import evaluate
+
+SEEDS, MATCHED_SEEDS, EPOCHS, SPEED_EPOCHS, EVAL_EPISODES = 5, 2, 9, 3, 128
+NOISE_SCALES = (0.0, 0.1, 0.3, 1.0)
+BOOTSTRAP_RESAMPLES = 10_000
+# Expected seconds of each unit on one H100 (from the single-seed runs at this budget).
+EXPECTED_S = {
+    "ant": {"jaxrl": 240, "brax": 185, "jaxrl_1seed": 60, "brax_matched": 160},
+    "humanoid": {"jaxrl": 480, "brax": 300, "jaxrl_1seed": 100, "brax_matched": 285},
+}
+QUICK = dict(env="hopper", steps=160, seeds=2, matched_seeds=1, epochs=2, speed_epochs=2,
+             eval_episodes=2)  # fmt: skip
+QUICK_SIZES = dict(num_envs=8, batch_size=8, num_minibatches=2, unroll_length=5,
+                   episode_length=20, updates_per_batch=None, hidden=[16])  # fmt: skip
+FULL_SIZES = dict.fromkeys(QUICK_SIZES)
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """What one run of a section does: env, sizes, seeds and epochs."""
+
+    section: str
+    env: str  # the benchmark's env ("ant"); ``name`` is what runs (``--quick``: hopper)
+    name: str
+    settings: BraxPPO
+    seeds: int
+    matched_seeds: int
+    epochs: int
+    speed_epochs: int
+    eval_episodes: int
+    k: int  # updates per epoch
+
+    @property
+    def env_steps(self) -> int:
+        """Env steps per seed of a full run."""
+        return self.k * self.epochs * self.settings.steps_per_update
+
+    def units(self, with_brax: bool) -> list[tuple[str, int | None]]:
+        brax = [("brax", s) for s in range(self.seeds)] if with_brax else []
+        matched = [("brax_matched", s) for s in range(self.matched_seeds)] if with_brax else []
+        return [("jaxrl", None), *brax, ("jaxrl_1seed", 0), *matched]
+
+
+def make_plan(section: str, env: str, quick: bool) -> Plan:
+    name = QUICK["env"] if quick else env
+    epochs = QUICK["epochs"] if quick else EPOCHS
+    base = ppo_settings(name)
+    steps = QUICK["steps"] if quick else ppo_settings(env).num_timesteps
+    settings = sized(base, types.SimpleNamespace(**(QUICK_SIZES if quick else FULL_SIZES)), steps)
+    k = max(1, math.ceil(settings.num_timesteps / (epochs * settings.steps_per_update)))
+    return Plan(
+        section=section,
+        env=env,
+        name=name,
+        settings=settings,
+        seeds=QUICK["seeds"] if quick else SEEDS,
+        matched_seeds=QUICK["matched_seeds"] if quick else MATCHED_SEEDS,
+        epochs=epochs,
+        speed_epochs=QUICK["speed_epochs"] if quick else SPEED_EPOCHS,
+        eval_episodes=QUICK["eval_episodes"] if quick else EVAL_EPISODES,
+        k=k,
+    )
+
+
+# ---------------------------------------------------------------------------------- jaxrl
+
+
+def _seed_keys(seeds: int, offset: int = 0) -> jax.Array:
+    """``[seeds]`` keys ``jax.random.key(offset + i)``: seed ``i`` as it would run alone."""
+    return jax.vmap(jax.random.key)(jnp.arange(seeds) + offset)
+
+
+def _unsquash(a: jax.Array) -> jax.Array:
+    return jnp.arctanh(jnp.clip(a, -1.0 + 1e-6, 1.0 - 1e-6))
+
+
+def _eval_fns(policy, env, params, episodes: int):
+    """``(greedy, scaled)``: per-seed ``(mean return, mean episode length)`` of ``episodes``
+    episodes; ``greedy(carry, key)`` acts with the deterministic policy, ``scaled(carry,
+    key, s)`` with the exploration noise scaled by ``s`` (see the module docstring)."""
+    max_steps = int(params.max_steps)
+
+    def summary(act, key):
+        result = evaluate(act, env, params, key, episodes, max_steps)
+        return jnp.mean(result.returns), jnp.mean(result.lengths.astype(jnp.float32))
+
+    def greedy(carry, key):
+        return summary(lambda obs, _: policy(carry, obs), key)
+
+    def scaled(carry, key, s):
+        def act(obs, k):
+            g = _unsquash(policy(carry, obs))
+            return jnp.tanh(g + s * (_unsquash(policy(carry, obs, k)) - g))
+
+        return summary(act, key)
+
+    return greedy, scaled
+
+
+def _point(t0: float, steps: int, ret, length, train=None) -> dict:
+    point = {"env_steps": steps, "wall_s": time.perf_counter() - t0,
+             "greedy_return": np.asarray(ret).tolist(), "episode_length": np.asarray(length).tolist()}  # fmt: skip
+    if train is not None:
+        point["train_return"] = np.asarray(train).tolist()
+    return point
+
+
+def run_jaxrl(plan: Plan) -> dict:
+    """The ``jaxrl`` unit: all seeds as one program (see the module docstring)."""
+    config = plan.settings.ppo_config(total_timesteps=plan.env_steps)
+    env, params = envs.make(plan.name, max_steps=plan.settings.episode_length)
+    trainer = ppo.make_train(config, env, params)
+    greedy, scaled = _eval_fns(ppo.make_policy(config, env, params), env, params,
+                               plan.eval_episodes)  # fmt: skip
+    keys, eval_keys = _seed_keys(plan.seeds), _seed_keys(plan.seeds, 1000)
+    steps_per_epoch = plan.k * plan.settings.steps_per_update
+
+    t0 = time.perf_counter()
+    init = jax.jit(jax.vmap(trainer.init)).lower(keys).compile()
+    shape = jax.eval_shape(jax.vmap(trainer.init), keys)
+    epoch = jax.jit(jax.vmap(lambda c: trainer.run(c, plan.k)), donate_argnums=0)
+    epoch = epoch.lower(shape).compile()
+    evaluate_all = jax.jit(jax.vmap(greedy)).lower(shape, eval_keys).compile()
+    compile_s = time.perf_counter() - t0
+
+    carry = init(keys)
+    curve = [_point(t0, 0, *jax.block_until_ready(evaluate_all(carry, eval_keys)))]
+    epoch_s = []
+    for e in range(plan.epochs):
+        t = time.perf_counter()
+        carry, metrics = jax.block_until_ready(epoch(carry))
+        epoch_s.append(time.perf_counter() - t)
+        with warnings.catch_warnings():  # an epoch in which no episode ended: nan
+            warnings.simplefilter("ignore", RuntimeWarning)
+            train = np.nanmean(np.asarray(metrics["episode_return"]), axis=1)
+        ek = jax.vmap(jax.random.fold_in, in_axes=(0, None))(eval_keys, e + 1)
+        curve.append(_point(t0, (e + 1) * steps_per_epoch,
+                            *jax.block_until_ready(evaluate_all(carry, ek)), train))  # fmt: skip
+    wall = time.perf_counter() - t0
+
+    noise = {}
+    scaled_all = jax.jit(jax.vmap(scaled, in_axes=(0, 0, None)))
+    for s in NOISE_SCALES:
+        ret, length = scaled_all(carry, _seed_keys(plan.seeds, 2000), jnp.float32(s))
+        noise[str(s)] = {"return": np.asarray(ret).tolist(), "episode_length": np.asarray(length).tolist()}  # fmt: skip
+    final = curve[-1]
+    return {
+        "impl": "jaxrl",
+        "seed": None,
+        "seeds": list(range(plan.seeds)),
+        "network": f"policy and value {len(config.hidden_sizes)}x{config.hidden_sizes[0]}, "
+        f"{config.activation}",
+        "env_steps": plan.env_steps,
+        "compile_s": compile_s,
+        "epoch_s": epoch_s,
+        "steady_env_steps_per_s": plan.seeds * steps_per_epoch / epoch_s[-1],
+        "train_wall_s": wall,
+        "curve": curve,
+        "eval_return": final["greedy_return"],
+        "eval_episode_length": final["episode_length"],
+        "train_return": final["train_return"],
+        "stochastic_return": noise["1.0"]["return"],
+        "noise_scaled": noise,
+    }
+
+
+def run_jaxrl_1seed(plan: Plan) -> dict:
+    """The ``jaxrl_1seed`` unit: one seed, ``speed_epochs`` epochs, no evaluation."""
+    config = plan.settings.ppo_config(total_timesteps=plan.env_steps)
+    env, params = envs.make(plan.name, max_steps=plan.settings.episode_length)
+    trainer = ppo.make_train(config, env, params)
+    key = jax.random.key(0)
+    t0 = time.perf_counter()
+    init = jax.jit(trainer.init).lower(key).compile()
+    shape = jax.eval_shape(trainer.init, key)
+    epoch = jax.jit(lambda c: trainer.run(c, plan.k), donate_argnums=0).lower(shape).compile()
+    compile_s = time.perf_counter() - t0
+    carry, epoch_s = init(key), []
+    for _ in range(plan.speed_epochs):
+        t = time.perf_counter()
+        carry, _ = jax.block_until_ready(epoch(carry))
+        epoch_s.append(time.perf_counter() - t)
+    steps = plan.k * plan.settings.steps_per_update
+    return {"impl": "jaxrl_1seed", "seed": 0, "env_steps": plan.env_steps, "compile_s": compile_s,
+            "epoch_s": epoch_s, "steady_env_steps_per_s": steps / epoch_s[-1]}  # fmt: skip
+
+
+# ----------------------------------------------------------------------------------- brax
+
+
+def run_brax(plan: Plan, seed: int, matched: bool) -> dict:
+    """A ``brax`` (its default networks) or ``brax_matched`` (jaxrl's) unit: one seed."""
+    from brax.envs import training as brax_training
+    from brax.training import acting
+    from brax.training.agents.ppo import networks as ppo_networks
+    from brax.training.agents.ppo import train as brax_ppo
+    from flax import linen
+
+    s = plan.settings
+    extra: dict[str, Any] = {}
+    if matched:
+        extra["network_factory"] = functools.partial(
+            ppo_networks.make_ppo_networks,
+            policy_hidden_layer_sizes=s.hidden_sizes,
+            value_hidden_layer_sizes=s.hidden_sizes,
+            activation=getattr(linen, s.activation),
+        )
+        network = f"policy and value {len(s.hidden_sizes)}x{s.hidden_sizes[0]}, {s.activation}"
+    else:
+        network = "brax's make_ppo_networks defaults: policy 4x32, value 5x256, swish"
+    environment = bmp._brax_env(plan.name)
+    events: list[tuple[float, int, dict]] = []
+    t0 = time.perf_counter()
+
+    def progress(step, metrics):
+        events.append((time.perf_counter() - t0, int(step),
+                       {k: float(v) for k, v in metrics.items()}))  # fmt: skip
+
+    make_policy, params, _ = brax_ppo.train(
+        environment=environment, num_evals=plan.epochs + 1, progress_fn=progress, seed=seed,
+        num_eval_envs=plan.eval_episodes, deterministic_eval=True,
+        **s.brax_kwargs(num_timesteps=plan.env_steps), **extra,
+    )  # fmt: skip
+    wall = time.perf_counter() - t0
+    trained = [m for _, step, m in events if step > 0]
+    epoch_s = list(np.diff([0.0] + [m["training/walltime"] for m in trained]))
+    curve = [{"env_steps": step, "wall_s": t, "greedy_return": [m["eval/episode_reward"]],
+              "episode_length": [m["eval/avg_episode_length"]]} for t, step, m in events]  # fmt: skip
+
+    eval_env = brax_training.wrap(environment, episode_length=s.episode_length, action_repeat=1)
+    evaluator = acting.Evaluator(
+        eval_env, functools.partial(make_policy, deterministic=False),
+        num_eval_envs=plan.eval_episodes, episode_length=s.episode_length, action_repeat=1,
+        key=jax.random.PRNGKey(seed + 2000),
+    )  # fmt: skip
+    stochastic = evaluator.run_evaluation(params, training_metrics={})
+    return {
+        "impl": "brax_matched" if matched else "brax",
+        "seed": seed,
+        "network": network,
+        "env_steps": events[-1][1],
+        "compile_s": float(sum(e - epoch_s[-1] for e in epoch_s)),  # excess over steady
+        "epoch_s": [float(e) for e in epoch_s],
+        "steady_env_steps_per_s": trained[-1]["training/sps"],
+        "train_wall_s": wall,
+        "curve": curve,
+        "eval_return": [trained[-1]["eval/episode_reward"]],
+        "eval_episode_length": [trained[-1]["eval/avg_episode_length"]],
+        "stochastic_return": [float(stochastic["eval/episode_reward"])],
+    }
+
+
+# ------------------------------------------------------------------------------ statistics
+
+
+def _bootstrap(stat, samples: list[np.ndarray], rng: np.random.Generator) -> tuple[float, float]:
+    """95% percentile interval of ``stat(*resampled)``, each sample resampled with
+    replacement on its own (the stratified bootstrap of Agarwal et al. 2021 with one task)."""
+    values = [stat(*[x[rng.integers(0, x.size, x.size)] for x in samples])
+              for _ in range(BOOTSTRAP_RESAMPLES)]  # fmt: skip
+    lo, hi = np.percentile(values, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def iqm(x: np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle half, dropping ``floor(n/4)`` at each end
+    (``scipy.stats.trim_mean(x, 0.25)``)."""
+    x = np.sort(np.asarray(x, np.float64))
+    cut = int(np.floor(0.25 * x.size))
+    return float(x[cut : x.size - cut].mean())
+
+
+def prob_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    """P(X > Y) for one draw of each (ties count one half)."""
+    x, y = np.asarray(x, np.float64)[:, None], np.asarray(y, np.float64)[None, :]
+    return float(np.mean((x > y) + 0.5 * (x == y)))
+
+
+def per_seed(rows: list[dict], impl: str, field: str = "eval_return") -> list[float]:
+    return [v for r in rows if r["impl"] == impl for v in r[field]]
+
+
+def summarize(rows: list[dict]) -> dict:
+    """Per implementation: final greedy return IQM and mean with 95% bootstrap CIs, the
+    stochastic-policy return, speeds and wall-clock; and P(jaxrl seed > brax seed)."""
+    rng = np.random.default_rng(0)
+    out: dict[str, Any] = {}
+    for impl in ("jaxrl", "brax", "brax_matched"):
+        greedy = np.asarray(per_seed(rows, impl), np.float64)
+        if not greedy.size:
+            continue
+        runs = [r for r in rows if r["impl"] == impl]
+        out[impl] = {
+            "seeds": int(greedy.size),
+            "greedy_iqm": iqm(greedy),
+            "greedy_iqm_ci": _bootstrap(iqm, [greedy], rng),
+            "greedy_mean": float(greedy.mean()),
+            "greedy_mean_ci": _bootstrap(np.mean, [greedy], rng),
+            "greedy_per_seed": greedy.tolist(),
+            "stochastic_mean": float(np.mean(per_seed(rows, impl, "stochastic_return"))),
+            "stochastic_per_seed": per_seed(rows, impl, "stochastic_return"),
+            "steady_env_steps_per_s": float(np.median([r["steady_env_steps_per_s"] for r in runs])),
+            "wall_s_all_seeds": float(sum(r["train_wall_s"] for r in runs)),
+            "compile_s": float(np.median([r["compile_s"] for r in runs])),
+            "env_steps": min(r["env_steps"] for r in runs),
+        }
+    speed = [r for r in rows if r["impl"] == "jaxrl_1seed"]
+    if speed:
+        out["jaxrl_1seed"] = {"steady_env_steps_per_s": speed[0]["steady_env_steps_per_s"],
+                              "compile_s": speed[0]["compile_s"]}  # fmt: skip
+    if "jaxrl" in out and "brax" in out:
+        x, y = (np.asarray(out[i]["greedy_per_seed"]) for i in ("jaxrl", "brax"))
+        out["p_jaxrl_beats_brax"] = prob_improvement(x, y)
+        out["p_jaxrl_beats_brax_ci"] = _bootstrap(prob_improvement, [x, y], rng)
+    return out
+
+
+def brittle_seeds(rows: list[dict]) -> list[dict]:
+    """jaxrl seeds whose final greedy return is below half their training return."""
+    out = []
+    for r in rows:
+        if r["impl"] != "jaxrl":
+            continue
+        for seed, g, t in zip(r["seeds"], r["eval_return"], r["train_return"], strict=True):
+            if t > 0 and g < 0.5 * t:
+                out.append({"seed": seed, "greedy_return": g, "train_return": t})
+    return out
+
+
+def targets(summary: dict, plan_seeds: int, budget_asked: int) -> dict:
+    """The issue's targets for one env (pending until both libraries have rows)."""
+    ours, theirs = summary.get("jaxrl"), summary.get("brax")
+    if ours is None or theirs is None:
+        return {}
+    seeds = min(ours["seeds"], theirs["seeds"])
+    evidence = dict(seeds=seeds, seeds_asked=plan_seeds,
+                    budget=min(ours["env_steps"], theirs["env_steps"]), budget_asked=budget_asked)  # fmt: skip
+    out = {
+        "return_iqm": target(
+            "greedy-return IQM vs brax's own setup", ">= brax", ours["greedy_iqm"],
+            ours["greedy_iqm"] >= theirs["greedy_iqm"], peer=theirs["greedy_iqm"], **evidence),
+    }  # fmt: skip
+    if theirs["seeds"] >= plan_seeds:
+        wall = ours["wall_s_all_seeds"] / theirs["wall_s_all_seeds"]
+        out["wall_all_seeds"] = target(
+            f"wall-clock of {ours['seeds']} jaxrl seeds (one program) vs brax's "
+            f"{theirs['seeds']} runs", "<= 0.35x", wall, wall <= 0.35)  # fmt: skip
+    one = summary.get("jaxrl_1seed")
+    if one is not None:
+        speed = one["steady_env_steps_per_s"] / theirs["steady_env_steps_per_s"]
+        out["speed_per_seed"] = target("steady env steps/s of one seed vs brax's own setup",
+                                       ">= 1.2x", speed, speed >= 1.2)  # fmt: skip
+    return out
+
+
+# --------------------------------------------------------------------------------- section
+
+
+def _deadline() -> float:
+    raw = os.environ.get(DEADLINE_ENV)
+    return float(raw) if raw else math.inf
+
+
+def _matches(plan: Plan):
+    def ok(r: dict) -> bool:
+        return (r.get("env"), r.get("env_steps_planned")) == (plan.name, plan.env_steps)
+
+    return ok
+
+
+def run_section(args: SectionArgs, section: str, env: str) -> dict:
+    """Run the units of ``section`` not yet in its JSON, as many as fit the deadline."""
+    bmp.patch_jax_for_brax()
+    plan = make_plan(section, env, args.quick)
+    with_brax = have("brax")
+    path = args.out / f"{section}.json"
+    previous = read_previous(path)
+    units = plan.units(with_brax)
+    rows, todo = resume(previous, args.quick, _matches(plan),
+                        lambda r: (r.get("impl"), r.get("seed")), units)  # fmt: skip
+    calls = calls_so_far(previous, bool(rows))
+    print(f"[{section}] kept {len(rows)} rows; to run: {todo}", flush=True)
+    expected = EXPECTED_S.get(env, {})
+    stopped = False
+    for impl, seed in todo:
+        left = _deadline() - time.time()
+        if not args.quick and expected.get(impl, 0) > left:
+            print(f"[{section}] {impl} {seed}: expected {expected.get(impl)} s, {left:.0f} s "
+                  "left before the deadline: not started", flush=True)  # fmt: skip
+            stopped = True
+            continue
+        if impl == "jaxrl":
+            row = run_jaxrl(plan)
+        elif impl == "jaxrl_1seed":
+            row = run_jaxrl_1seed(plan)
+        else:
+            row = run_brax(plan, seed, matched=impl == "brax_matched")
+        rows.append({"env": plan.name, "env_steps_planned": plan.env_steps, **row})
+        print({k: v for k, v in rows[-1].items() if k not in ("curve", "noise_scaled")},
+              flush=True)  # fmt: skip
+        write_partial(args, section, result(plan, rows, calls, with_brax))
+    done = with_brax and not stopped and len(rows) == len(units)
+    return {**result(plan, rows, calls, with_brax), "complete": done}
+
+
+def result(plan: Plan, rows: list[dict], calls: int, with_brax: bool) -> dict:
+    summary = summarize(rows)
+    out = {
+        "env": plan.name,
+        "epochs": plan.epochs,
+        "updates_per_epoch": plan.k,
+        "env_steps_per_seed": plan.env_steps,
+        "eval_episodes": plan.eval_episodes,
+        "seeds_planned": plan.seeds,
+        "settings": dataclasses.asdict(plan.settings),
+        "rows": rows,
+        "summary": summary,
+        "targets": targets(summary, plan.seeds, ppo_settings(plan.env).num_timesteps),
+        "brittle_seeds": brittle_seeds(rows),
+        "matmul_precision": "highest",
+        "calls": calls,
+    }
+    if not with_brax:
+        out["note"] = "skipped: no brax (jaxrl only)"
+    return out
+
+
+__all__ = [
+    "EPOCHS",
+    "EXPECTED_S",
+    "SEEDS",
+    "Plan",
+    "brittle_seeds",
+    "iqm",
+    "make_plan",
+    "prob_improvement",
+    "run_section",
+    "summarize",
+    "targets",
+]
