@@ -75,22 +75,26 @@ def _unfinished(previous: dict, keep: int) -> dict:
     return {**previous, "rows": previous["rows"][:keep], "complete": False}
 
 
-def test_committed_h100_rows_resume_with_the_seeds_they_lack():
-    """The committed H100 JSONs (Ant: all 3 seeds; Humanoid: seed 0, cut at its cap) have the
-    env steps a full-size run plans: cut after any row, the next GPU call runs only the pairs
-    after it, and a finished file runs again from scratch."""
-    for env, rows, complete in (("ant", 6, True), ("humanoid", 2, False)):
+def test_committed_h100_rows_resume_with_the_units_they_lack():
+    """The committed H100 JSONs of the full-budget PPO sections are unfinished files of the
+    sizes a full run plans: cut after any row, the next GPU call runs only the units after
+    it (experiments.bench.mjx_budget)."""
+    from experiments.bench import mjx_budget as mb
+    from experiments.bench.common import resume
+
+    for env in ("ant", "humanoid"):
         committed = json.loads((H100 / f"mjx_ppo_{env}.json").read_text())
-        assert len(committed["rows"]) == rows and committed["complete"] is complete
-        settings = mp._ppo_settings(env, mp.PPO_STEPS[env], False)
-        steps = bmp.env_steps(settings, mp.EPOCHS)
-        for keep in range(1, rows + 1):
+        plan = mb.make_plan(f"mjx_ppo_{env}", env, quick=False)
+        units = plan.units(with_brax=True)
+        assert committed["complete"] is False and committed["env_steps_per_seed"] == plan.env_steps
+        done = [(r["impl"], r["seed"]) for r in committed["rows"]]
+        assert set(done) <= set(units) and len(set(done)) == len(done)
+        for keep in range(1, len(done) + 1):
             previous = _unfinished(committed, keep)
-            kept, todo = mp._resume(previous, False, "ppo", env, steps, PAIRS)
-            assert kept == previous["rows"] and todo == PAIRS[keep:]
-        if complete:  # Ant: finished over two calls; a rerun starts from scratch
-            assert committed["calls"] == 2
-            assert mp._resume(committed, False, "ppo", env, steps, PAIRS) == ([], PAIRS)
+            kept, todo = resume(previous, False, mb._matches(plan),
+                                lambda r: (r.get("impl"), r.get("seed")), units)  # fmt: skip
+            assert sorted(map(str, kept)) == sorted(map(str, previous["rows"]))
+            assert todo == [u for u in units if u not in done[:keep]]
 
 
 def test_env_steps_of_both_libraries():
@@ -147,10 +151,14 @@ def test_summary_cold_and_warm_by_the_field_after_a_resume():
 
 @pytest.mark.parametrize("env", ["ant", "humanoid"])
 def test_summary_of_the_committed_rows_is_the_committed_summary(env):
-    """Rows written before the ``compile_cache`` field summarise as they did when written."""
+    """The statistics and targets in the committed JSON follow from its rows by the rules of
+    experiments.bench.mjx_budget (bootstrap with its fixed seed: the same intervals)."""
+    from experiments.bench import mjx_budget as mb
+
     js = json.loads((H100 / f"mjx_ppo_{env}.json").read_text())
-    assert mp._summary(js["rows"]) == js["summary"]
-    assert mp._targets(js["summary"], "ppo", env) == js["targets"]  # the targets' own rules
+    summary = json.loads(json.dumps(mb.summarize(js["rows"])))  # tuples as JSON lists
+    assert summary == js["summary"]
+    assert mb.targets(js["summary"], js["seeds_planned"], 50_000_000) == js["targets"]
 
 
 def test_targets_compare_warm_with_warm_and_settle_no_return_below_the_asked_evidence():

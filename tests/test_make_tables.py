@@ -1,4 +1,4 @@
-"""benchmarks/make_tables.py: markers, pending tables, device captions, targets, --check,
+"""experiments/bench/make_tables.py: markers, pending tables, device captions, targets, --check,
 loud failures; and the committed benchmark JSON the tables rest on (provenance)."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import make_tables as mt
+from experiments.bench import make_tables as mt
 from experiments.bench.common import target
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -118,21 +118,6 @@ def test_check_mode_reports_stale_files_without_writing(tree):
     assert (docs / "bench.md").read_text() == DOC
     assert mt.main(["--bench-dir", str(bench), "--docs", str(docs)]) == 0
     assert mt.main(["--bench-dir", str(bench), "--docs", str(docs), "--check"]) == 0
-
-
-def test_legacy_json_gets_targets_from_its_rows(tmp_path):
-    folder = tmp_path / "nvidia-h200"
-    folder.mkdir()
-    rows = [{"algo": "ppo", "lib": lib, "seeds": 256, "run_s": t, "compile_s": 1.0,
-             "final_return_mean": r} for lib, t, r in (("jaxrl", 3.46, 419.0),
-                                                        ("rejax", 3.91, 442.0))]  # fmt: skip
-    (folder / "bench_rejax.json").write_text(json.dumps({"device": "NVIDIA H200", "rows": rows}))
-    data = mt.load(tmp_path)
-    assert "rejax_dqn" not in data["nvidia-h200"]  # no DQN rows: not a DQN measurement
-    t = data["nvidia-h200"]["rejax_ppo"]["targets"]
-    assert t["ppo_speed_256"]["status"] == "missed"
-    assert t["ppo_speed_256"]["value"] == pytest.approx(3.91 / 3.46)
-    assert t["ppo_return_256"]["status"] == "missed"
 
 
 @pytest.mark.parametrize(

@@ -29,7 +29,7 @@ cut short keeps what it measured. Parts, in the order they run (3, 2, 1):
    sweep (``unroll=8``, no stop statistics) as the floor. ``ratio_best`` compares the best
    library rows (``ratio_fused`` the bare sweeps).
 
-``render_dp_solvers(json) -> str`` renders the Markdown tables (``benchmarks/make_tables.py``).
+``render_dp_solvers(json) -> str`` renders the Markdown tables (``experiments/bench/make_tables.py``).
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ section made of units does not start a unit that cannot finish before it. A sect
 (default 4; a hang, or a device much slower than an H100). The *resumable* sections write
 their finished rows as they go and the next run continues them instead of starting over.
 ``report.json`` in the device folder lists what each run did. At the end the Markdown tables
-in ``docs/*.md`` are regenerated from the JSON (:mod:`benchmarks.make_tables`).
+in ``docs/*.md`` are regenerated from the JSON (:mod:`experiments.bench.make_tables`).
 
 ``--quick`` runs every section on the CPU with tiny sizes (the test suite does this), so a
 GPU run never fails on a typo.
@@ -299,13 +299,15 @@ def _write_log(folder: Path, log: list[dict], args: argparse.Namespace) -> None:
 
 
 def _tables(args: argparse.Namespace) -> None:
-    try:
-        from benchmarks import make_tables
-
-        changed = make_tables.regenerate(args.out, args.docs)
-        print(f"docs tables regenerated: {', '.join(map(str, changed)) or 'no change'}")
-    except Exception as e:  # the JSON is what matters; `make_tables.py` redoes the tables
-        print(f"docs tables NOT regenerated: {type(e).__name__}: {e}", file=sys.stderr)
+    """Regenerate the docs tables (:mod:`experiments.bench.make_tables`, run as a program:
+    the renderer reads this module's :data:`SECTIONS`, so it is not imported here)."""
+    cmd = [sys.executable, "-m", "experiments.bench.make_tables", "--bench-dir", str(args.out),
+           "--docs", str(args.docs)]  # fmt: skip
+    done = subprocess.run(cmd, env=child_env(False), capture_output=True, text=True)
+    if done.returncode:  # the JSON is what matters; `make_tables` redoes the tables
+        print(f"docs tables NOT regenerated:\n{done.stderr[-2000:]}", file=sys.stderr)
+    else:
+        print(f"docs tables regenerated: {done.stdout.strip() or 'no change'}")
 
 
 if __name__ == "__main__":

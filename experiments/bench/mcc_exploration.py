@@ -71,12 +71,14 @@ def goal_steps(env_steps: np.ndarray, returns: np.ndarray) -> list[int | None]:
     """Per seed, the env steps at the end of the first update whose training episodes
     reached the goal (mean return > 0), or None; ``[S, U]`` curves of ``run_pair``."""
     hit = returns > 0.0  # NaN (no episode ended) compares False
-    return [int(env_steps[s, np.argmax(hit[s])]) if hit[s].any() else None
-            for s in range(hit.shape[0])]  # fmt: skip
+    return [
+        int(env_steps[s, np.argmax(hit[s])]) if hit[s].any() else None for s in range(hit.shape[0])
+    ]
 
 
-def run_variant(agent: str, variant: str, changes: dict, seeds: int, quick: bool,
-                eval_episodes: int) -> dict:  # fmt: skip
+def run_variant(
+    agent: str, variant: str, changes: dict, seeds: int, quick: bool, eval_episodes: int
+) -> dict:
     """Train and greedily evaluate one variant; its row of the JSON."""
     from experiments.classic_control.configs import get_entry
     from experiments.classic_control.suite import run_pair
@@ -84,8 +86,9 @@ def run_variant(agent: str, variant: str, changes: dict, seeds: int, quick: bool
     entry = get_entry(agent, ENV)
     config = dataclasses.replace(entry.config, **changes)
     if quick:
-        config = dataclasses.replace(config, total_timesteps=QUICK_STEPS,
-                                     learning_starts=QUICK_STEPS // 3)  # fmt: skip
+        config = dataclasses.replace(
+            config, total_timesteps=QUICK_STEPS, learning_starts=QUICK_STEPS // 3
+        )
     entry = dataclasses.replace(entry, config=config, quick=config)
     result = run_pair(entry, seeds, quick, eval_episodes)
     per_seed = result.values["eval_return"].mean(axis=1)  # [S]
@@ -101,7 +104,7 @@ def run_variant(agent: str, variant: str, changes: dict, seeds: int, quick: bool
         "goal_in_training": sum(s is not None for s in first_goal),
         "solved": int(np.sum(per_seed > SOLVED)),
         "mean_return": round(float(per_seed.mean()), 2),
-        # not in the table (benchmarks/make_tables.py shows the first 10 scalar fields):
+        # not in the table (experiments/bench/make_tables.py shows the first 10 scalar fields):
         "changes": changes,
         "per_seed_return": [round(float(x), 2) for x in per_seed],
         "first_goal_env_steps": first_goal,
@@ -114,8 +117,13 @@ def run_variant(agent: str, variant: str, changes: dict, seeds: int, quick: bool
 
 
 def main(argv: list[str] | None = None) -> dict:
-    p = cli.parser(__doc__, __spec__.name, out=cli.REQUIRED, seeds=4,
-                   quick="suite entries only, 2 seeds, 600 steps (CPU smoke run)")  # fmt: skip
+    p = cli.parser(
+        __doc__,
+        __spec__.name,
+        out=cli.REQUIRED,
+        seeds=4,
+        quick="suite entries only, 2 seeds, 600 steps (CPU smoke run)",
+    )
     p.add_argument("--eval-episodes", type=int, default=8, help="greedy episodes per seed")
     p.add_argument("--agents", nargs="+", choices=AGENTS, default=list(AGENTS))
     a = p.parse_args(argv)
@@ -126,8 +134,12 @@ def main(argv: list[str] | None = None) -> dict:
     path = a.out / f"{NAME}.json"
     t0 = time.perf_counter()
     rows: list[dict] = []
-    plan = [(agent, v, c) for agent in a.agents for v, c in VARIANTS[agent]
-            if not a.quick or v == "suite"]  # fmt: skip
+    plan = [
+        (agent, v, c)
+        for agent in a.agents
+        for v, c in VARIANTS[agent]
+        if not a.quick or v == "suite"
+    ]
     for agent, variant, changes in plan:
         rows.append(run_variant(agent, variant, changes, seeds, a.quick, a.eval_episodes))
         print({k: v for k, v in rows[-1].items() if k != "changes"}, flush=True)

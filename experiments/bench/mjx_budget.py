@@ -320,27 +320,32 @@ def run_brax(plan: Plan, seed: int, matched: bool) -> dict:
 # ------------------------------------------------------------------------------ statistics
 
 
-def _bootstrap(stat, samples: list[np.ndarray], rng: np.random.Generator) -> tuple[float, float]:
-    """95% percentile interval of ``stat(*resampled)``, each sample resampled with
-    replacement on its own (the stratified bootstrap of Agarwal et al. 2021 with one task)."""
-    values = [stat(*[x[rng.integers(0, x.size, x.size)] for x in samples])
-              for _ in range(BOOTSTRAP_RESAMPLES)]  # fmt: skip
+def _resample(x, rng: np.random.Generator) -> np.ndarray:
+    """``[BOOTSTRAP_RESAMPLES, n]``: the seeds ``x`` resampled with replacement."""
+    x = np.asarray(x, np.float64)
+    return x[rng.integers(0, x.size, (BOOTSTRAP_RESAMPLES, x.size))]
+
+
+def _interval(values: np.ndarray) -> tuple[float, float]:
     lo, hi = np.percentile(values, [2.5, 97.5])
     return float(lo), float(hi)
 
 
-def iqm(x: np.ndarray) -> float:
-    """Interquartile mean: the mean of the middle half, dropping ``floor(n/4)`` at each end
-    (``scipy.stats.trim_mean(x, 0.25)``)."""
-    x = np.sort(np.asarray(x, np.float64))
-    cut = int(np.floor(0.25 * x.size))
-    return float(x[cut : x.size - cut].mean())
+def iqm(x, axis: int = -1) -> np.ndarray | float:
+    """Interquartile mean along ``axis``: the mean of the middle half, dropping
+    ``floor(n/4)`` values at each end (``scipy.stats.trim_mean(x, 0.25)``)."""
+    x = np.sort(np.asarray(x, np.float64), axis=axis)
+    n = x.shape[axis]
+    cut = int(np.floor(0.25 * n))
+    out = np.take(x, np.arange(cut, n - cut), axis=axis).mean(axis=axis)
+    return float(out) if np.ndim(out) == 0 else out
 
 
-def prob_improvement(x: np.ndarray, y: np.ndarray) -> float:
-    """P(X > Y) for one draw of each (ties count one half)."""
-    x, y = np.asarray(x, np.float64)[:, None], np.asarray(y, np.float64)[None, :]
-    return float(np.mean((x > y) + 0.5 * (x == y)))
+def prob_improvement(x, y) -> np.ndarray | float:
+    """P(X > Y) for one draw of each (ties count one half); ``x [..., n]``, ``y [..., m]``."""
+    x, y = np.asarray(x, np.float64)[..., :, None], np.asarray(y, np.float64)[..., None, :]
+    out = np.mean((x > y) + 0.5 * (x == y), axis=(-2, -1))
+    return float(out) if np.ndim(out) == 0 else out
 
 
 def per_seed(rows: list[dict], impl: str, field: str = "eval_return") -> list[float]:
@@ -360,9 +365,9 @@ def summarize(rows: list[dict]) -> dict:
         out[impl] = {
             "seeds": int(greedy.size),
             "greedy_iqm": iqm(greedy),
-            "greedy_iqm_ci": _bootstrap(iqm, [greedy], rng),
+            "greedy_iqm_ci": _interval(iqm(_resample(greedy, rng))),
             "greedy_mean": float(greedy.mean()),
-            "greedy_mean_ci": _bootstrap(np.mean, [greedy], rng),
+            "greedy_mean_ci": _interval(_resample(greedy, rng).mean(axis=-1)),
             "greedy_per_seed": greedy.tolist(),
             "stochastic_mean": float(np.mean(per_seed(rows, impl, "stochastic_return"))),
             "stochastic_per_seed": per_seed(rows, impl, "stochastic_return"),
@@ -378,7 +383,10 @@ def summarize(rows: list[dict]) -> dict:
     if "jaxrl" in out and "brax" in out:
         x, y = (np.asarray(out[i]["greedy_per_seed"]) for i in ("jaxrl", "brax"))
         out["p_jaxrl_beats_brax"] = prob_improvement(x, y)
-        out["p_jaxrl_beats_brax_ci"] = _bootstrap(prob_improvement, [x, y], rng)
+        # each library's seeds resampled on their own: the stratified bootstrap of Agarwal
+        # et al. (2021) with one task
+        pairs = prob_improvement(_resample(x, rng), _resample(y, rng))
+        out["p_jaxrl_beats_brax_ci"] = _interval(pairs)
     return out
 
 
@@ -505,3 +513,128 @@ __all__ = [
     "summarize",
     "targets",
 ]
+
+
+# -------------------------------------------------------------------------------- rendering
+
+LABELS = {"jaxrl": "jaxrl (5 seeds, one program)", "brax": "brax, its own networks",
+          "brax_matched": "brax, jaxrl's networks", "jaxrl_1seed": "jaxrl, one seed"}  # fmt: skip
+
+
+def _num(x: float | None, digits: int = 0) -> str:
+    return "-" if x is None else f"{x:,.{digits}f}"
+
+
+def _ci(pair) -> str:
+    return f"[{_num(pair[0])}, {_num(pair[1])}]"
+
+
+def render(js: dict) -> str:
+    """Markdown of one section's JSON: the statistics table, the per-run table and the
+    per-seed returns (the tables of docs/benchmarks.md)."""
+    s = js["summary"]
+    head = ("| run | seeds | greedy IQM [95% CI] | greedy mean [95% CI] | stochastic mean | "
+            "steady env steps/s | wall s, all seeds | compile s |\n|---|---|---|---|---|---|---|---|")  # fmt: skip
+    lines = [head]
+    for impl in ("jaxrl", "brax", "brax_matched"):
+        if impl in s:
+            x = s[impl]
+            lines.append(
+                f"| {LABELS[impl]} | {x['seeds']} | {_num(x['greedy_iqm'])} {_ci(x['greedy_iqm_ci'])} "
+                f"| {_num(x['greedy_mean'])} {_ci(x['greedy_mean_ci'])} | {_num(x['stochastic_mean'])} "
+                f"| {_num(x['steady_env_steps_per_s'])} | {_num(x['wall_s_all_seeds'], 1)} "
+                f"| {_num(x['compile_s'], 1)} |"
+            )  # fmt: skip
+    if "jaxrl_1seed" in s:
+        x = s["jaxrl_1seed"]
+        lines.append(f"| {LABELS['jaxrl_1seed']} | 1 | - | - | - | "
+                     f"{_num(x['steady_env_steps_per_s'])} | - | {_num(x['compile_s'], 1)} |")  # fmt: skip
+    parts = ["\n".join(lines)]
+    if "p_jaxrl_beats_brax" in s:
+        lo, hi = s["p_jaxrl_beats_brax_ci"]
+        parts.append(f"P(a jaxrl seed's greedy return > a brax seed's) = "
+                     f"{s['p_jaxrl_beats_brax']:.2f} [{lo:.2f}, {hi:.2f}].")  # fmt: skip
+    seeds = ["| run | seed | greedy return | episode length | stochastic return | training return |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for r in js["rows"]:
+        if "eval_return" not in r:
+            continue
+        ids = r["seeds"] if r["impl"] == "jaxrl" else [r["seed"]]
+        train = r.get("train_return") or [None] * len(ids)
+        for i, seed in enumerate(ids):
+            seeds.append(f"| {LABELS[r['impl']]} | {seed} | {_num(r['eval_return'][i])} | "
+                         f"{_num(r['eval_episode_length'][i])} | {_num(r['stochastic_return'][i])} | "
+                         f"{_num(train[i])} |")  # fmt: skip
+    parts.append("\n".join(seeds))
+    noise = [r for r in js["rows"] if r["impl"] == "jaxrl" and "noise_scaled" in r]
+    if noise:
+        scales = list(noise[0]["noise_scaled"])
+        rows = [f"| seed | {' | '.join(f'noise x{x}' for x in scales)} |",
+                "|---|" + "---|" * len(scales)]  # fmt: skip
+        for i, seed in enumerate(noise[0]["seeds"]):
+            cells = [f"{_num(noise[0]['noise_scaled'][x]['return'][i])} "
+                     f"({_num(noise[0]['noise_scaled'][x]['episode_length'][i])} steps)"
+                     for x in scales]  # fmt: skip
+            rows.append(f"| {seed} | {' | '.join(cells)} |")
+        parts.append("jaxrl's final policies with the exploration noise scaled (return, mean "
+                     "episode length; x0 is the greedy policy, x1 the sampled one):\n\n"
+                     + "\n".join(rows))  # fmt: skip
+    if js.get("brittle_seeds"):
+        bad = ", ".join(f"seed {b['seed']} ({_num(b['greedy_return'])} greedy, "
+                        f"{_num(b['train_return'])} training)" for b in js["brittle_seeds"])  # fmt: skip
+        parts.append(f"Final greedy return below half the training return: {bad}.")
+    return "\n\n".join(parts)
+
+
+def plot_curves(js: dict, path) -> None:
+    """Greedy return against env steps and against wall-clock seconds (compile included),
+    median over seeds with the interquartile band, per library; saved as PNG at ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    colours = {"jaxrl": "C0", "brax": "C1", "brax_matched": "C2"}
+    for impl, colour in colours.items():
+        runs = [r for r in js["rows"] if r["impl"] == impl and "curve" in r]
+        if not runs:
+            continue
+        # [points, seeds]: a jaxrl run holds every seed; brax runs one seed each
+        steps = np.asarray([p["env_steps"] for p in runs[0]["curve"]], np.float64)
+        ret = np.concatenate([[p["greedy_return"] for p in r["curve"]] for r in runs], axis=1)
+        wall = np.stack([[p["wall_s"] for p in r["curve"]] for r in runs], axis=1)
+        wall = np.repeat(wall, ret.shape[1] // wall.shape[1], axis=1) if impl == "jaxrl" else wall
+        q25, q50, q75 = np.percentile(ret, [25, 50, 75], axis=1)
+        label = f"{LABELS[impl]} (n={ret.shape[1]})"
+        for ax, x in ((axes[0], steps / 1e6), (axes[1], np.median(wall, axis=1))):
+            ax.plot(x, q50, color=colour, lw=2, label=label)
+            ax.fill_between(x, q25, q75, color=colour, alpha=0.2)
+    axes[0].set(xlabel="env steps (millions)", ylabel="greedy return (128 episodes)")
+    axes[1].set(xlabel="wall-clock s since the start (compile included)")
+    axes[0].legend(fontsize=8, loc="lower right")
+    fig.suptitle(f"PPO on MJX {js['env']}: median and interquartile range over seeds "
+                 f"({js.get('device', '')})", fontsize=10)  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def render_expectation(sections: dict[str, dict]) -> str:
+    """What to expect of jaxrl's MJX PPO configuration: one row per env (``sections``:
+    ``{section name: its JSON}``) with the final greedy IQM and its interval, the range over
+    seeds and the wall-clock of all seeds in one program."""
+    lines = ["| env | device | seeds | env steps per seed | final greedy return, IQM [95% CI] "
+             "| range over seeds | wall-clock of all seeds, compile included |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for js in sections.values():
+        x = js["summary"].get("jaxrl")
+        if x is None:
+            continue
+        lines.append(
+            f"| {js['env']} | {js.get('device', '-')} | {x['seeds']} | {_num(x['env_steps'])} "
+            f"| {_num(x['greedy_iqm'])} {_ci(x['greedy_iqm_ci'])} | {_num(min(x['greedy_per_seed']))}"
+            f" - {_num(max(x['greedy_per_seed']))} | {_num(x['wall_s_all_seeds'])} s "
+            f"({_num(x['compile_s'])} s compiling) |"
+        )  # fmt: skip
+    return "\n".join(lines)

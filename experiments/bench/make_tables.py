@@ -1,6 +1,6 @@
 """Regenerate the benchmark tables in ``docs/*.md`` from the committed JSON.
 
-    python benchmarks/make_tables.py [--bench-dir benchmarks] [--docs docs] [--check]
+    python -m experiments.bench.make_tables [--bench-dir benchmarks] [--docs docs] [--check]
 
 A table lives between two markers in a Markdown file::
 
@@ -10,8 +10,7 @@ A table lives between two markers in a Markdown file::
     <!-- /table -->
 
 The JSON is ``benchmarks/<device-slug>/<section>.json`` as written by
-``python -m experiments.bench.gpu_report`` (older single-script outputs such as
-``bench_rejax.json`` and ``bench_tabular.json`` are read too). Every table names its device,
+``python -m experiments.bench.gpu_report``. Every table names its device,
 JAX version, date, command and JSON file; a section without JSON renders as *pending*.
 ``NAME`` picks a renderer from :data:`RENDERERS` (``targets``, ``sections`` and ``status``
 are the report's overviews); an unknown NAME that matches a section gets the generic
@@ -33,16 +32,14 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 MARKER = re.compile(
     r"(?P<open><!-- table:(?P<name>[\w\-]+)(?:@(?P<device>[\w\-]+))? -->)(?P<body>.*?)"
     r"(?P<close><!-- /table -->)",
     re.S,
 )
-LEGACY = {"rejax_ppo": "bench_rejax.json", "rejax_dqn": "bench_rejax.json",
-          "tabular": "bench_tabular.json", "mjx_ppo_ant": "mjx_ppo_ant_1seed.json"}  # fmt: skip
 NOT_SECTIONS = {"report"}
-OVERVIEWS = ("targets", "sections", "status")
+OVERVIEWS = ("targets", "sections", "status", "mjx_expect")
 
 
 class TableError(Exception):
@@ -122,55 +119,8 @@ def load(bench_dir: Path) -> dict[str, dict[str, dict]]:
                 raise TableError(f"{path}: not valid JSON ({e})") from e
             data.setdefault("_path", str(path.relative_to(Path(bench_dir).parent)))
             sections[name] = data
-        for section, legacy in LEGACY.items():
-            old = sections.get(legacy[:-5])
-            if section not in sections and old is not None:
-                algo = section.removeprefix("rejax_")
-                if section in ("tabular", "mjx_ppo_ant") or any(
-                    r.get("algo") == algo for r in old["rows"]
-                ):
-                    sections[section] = {**old, **legacy_extras(section, old), "_legacy": True}
         if sections:
             out[folder.name] = sections
-    return out
-
-
-def legacy_extras(section: str, js: dict) -> dict:
-    """``targets`` (and for MJX the ``summary``) of an older script's JSON, by the rules the
-    sections apply."""
-    if section == "mjx_ppo_ant":
-        from experiments.bench.mjx_ppo import _summary, _targets
-
-        summary = _summary(js["rows"])
-        return {"summary": summary, "targets": _targets(summary, "ppo", "ant")}
-    return {"targets": legacy_targets(section, js)}
-
-
-def legacy_targets(section: str, js: dict) -> dict:
-    """The targets of an older script's JSON, by the rules the sections apply."""
-    from experiments.bench.common import target
-
-    if section == "tabular":
-        best = max(js["modes"]["steps"], key=lambda r: r["num_seeds"])
-        return {
-            "tabular_steps_per_s": target("", ">= 2e9", best["steps_per_s"],
-                                          best["steps_per_s"] >= 2e9),
-            "tabular_vs_numpy": target("", ">= 10,000x", best["speedup_vs_numpy"],
-                                       best["speedup_vs_numpy"] >= 1e4),
-        }  # fmt: skip
-    algo = section.removeprefix("rejax_")
-    rows = {(r["lib"], r["seeds"]): r for r in js["rows"] if r["algo"] == algo}
-    ratios = {n: rows[("rejax", n)]["run_s"] / rows[("jaxrl", n)]["run_s"]
-              for lib, n in rows if lib == "rejax" and ("jaxrl", n) in rows}  # fmt: skip
-    out = {}
-    if 256 in ratios:
-        goal = 1.5 if algo == "ppo" else 2.0
-        mine, peer = (
-            rows[("jaxrl", 256)]["final_return_mean"],
-            rows[("rejax", 256)]["final_return_mean"],
-        )
-        out[f"{algo}_speed_256"] = target("", f">= {goal}x", ratios[256], ratios[256] >= goal)
-        out[f"{algo}_return_256"] = target("", ">= rejax", mine, mine >= peer, peer=peer)
     return out
 
 
@@ -239,8 +189,7 @@ def caption(js: dict, section: str) -> str:
         bits.append(f"jax {version}")
     if js.get("date"):
         bits.append(js["date"][:10])
-    text = (", ".join(bits) + f". Command: {command_text(js)}; JSON: `{js.get('_path')}`."
-            + (" *Older script.*" if js.get("_legacy") else ""))  # fmt: skip
+    text = ", ".join(bits) + f". Command: {command_text(js)}; JSON: `{js.get('_path')}`."
     if js.get("quick"):
         text += " *Quick (smoke-test) sizes: not a measurement.*"
     if incomplete(js):
@@ -464,6 +413,20 @@ def render_dp_solvers(js: dict) -> str:
     return fn(js)
 
 
+def _budget():
+    return importlib.import_module("experiments.bench.mjx_budget")
+
+
+# Figures generated beside the tables: section -> (file under docs/figures, plotting function)
+FIGURES: dict[str, tuple[str, Callable[[dict, Path], None]]] = {
+    "mjx_ppo_ant": ("mjx_ppo_ant_curves.png", lambda js, path: _budget().plot_curves(js, path)),
+    "mjx_ppo_humanoid": (
+        "mjx_ppo_humanoid_curves.png",
+        lambda js, path: _budget().plot_curves(js, path),
+    ),
+}
+
+
 RENDERERS: dict[str, Callable[[dict], str]] = {
     "rejax_ppo": lambda js: render_rejax(js, "ppo"),
     "rejax_dqn": lambda js: render_rejax(js, "dqn"),
@@ -471,8 +434,8 @@ RENDERERS: dict[str, Callable[[dict], str]] = {
     "tabular": render_tabular,
     "workflow": render_workflow,
     "mjx_env": render_mjx_env,
-    "mjx_ppo_ant": render_mjx_trainers,
-    "mjx_ppo_humanoid": render_mjx_trainers,
+    "mjx_ppo_ant": lambda js: _budget().render(js),
+    "mjx_ppo_humanoid": lambda js: _budget().render(js),
     "mjx_sac": render_mjx_trainers,
     "mjx_seeds": render_rows,
     "pqn": render_pqn,
@@ -531,7 +494,11 @@ def render_targets(data: dict, device: str | None = None) -> str:
     for section in sections:
         keys = [(k, label, goal) for k, label, goal in EXPECTED_TARGETS.get(section, [])]
         for d in devices:
-            for k, t in (data[d].get(section, {}).get("targets") or {}).items():
+            found = data[d].get(section, {}).get("targets") or {}
+            if not isinstance(found, dict):
+                raise TableError(f"{data[d][section].get('_path')}: 'targets' must be an object "
+                                 "{key: target}, not a " + type(found).__name__)  # fmt: skip
+            for k, t in found.items():
                 if k not in [x[0] for x in keys]:
                     keys.append((k, t.get("label", k), t.get("goal", "")))
         for key, label, goal in keys:
@@ -584,9 +551,7 @@ def render_status(data: dict, bench_dir: Path) -> str:
         for d in devices:
             folder = Path(bench_dir) / d
             js = data[d].get(s.name)
-            if js is not None and js.get("_legacy"):
-                cells.append("older script (pending)")
-            elif js is not None and incomplete(js):
+            if js is not None and incomplete(js):
                 cells.append("incomplete (stopped before its end)")
             elif js is not None:
                 cells.append(measured_cell(js))
@@ -601,6 +566,16 @@ def render_status(data: dict, bench_dir: Path) -> str:
     return table(["section", *names], rows)
 
 
+def render_mjx_expect(data: dict) -> str:
+    """docs/mjx.md's expectations: the MJX PPO sections of the first GPU that has them."""
+    names = ("mjx_ppo_ant", "mjx_ppo_humanoid")
+    devices = [d for d in _devices(data, names[0], None) if d != "cpu"]
+    if not devices:
+        return pending(names[0])
+    found = {n: data[devices[0]][n] for n in names if n in data[devices[0]]}
+    return _budget().render_expectation(found)
+
+
 def render(name: str, device: str | None, data: dict, bench_dir: Path) -> str:
     known = set(RENDERERS) | {s for d in data.values() for s in d}
     if name not in known and name not in OVERVIEWS:
@@ -612,6 +587,8 @@ def render(name: str, device: str | None, data: dict, bench_dir: Path) -> str:
             return render_sections()
         if name == "status":
             return render_status(data, bench_dir)
+        if name == "mjx_expect":
+            return render_mjx_expect(data)
     except ImportError as e:  # the report's own module lists the sections
         raise TableError(f"table {name} needs experiments.bench.gpu_report: {e}") from e
     return render_section(name, data, device)
@@ -639,7 +616,20 @@ def regenerate(bench_dir: Path = ROOT / "benchmarks", docs: Path = ROOT / "docs"
     if not check:  # every table rendered: only now is any file written
         for path, new in new_texts.items():
             path.write_text(new)
+        write_figures(data, docs / "figures")
     return list(new_texts)
+
+
+def write_figures(data: dict, folder: Path) -> list[Path]:
+    """Draw :data:`FIGURES` from the first device (GPUs first) holding each section."""
+    written = []
+    for section, (name, draw) in FIGURES.items():
+        devices = _devices(data, section, None)
+        if devices:
+            folder.mkdir(parents=True, exist_ok=True)
+            draw(data[devices[0]][section], folder / name)
+            written.append(folder / name)
+    return written
 
 
 def main(argv: list[str] | None = None) -> int:
