@@ -106,3 +106,27 @@ def test_render_and_curves_of_a_section(tmp_path):
     assert (tmp_path / "curves.png").read_bytes()[:4] == b"\x89PNG"
     expect = mb.render_expectation({"mjx_ppo_ant": js})
     assert "| ant | Fake GPU | 2 | 100 | 11 [10, 12] | 10 - 12 | 20 s (2 s compiling) |" in expect
+
+
+def test_env_batch_section_records_out_of_memory_and_names_the_saturation_point(
+    monkeypatch, tmp_path
+):
+    from experiments.bench import mjx_env_batch as eb
+
+    speed = {2: 100.0, 4: 190.0, 8: 200.0}  # steps/s by batch; 16 does not fit
+
+    def bench(env, n, calls, repeats, wrapped):
+        if n > 8:
+            raise RuntimeError("RESOURCE_EXHAUSTED: Out of memory while trying to allocate")
+        return {"reset_compile_s": 1.0, "step_compile_s": 1.0, "step_s": n / speed[n]}
+
+    monkeypatch.setattr(eb, "have", lambda name: False)  # jaxrl only
+    monkeypatch.setattr(eb.mjx_env, "bench_ours", bench)
+    monkeypatch.setitem(eb.QUICK, "batches", (2, 4, 8, 16, 32))
+    out = eb.run(SectionArgs(out=tmp_path, quick=True))
+    raw = [r for r in out["rows"] if not r["wrapped"]]
+    assert [r["num_envs"] for r in raw] == [2, 4, 8, 16]  # 32 not tried after 16 failed
+    assert raw[-1]["out_of_memory"] and raw[1]["env_steps_per_s"] == pytest.approx(190.0)
+    (s,) = [x for x in out["summary"] if not x["wrapped"]]
+    assert (s["peak_num_envs"], s["saturation_num_envs"]) == (8, 4)  # 190 >= 0.9 * 200
+    assert out["complete"] is False  # no brax: the peer's rows are missing

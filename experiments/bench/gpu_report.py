@@ -105,6 +105,9 @@ SECTIONS: tuple[Section, ...] = (
             "classic-control suite, every agent, 16 seeds"),
     Section("mjx_env", "experiments.bench.mjx_env", 180,
             "raw and wrapped MJX env steps/s at 4096 envs, Ant and Humanoid, vs brax"),
+    Section("mjx_env_batch", "experiments.bench.mjx_env_batch", 2600,
+            "MJX env steps/s against the batch size (1,024-131,072), Ant and Humanoid, vs brax",
+            resumable=True, estimate=True, unit_s=40),
 )  # fmt: skip
 BY_NAME = {s.name: s for s in SECTIONS}
 QUICK_EXPECTED_S = 300  # per section in --quick mode (CPU compile times dominate)

@@ -424,7 +424,18 @@ FIGURES: dict[str, tuple[str, Callable[[dict, Path], None]]] = {
         "mjx_ppo_humanoid_curves.png",
         lambda js, path: _budget().plot_curves(js, path),
     ),
+    "mjx_env_batch": (
+        "mjx_env_batch.png",
+        lambda js, path: importlib.import_module("experiments.bench.mjx_env_batch").plot(js, path),
+    ),
 }
+
+
+def render_mjx_env_batch(js: dict) -> str:
+    return table(["env", "impl", "variant", "peak env steps/s", "at envs", "saturation (90% of peak)"],
+                 [[s["env"], s["impl"], "wrapped" if s["wrapped"] else "raw",
+                   s["peak_env_steps_per_s"], s["peak_num_envs"], s["saturation_num_envs"]]
+                  for s in js["summary"]])  # fmt: skip
 
 
 RENDERERS: dict[str, Callable[[dict], str]] = {
@@ -434,6 +445,7 @@ RENDERERS: dict[str, Callable[[dict], str]] = {
     "tabular": render_tabular,
     "workflow": render_workflow,
     "mjx_env": render_mjx_env,
+    "mjx_env_batch": render_mjx_env_batch,
     "mjx_ppo_ant": lambda js: _budget().render(js),
     "mjx_ppo_humanoid": lambda js: _budget().render(js),
     "mjx_sac": render_mjx_trainers,
