@@ -1,7 +1,7 @@
-"""Resuming an unfinished section (experiments.bench.common.resume): which (seed, impl)
-pairs the MJX trainer sections (experiments.bench.mjx_ppo) and which (seeds, lib, variant)
-rows the rejax sections (experiments.bench.vs_rejax) run again, which rows the MJX summary
-takes as cold / warm compile cache and what its targets claim; and what every section's JSON
+"""Resuming an unfinished section (experiments.bench.common.resume): which units the MJX
+sections at brax's budget (experiments.bench.mjx_budget) and which (seeds, lib, variant)
+rows the rejax sections (experiments.bench.vs_rejax) run again, what the committed MJX
+summaries and targets follow from, how a SAC budget is split; and what every section's JSON
 records of where it comes from (experiments.bench.common.section_main). No trainer runs."""
 
 import json
@@ -11,63 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from experiments.bench import mjx_brax as bmp
-from experiments.bench import mjx_ppo as mp
 from experiments.bench import vs_rejax as vr
 from experiments.bench.common import REPORT_COMMAND_ENV, calls_so_far
 from tests.in_process import run_as_main
 
 H100 = Path(__file__).resolve().parents[1] / "benchmarks" / "nvidia-h100-80gb-hbm3"
-PAIRS = [(seed, impl) for seed in range(3) for impl in ("jaxrl", "brax")]
-STEPS = {"jaxrl": 960, "brax": 1000}
-
-
-def _row(impl, seed, env_steps=None, **extra):
-    return dict(algo="sac", env="hopper", impl=impl, seed=seed,
-                env_steps=STEPS[impl] if env_steps is None else env_steps, **extra)  # fmt: skip
-
-
-def _previous(rows, complete=False, quick=False):
-    return {"section": "mjx_sac", "quick": quick, "complete": complete, "rows": rows}
-
-
-def _resume(previous):
-    return mp._resume(previous, False, "sac", "hopper", STEPS, PAIRS)
-
-
-def test_resume_keeps_matching_rows_and_runs_the_missing_pairs():
-    rows = [_row("jaxrl", 0), _row("brax", 0), _row("jaxrl", 1)]
-    kept, todo = _resume(_previous(rows))
-    assert kept == rows
-    assert todo == [(1, "brax"), (2, "jaxrl"), (2, "brax")]
-
-
-def test_resume_keeps_rows_in_pair_order_and_drops_unwanted_ones():
-    rows = [_row("brax", 1), _row("jaxrl", 0), _row("jaxrl", 0, note="again"), _row("jaxrl", 5)]
-    kept, todo = _resume(_previous(rows))
-    assert kept == rows[1:2] + rows[:1]  # (0, jaxrl) once, seed 5 not wanted
-    assert todo == [(0, "brax"), (1, "jaxrl"), (2, "jaxrl"), (2, "brax")]
-
-
-@pytest.mark.parametrize(
-    "previous",
-    [
-        None,  # no file, or unreadable
-        [1, 2],  # not a section's JSON
-        {"quick": False, "complete": False},  # no rows
-        _previous([_row("jaxrl", 0)], complete=True),  # finished: run again from scratch
-        _previous([_row("jaxrl", 0)], complete=None),
-        {"quick": False, "rows": [_row("jaxrl", 0)]},  # no complete flag = complete
-        _previous([_row("jaxrl", 0)], quick=True),  # the other sizes
-        _previous([_row("jaxrl", 0), _row("brax", 0, env_steps=960)]),  # other budget
-        _previous([_row("jaxrl", 0), {**_row("brax", 0), "env": "ant"}]),
-        _previous([_row("jaxrl", 0), {**_row("brax", 0), "algo": "ppo"}]),
-        _previous([_row("jaxrl", 0), {**_row("brax", 0), "impl": "rejax"}]),
-        _previous([_row("jaxrl", 0), "row"]),
-    ],
-)
-def test_resume_starts_afresh_from_anything_else(previous):
-    assert _resume(previous) == ([], PAIRS)
 
 
 def _unfinished(previous: dict, keep: int) -> dict:
@@ -97,87 +45,18 @@ def test_committed_h100_rows_resume_with_the_units_they_lack():
             assert todo == [u for u in units if u not in done[:keep]]
 
 
-def test_env_steps_of_both_libraries():
-    """PPO: ``k`` updates per epoch for both; SAC: brax counts its prefill, jaxrl runs
-    ``total // num_envs`` vectorised steps in whole epochs."""
-    # PPO quick: batch 8 x unroll 5 x 2 minibatches = 80 steps per update, k = ceil(160 / 240)
-    ppo = mp._ppo_settings("hopper", 160, True)
-    assert bmp.env_steps(ppo, 3) == {"jaxrl": 240, "brax": 240}
-    # SAC quick: prefill 64 (8 x 8), k = ceil(448 / 24) = 19 -> brax 64 + 19 * 24 = 520;
-    # jaxrl 520 // 8 = 65 updates -> 21 per epoch -> 21 * 3 * 8 = 504.
-    sac = mp.dataclasses.replace(mp.sac_settings("hopper"), **mp.QUICK_SAC)
-    assert bmp.env_steps(sac, 3) == {"jaxrl": 504, "brax": 520}
-
-
-def _timed(impl, seed, first_epoch, **extra):
-    return dict(algo="ppo", env="ant", impl=impl, seed=seed, env_steps=100, compile_s=seed,
-                time_to_first_epoch_s=first_epoch, train_wall_s=10.0 + seed,
-                steady_env_steps_per_s=1000.0 + seed, eval_return=float(seed), **extra)  # fmt: skip
-
-
-def test_summary_cold_and_warm_by_position_without_the_field():
-    rows = [_timed("jaxrl", 0, 5.0), _timed("jaxrl", 1, 2.0), _timed("jaxrl", 2, 1.0)]
-    s = mp._summary(rows)["ppo/ant/jaxrl"]
-    assert (s["compile_s_cold"], s["time_to_first_epoch_s_cold"]) == (0, 5.0)
-    assert s["time_to_first_epoch_s_warm"] == 2.0
-    assert s["train_wall_s_cold"] == 10.0 and s["seeds"] == 3
-    assert s["eval_return_per_seed"] == [0.0, 1.0, 2.0] and s["steady_env_steps_per_s"] == 1001
-    one = mp._summary(rows[:1])["ppo/ant/jaxrl"]
-    assert one["time_to_first_epoch_s_warm"] is None
-
-
-def test_summary_cold_and_warm_by_the_field_after_a_resume():
-    # seed 0 from an older process (no field), seeds 1-2 from a resumed one: seed 1 is cold
-    # again, seed 2 the first warm row.
-    rows = [
-        _timed("jaxrl", 0, 5.0),
-        _timed("brax", 0, 9.0),
-        _timed("jaxrl", 1, 6.0, compile_cache="cold"),
-        _timed("brax", 1, 8.0, compile_cache="cold"),
-        _timed("jaxrl", 2, 1.5, compile_cache="warm"),
-    ]
-    s = mp._summary(rows)
-    assert s["ppo/ant/jaxrl"]["time_to_first_epoch_s_cold"] == 5.0
-    assert s["ppo/ant/jaxrl"]["time_to_first_epoch_s_warm"] == 1.5
-    assert s["ppo/ant/brax"]["time_to_first_epoch_s_warm"] is None  # seed 1 was cold
-    # all rows of a resumed process: the first cold row, the first warm row
-    new = [
-        _timed("jaxrl", 1, 4.0, compile_cache="warm"),
-        _timed("jaxrl", 2, 6.0, compile_cache="cold"),
-    ]
-    s = mp._summary(new)["ppo/ant/jaxrl"]
-    assert (s["compile_s_cold"], s["time_to_first_epoch_s_warm"]) == (2, 4.0)
-
-
-@pytest.mark.parametrize("env", ["ant", "humanoid"])
-def test_summary_of_the_committed_rows_is_the_committed_summary(env):
-    """The statistics and targets in the committed JSON follow from its rows by the rules of
-    experiments.bench.mjx_budget (bootstrap with its fixed seed: the same intervals)."""
+def test_sac_plan_gives_jaxrl_brax_s_budget_split_into_whole_epochs():
+    """brax prefills ``min_replay_size`` steps (whole vectorised steps), then runs equal
+    epochs; jaxrl's first epoch fills its buffer too: quick sizes, prefill 64 (8 x 8),
+    k = ceil(448 / 16) = 28 -> brax 64 + 28 * 2 * 8 = 512; jaxrl 512 // 8 = 64 updates,
+    32 per epoch -> 32 * 2 * 8 = 512."""
     from experiments.bench import mjx_budget as mb
 
-    js = json.loads((H100 / f"mjx_ppo_{env}.json").read_text())
-    summary = json.loads(json.dumps(mb.summarize(js["rows"])))  # tuples as JSON lists
-    assert summary == js["summary"]
-    assert mb.targets(js["summary"], js["seeds_planned"], 50_000_000) == js["targets"]
-
-
-def test_targets_compare_warm_with_warm_and_settle_no_return_below_the_asked_evidence():
-    rows = [_timed("jaxrl", 0, 40.0), _timed("brax", 0, 70.0),
-            _timed("jaxrl", 1, 10.0), _timed("brax", 1, 40.0)]  # fmt: skip
-    t = mp._targets(mp._summary(rows), "ppo", "ant")
-    assert t["ppo_ant_first_epoch"]["value"] == pytest.approx(40 / 70)  # both cold
-    assert t["ppo_ant_first_epoch_cached"]["value"] == pytest.approx(10 / 40)  # both warm
-    ret = t["ppo_ant_return"]  # 2 seeds of 100 steps: short of 3 seeds at brax's 50M
-    assert (ret["status"], ret["observed"], ret["seeds"], ret["seeds_asked"]) == (
-        "inconclusive",
-        "met",
-        2,
-        mp.SEEDS,
-    )
-    assert ret["budget_asked"] == mp.published_budget("ppo", "ant") == 50_000_000
-    # brax without a warm row: the warm comparison is pending, not jaxrl warm vs brax cold
-    t = mp._targets(mp._summary(rows[:3]), "ppo", "ant")
-    assert t["ppo_ant_first_epoch_cached"]["status"] == "pending"
+    plan = mb.make_plan("mjx_sac", "hopper", quick=True, algo="sac")
+    assert (plan.epochs, plan.settings.num_envs) == (2, 8)
+    assert plan.brax_env_steps == 512 and plan.env_steps == 512 and plan.k == 32
+    assert plan.config().num_updates == plan.k * plan.epochs
+    assert ("brax_matched", 0) not in plan.units(with_brax=True)
 
 
 # rejax sections (experiments.bench.vs_rejax): (seeds, lib, variant) rows kept / left to run.

@@ -61,21 +61,30 @@ EXPECTED_TARGETS: dict[str, list[tuple[str, str, str]]] = {
         ("dqn_return_256", "DQN final greedy return at rejax's settings, 256 seeds", ">= rejax"),
     ],
     **{
-        f"mjx_ppo_{env}": [
-            (f"ppo_{env}_{k}", f"PPO {env}: {label}", goal)
-            for k, label, goal in (
-                ("speed", "steady-state env steps/s vs brax", ">= 1.2x"),
-                ("return", "greedy return vs brax, 3 seeds at brax's published budget", ">= brax"),
-                ("first_epoch", "time to the first epoch vs brax", "<= 0.5x"),
-                ("first_epoch_cached", "first epoch vs brax, both with a warm cache", "<= 0.5x"),
-            )
+        section: [
+            (
+                "return_iqm",
+                f"{what}: greedy-return IQM vs brax's own setup, 5 seeds, brax's budget",
+                ">= brax",
+            ),
+            (
+                "wall_all_seeds",
+                f"{what}: wall-clock of 5 jaxrl seeds (one program) vs 5 brax runs",
+                "<= 0.35x",
+            ),
+            (
+                "speed_per_seed",
+                f"{what}: steady env steps/s of one seed vs brax's own setup",
+                ">= 1.2x",
+            ),
         ]
-        for env in ("ant", "humanoid")
-    },
-    "mjx_sac": [
-        ("sac_hopper_return", "SAC hopper: greedy eval return vs brax", ">= brax"),
-        ("sac_hopper_first_epoch", "SAC hopper: time to the first epoch vs brax", "<= 0.5x"),
-    ],
+        for section, what in (
+            ("mjx_ppo_ant", "PPO Ant"),
+            ("mjx_ppo_humanoid", "PPO Humanoid"),
+            ("mjx_sac", "SAC Hopper"),
+            ("mjx_sac_walker2d", "SAC Walker2d"),
+        )
+    },  # fmt: skip
     "mjx_seeds": [("ppo_ant_8_seeds", "8 seeds of Ant PPO in one program vs 1 seed", "<= 3x")],
     "pqn": [("pqn_time_to_475", "PQN wall-clock to a greedy 475 (16 seeds)", "< DQN, < PPO")],
     "suite": [("suite_targets", "classic-control suite pairs reaching their targets", "all")],
@@ -321,18 +330,6 @@ def render_mjx_env(js: dict) -> str:
                   for r in js["rows"]])  # fmt: skip
 
 
-def render_mjx_trainers(js: dict) -> str:
-    summary = js["summary"]
-    return table(
-        ["algo / env / impl", "seeds", "steady env steps/s", "compile s (cold)",
-         "first epoch s (cold / warm cache)", "wall s (cold)", "env steps", "eval return"],
-        [[k, s["seeds"], s["steady_env_steps_per_s"], s["compile_s_cold"],
-          f"{fmt(s['time_to_first_epoch_s_cold'])} / {fmt(s['time_to_first_epoch_s_warm'])}",
-          s["train_wall_s_cold"], s["env_steps"], s["eval_return_mean"]]
-         for k, s in summary.items()],
-    )  # fmt: skip
-
-
 def render_pqn(js: dict) -> str:
     return table(["learner", "time to 475 s", "env steps to 475 (per seed)", "final greedy",
                   "compile s", "config"],
@@ -448,7 +445,8 @@ RENDERERS: dict[str, Callable[[dict], str]] = {
     "mjx_env_batch": render_mjx_env_batch,
     "mjx_ppo_ant": lambda js: _budget().render(js),
     "mjx_ppo_humanoid": lambda js: _budget().render(js),
-    "mjx_sac": render_mjx_trainers,
+    "mjx_sac": lambda js: _budget().render(js),
+    "mjx_sac_walker2d": lambda js: _budget().render(js),
     "mjx_seeds": render_rows,
     "pqn": render_pqn,
     "suite": render_suite,

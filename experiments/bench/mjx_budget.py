@@ -61,9 +61,9 @@ from experiments.bench.common import (
     target,
     write_partial,
 )
-from experiments.mjx.configs import BraxPPO, ppo_settings
+from experiments.mjx.configs import BraxPPO, BraxSAC, ppo_settings, sac_settings
 from experiments.mjx.train import sized
-from jaxrl.agents import ppo
+from jaxrl.agents import ppo, sac
 from jaxrl.evaluate import evaluate
 
 SEEDS, MATCHED_SEEDS, EPOCHS, SPEED_EPOCHS, EVAL_EPISODES = 5, 2, 9, 3, 128
@@ -74,9 +74,14 @@ BOOTSTRAP_RESAMPLES = 10_000
 EXPECTED_S = {
     "ant": {"jaxrl": 215, "brax": 152, "jaxrl_1seed": 50, "brax_matched": 135},
     "humanoid": {"jaxrl": 440, "brax": 275, "jaxrl_1seed": 80, "brax_matched": 260},
+    # SAC: estimates, not yet measured at this budget
+    "sac_hopper": {"jaxrl": 500, "brax": 420, "jaxrl_1seed": 60},
+    "sac_walker2d": {"jaxrl": 500, "brax": 420, "jaxrl_1seed": 60},
 }
 QUICK = dict(env="hopper", steps=160, seeds=2, matched_seeds=1, epochs=2, speed_epochs=2,
              eval_episodes=2)  # fmt: skip
+QUICK_SAC = dict(num_timesteps=512, num_envs=8, min_replay_size=64, batch_size=16,
+                 grad_updates_per_step=2, hidden_sizes=(16,), episode_length=20)  # fmt: skip
 QUICK_SIZES = dict(num_envs=8, batch_size=8, num_minibatches=2, unroll_length=5,
                    episode_length=20, updates_per_batch=None, hidden=[16])  # fmt: skip
 FULL_SIZES = dict.fromkeys(QUICK_SIZES)
@@ -89,33 +94,64 @@ class Plan:
     section: str
     env: str  # the benchmark's env ("ant"); ``name`` is what runs (``--quick``: hopper)
     name: str
-    settings: BraxPPO
+    settings: BraxPPO | BraxSAC
     seeds: int
     matched_seeds: int
     epochs: int
     speed_epochs: int
     eval_episodes: int
-    k: int  # updates per epoch
+    k: int  # jaxrl's updates per epoch
+    algo: str = "ppo"  # "ppo" | "sac"
+    brax_steps: int | None = None  # SAC: brax's budget (its prefill counted); PPO: env_steps
+
+    @property
+    def steps_per_update(self) -> int:
+        """Env steps per jaxrl update (SAC: one vectorised step of ``num_envs`` envs)."""
+        return self.settings.num_envs if self.algo == "sac" else self.settings.steps_per_update
 
     @property
     def env_steps(self) -> int:
-        """Env steps per seed of a full run."""
-        return self.k * self.epochs * self.settings.steps_per_update
+        """Env steps per seed of jaxrl's full run."""
+        return self.k * self.epochs * self.steps_per_update
+
+    @property
+    def brax_env_steps(self) -> int:
+        """The budget brax's trainer is given (SAC: its prefill, then as many epochs)."""
+        return self.env_steps if self.brax_steps is None else self.brax_steps
 
     def units(self, with_brax: bool) -> list[tuple[str, int | None]]:
         brax = [("brax", s) for s in range(self.seeds)] if with_brax else []
         matched = [("brax_matched", s) for s in range(self.matched_seeds)] if with_brax else []
-        return [("jaxrl", None), *brax, ("jaxrl_1seed", 0), *matched]
+        # brax's SAC networks are jaxrl's sizes already (2x256): no matched runs
+        return [
+            ("jaxrl", None),
+            *brax,
+            ("jaxrl_1seed", 0),
+            *(matched if self.algo == "ppo" else []),
+        ]
+
+    def config(self) -> Any:
+        """jaxrl's config of the full run."""
+        if self.algo == "sac":  # brax's budget: jaxrl's first epoch also fills the buffer
+            return self.settings.sac_config(total_timesteps=self.brax_env_steps)
+        return self.settings.ppo_config(total_timesteps=self.env_steps)
 
 
-def make_plan(section: str, env: str, quick: bool) -> Plan:
+def make_plan(section: str, env: str, quick: bool, algo: str = "ppo") -> Plan:
     name = QUICK["env"] if quick else env
     epochs = QUICK["epochs"] if quick else EPOCHS
-    base = ppo_settings(name)
-    steps = QUICK["steps"] if quick else ppo_settings(env).num_timesteps
-    settings = sized(base, types.SimpleNamespace(**(QUICK_SIZES if quick else FULL_SIZES)), steps)
-    k = max(1, math.ceil(settings.num_timesteps / (epochs * settings.steps_per_update)))
+    brax_steps = None
+    if algo == "sac":  # the split of experiments.bench.mjx_brax (brax prefills first)
+        settings = dataclasses.replace(sac_settings(name), **(QUICK_SAC if quick else {}))
+        _, k, brax_steps = bmp.sac_sizes(settings, epochs)
+    else:
+        steps = QUICK["steps"] if quick else ppo_settings(env).num_timesteps
+        sizes = types.SimpleNamespace(**(QUICK_SIZES if quick else FULL_SIZES))
+        settings = sized(ppo_settings(name), sizes, steps)
+        k = max(1, math.ceil(settings.num_timesteps / (epochs * settings.steps_per_update)))
     return Plan(
+        algo=algo,
+        brax_steps=brax_steps,
         section=section,
         env=env,
         name=name,
@@ -174,13 +210,13 @@ def _point(t0: float, steps: int, ret, length, train=None) -> dict:
 
 def run_jaxrl(plan: Plan) -> dict:
     """The ``jaxrl`` unit: all seeds as one program (see the module docstring)."""
-    config = plan.settings.ppo_config(total_timesteps=plan.env_steps)
+    config, learner = plan.config(), sac if plan.algo == "sac" else ppo
     env, params = envs.make(plan.name, max_steps=plan.settings.episode_length)
-    trainer = ppo.make_train(config, env, params)
-    greedy, scaled = _eval_fns(ppo.make_policy(config, env, params), env, params,
+    trainer = learner.make_train(config, env, params)
+    greedy, scaled = _eval_fns(learner.make_policy(config, env, params), env, params,
                                plan.eval_episodes)  # fmt: skip
     keys, eval_keys = _seed_keys(plan.seeds), _seed_keys(plan.seeds, 1000)
-    steps_per_epoch = plan.k * plan.settings.steps_per_update
+    steps_per_epoch = plan.k * plan.steps_per_update
 
     t0 = time.perf_counter()
     init = jax.jit(jax.vmap(trainer.init)).lower(keys).compile()
@@ -215,8 +251,7 @@ def run_jaxrl(plan: Plan) -> dict:
         "impl": "jaxrl",
         "seed": None,
         "seeds": list(range(plan.seeds)),
-        "network": f"policy and value {len(config.hidden_sizes)}x{config.hidden_sizes[0]}, "
-        f"{config.activation}",
+        "network": f"{len(config.hidden_sizes)}x{config.hidden_sizes[0]}, {config.activation}",
         "env_steps": plan.env_steps,
         "compile_s": compile_s,
         "epoch_s": epoch_s,
@@ -233,9 +268,9 @@ def run_jaxrl(plan: Plan) -> dict:
 
 def run_jaxrl_1seed(plan: Plan) -> dict:
     """The ``jaxrl_1seed`` unit: one seed, ``speed_epochs`` epochs, no evaluation."""
-    config = plan.settings.ppo_config(total_timesteps=plan.env_steps)
+    learner = sac if plan.algo == "sac" else ppo
     env, params = envs.make(plan.name, max_steps=plan.settings.episode_length)
-    trainer = ppo.make_train(config, env, params)
+    trainer = learner.make_train(plan.config(), env, params)
     key = jax.random.key(0)
     t0 = time.perf_counter()
     init = jax.jit(trainer.init).lower(key).compile()
@@ -247,7 +282,7 @@ def run_jaxrl_1seed(plan: Plan) -> dict:
         t = time.perf_counter()
         carry, _ = jax.block_until_ready(epoch(carry))
         epoch_s.append(time.perf_counter() - t)
-    steps = plan.k * plan.settings.steps_per_update
+    steps = plan.k * plan.steps_per_update
     return {"impl": "jaxrl_1seed", "seed": 0, "env_steps": plan.env_steps, "compile_s": compile_s,
             "epoch_s": epoch_s, "steady_env_steps_per_s": steps / epoch_s[-1]}  # fmt: skip
 
@@ -261,11 +296,15 @@ def run_brax(plan: Plan, seed: int, matched: bool) -> dict:
     from brax.training import acting
     from brax.training.agents.ppo import networks as ppo_networks
     from brax.training.agents.ppo import train as brax_ppo
+    from brax.training.agents.sac import train as brax_sac
     from flax import linen
 
     s = plan.settings
     extra: dict[str, Any] = {}
-    if matched:
+    train = brax_sac.train if plan.algo == "sac" else brax_ppo.train
+    if plan.algo == "sac":
+        network = "brax's make_sac_networks defaults: 2x256, relu"
+    elif matched:
         extra["network_factory"] = functools.partial(
             ppo_networks.make_ppo_networks,
             policy_hidden_layer_sizes=s.hidden_sizes,
@@ -275,7 +314,7 @@ def run_brax(plan: Plan, seed: int, matched: bool) -> dict:
         network = f"policy and value {len(s.hidden_sizes)}x{s.hidden_sizes[0]}, {s.activation}"
     else:
         network = "brax's make_ppo_networks defaults: policy 4x32, value 5x256, swish"
-    environment = bmp._brax_env(plan.name)
+    environment = bmp.brax_env(plan.name)
     events: list[tuple[float, int, dict]] = []
     t0 = time.perf_counter()
 
@@ -283,14 +322,15 @@ def run_brax(plan: Plan, seed: int, matched: bool) -> dict:
         events.append((time.perf_counter() - t0, int(step),
                        {k: float(v) for k, v in metrics.items()}))  # fmt: skip
 
-    make_policy, params, _ = brax_ppo.train(
+    make_policy, params, _ = train(
         environment=environment, num_evals=plan.epochs + 1, progress_fn=progress, seed=seed,
         num_eval_envs=plan.eval_episodes, deterministic_eval=True,
-        **s.brax_kwargs(num_timesteps=plan.env_steps), **extra,
+        **s.brax_kwargs(num_timesteps=plan.brax_env_steps), **extra,
     )  # fmt: skip
     wall = time.perf_counter() - t0
     trained = [m for _, step, m in events if step > 0]
     epoch_s = list(np.diff([0.0] + [m["training/walltime"] for m in trained]))
+    sps = trained[-1].get("training/sps", steps_per_epoch(plan) / epoch_s[-1])
     curve = [{"env_steps": step, "wall_s": t, "greedy_return": [m["eval/episode_reward"]],
               "episode_length": [m["eval/avg_episode_length"]]} for t, step, m in events]  # fmt: skip
 
@@ -308,13 +348,17 @@ def run_brax(plan: Plan, seed: int, matched: bool) -> dict:
         "env_steps": events[-1][1],
         "compile_s": float(sum(e - epoch_s[-1] for e in epoch_s)),  # excess over steady
         "epoch_s": [float(e) for e in epoch_s],
-        "steady_env_steps_per_s": trained[-1]["training/sps"],
+        "steady_env_steps_per_s": sps,
         "train_wall_s": wall,
         "curve": curve,
         "eval_return": [trained[-1]["eval/episode_reward"]],
         "eval_episode_length": [trained[-1]["eval/avg_episode_length"]],
         "stochastic_return": [float(stochastic["eval/episode_reward"])],
     }
+
+
+def steps_per_epoch(plan: Plan) -> int:
+    return plan.k * plan.steps_per_update
 
 
 # ------------------------------------------------------------------------------ statistics
@@ -431,6 +475,11 @@ def targets(summary: dict, plan_seeds: int, budget_asked: int) -> dict:
 # --------------------------------------------------------------------------------- section
 
 
+def published_budget(plan: Plan) -> int:
+    """brax's published env-step budget of the plan's algorithm on its env."""
+    return (sac_settings if plan.algo == "sac" else ppo_settings)(plan.env).num_timesteps
+
+
 def _deadline() -> float:
     raw = os.environ.get(DEADLINE_ENV)
     return float(raw) if raw else math.inf
@@ -443,10 +492,10 @@ def _matches(plan: Plan):
     return ok
 
 
-def run_section(args: SectionArgs, section: str, env: str) -> dict:
+def run_section(args: SectionArgs, section: str, env: str, algo: str = "ppo") -> dict:
     """Run the units of ``section`` not yet in its JSON, as many as fit the deadline."""
     bmp.patch_jax_for_brax()
-    plan = make_plan(section, env, args.quick)
+    plan = make_plan(section, env, args.quick, algo)
     with_brax = have("brax")
     path = args.out / f"{section}.json"
     previous = read_previous(path)
@@ -455,7 +504,7 @@ def run_section(args: SectionArgs, section: str, env: str) -> dict:
                         lambda r: (r.get("impl"), r.get("seed")), units)  # fmt: skip
     calls = calls_so_far(previous, bool(rows))
     print(f"[{section}] kept {len(rows)} rows; to run: {todo}", flush=True)
-    expected = EXPECTED_S.get(env, {})
+    expected = EXPECTED_S.get(env if algo == "ppo" else f"sac_{env}", {})
     stopped = False
     for impl, seed in todo:
         left = _deadline() - time.time()
@@ -481,6 +530,7 @@ def run_section(args: SectionArgs, section: str, env: str) -> dict:
 def result(plan: Plan, rows: list[dict], calls: int, with_brax: bool) -> dict:
     summary = summarize(rows)
     out = {
+        "algo": plan.algo,
         "env": plan.name,
         "epochs": plan.epochs,
         "updates_per_epoch": plan.k,
@@ -490,7 +540,7 @@ def result(plan: Plan, rows: list[dict], calls: int, with_brax: bool) -> dict:
         "settings": dataclasses.asdict(plan.settings),
         "rows": rows,
         "summary": summary,
-        "targets": targets(summary, plan.seeds, ppo_settings(plan.env).num_timesteps),
+        "targets": targets(summary, plan.seeds, published_budget(plan)),
         "brittle_seeds": brittle_seeds(rows),
         "matmul_precision": "highest",
         "calls": calls,
