@@ -15,6 +15,7 @@ a policy that fails fast is cheap, and an update without an evaluation costs onl
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -24,7 +25,7 @@ import jax.numpy as jnp
 
 from envs.core import Environment
 from jaxrl.config import check_positive_int
-from jaxrl.training import Carry, Metrics, Trainer
+from jaxrl.training import Carry, Metrics, Program, Trainer
 
 # fold_in data of the evaluation stream: far from any split count, so it never coincides
 # with a key the trainer derives from the same seed.
@@ -130,50 +131,89 @@ def with_evaluation(
     ``wrapped(key)`` returns what ``trainer(key)`` returns, with the extra metric. Under
     ``vmap`` the evaluation still runs only on its updates (its loop has zero trips
     elsewhere).
+
+    A trainer with a :class:`~jaxrl.training.Program` keeps one: the wrapped program receives
+    the same hyperparameters (``wrapped.with_hparams`` rebinds both).
     """
     check_positive_int("eval_every", eval_every)
     check_positive_int("eval_episodes", eval_episodes)
     check_positive_int("max_steps", max_steps)
-
-    def init(key: jax.Array) -> EvalCarry:
-        return EvalCarry(
-            train=trainer.init(key),
-            key=jax.random.fold_in(key, _EVAL_STREAM),
-            update=jnp.zeros((), jnp.int32),
+    ctx = _EvalContext(trainer, act, env, env_params, eval_every, eval_episodes, max_steps)
+    params = None if trainer.params is None else functools.partial(_eval_params, trainer.params)
+    if trainer.program is None:  # plain closures: wrap them as they are
+        return Trainer(
+            init=functools.partial(_eval_init, trainer.init),
+            update=functools.partial(_eval_update, ctx, trainer.update),
+            num_updates=trainer.num_updates,
+            finalize=functools.partial(_eval_finalize, trainer.finalize),
+            params=params,
         )
-
-    def update(carry: EvalCarry) -> tuple[EvalCarry, Metrics]:
-        train, metrics = trainer.update(carry.train)
-        n = carry.update + 1
-        due = (n % eval_every == 0) | (n == trainer.num_updates)
-        result = _rollouts(
-            lambda obs, _key: act(train, obs, None),
-            env,
-            env_params,
-            jax.random.fold_in(carry.key, n),
-            eval_episodes,
-            max_steps,
-            jnp.where(due, max_steps, 0),
-        )
-        eval_return = jnp.where(due, jnp.mean(result.returns), jnp.nan).astype(jnp.float32)
-        return EvalCarry(train, carry.key, n), {**metrics, "eval_return": eval_return}
-
-    def finalize(carry: EvalCarry, metrics: Metrics) -> Any:
-        return trainer.finalize(carry.train, metrics)
-
-    params = None
-    if trainer.params is not None:
-
-        def params(carry: EvalCarry) -> Any:
-            return trainer.params(carry.train)
-
-    return Trainer(
-        init=init,
-        update=update,
-        num_updates=trainer.num_updates,
-        finalize=finalize,
-        params=params,
+    program = Program(
+        init=functools.partial(_eval_program_init, trainer.program),
+        update=functools.partial(_eval_program_update, ctx),
+        finalize=functools.partial(_eval_program_finalize, trainer.program),
     )
+    return Trainer.from_program(program, trainer.hparams, trainer.num_updates, params)
+
+
+class _EvalContext(NamedTuple):
+    """The static pieces of :func:`with_evaluation` (the greedy ``act`` reads no numeric
+    hyperparameter, so it is built once on the concrete config)."""
+
+    trainer: Trainer
+    act: Callable[[Carry, jax.Array, jax.Array | None], jax.Array]
+    env: Environment
+    env_params: Any
+    eval_every: int
+    eval_episodes: int
+    max_steps: int
+
+
+def _eval_init(init: Callable[[jax.Array], Carry], key: jax.Array) -> EvalCarry:
+    return EvalCarry(
+        train=init(key), key=jax.random.fold_in(key, _EVAL_STREAM), update=jnp.zeros((), jnp.int32)
+    )
+
+
+def _eval_update(
+    ctx: _EvalContext, update: Callable[[Carry], tuple[Carry, Metrics]], carry: EvalCarry
+) -> tuple[EvalCarry, Metrics]:
+    train, metrics = update(carry.train)
+    n = carry.update + 1
+    due = (n % ctx.eval_every == 0) | (n == ctx.trainer.num_updates)
+    result = _rollouts(
+        lambda obs, _key: ctx.act(train, obs, None),
+        ctx.env,
+        ctx.env_params,
+        jax.random.fold_in(carry.key, n),
+        ctx.eval_episodes,
+        ctx.max_steps,
+        jnp.where(due, ctx.max_steps, 0),
+    )
+    eval_return = jnp.where(due, jnp.mean(result.returns), jnp.nan).astype(jnp.float32)
+    return EvalCarry(train, carry.key, n), {**metrics, "eval_return": eval_return}
+
+
+def _eval_finalize(finalize: Callable[[Carry, Metrics], Any], carry: EvalCarry, metrics) -> Any:
+    return finalize(carry.train, metrics)
+
+
+def _eval_params(params: Callable[[Carry], Any], carry: EvalCarry) -> Any:
+    return params(carry.train)
+
+
+def _eval_program_init(program: Program, hparams: Any, key: jax.Array) -> EvalCarry:
+    return _eval_init(functools.partial(program.init, hparams), key)
+
+
+def _eval_program_update(
+    ctx: _EvalContext, hparams: Any, carry: EvalCarry
+) -> tuple[EvalCarry, Metrics]:
+    return _eval_update(ctx, functools.partial(ctx.trainer.program.update, hparams), carry)
+
+
+def _eval_program_finalize(program: Program, hparams: Any, carry: EvalCarry, metrics) -> Any:
+    return _eval_finalize(functools.partial(program.finalize, hparams), carry, metrics)
 
 
 __all__ = ["EvalCarry", "EvalResult", "evaluate", "with_evaluation"]

@@ -119,7 +119,7 @@ def test_loop_kernel_counts_find_loops_by_trip_count():
 # Every light section but dp_solvers (tests/test_dp_bench.py runs it and checks its JSON),
 # in two halves so that the two test workers share them.
 LIGHT = ("rejax_ppo,rejax_dqn,pqn", "tabular,workflow,vi_unroll,suite")
-MJX = "mjx_ppo_ant,mjx_seeds,mjx_ppo_humanoid,mjx_sac,mjx_sac_walker2d,mjx_env,mjx_env_batch"
+MJX = "mjx_ppo_ant,mjx_seeds,mjx_ppo_humanoid,mjx_sac,mjx_sac_walker2d,compile_cost,mjx_env,mjx_env_batch"
 
 
 def run_in_process(section, folder, quick, timeout, env) -> dict:

@@ -1,6 +1,7 @@
 """``setup_jax`` and the persistent compilation cache within one process: a second call that
 switches the cache off (``--no-compile-cache``) or points it at another folder takes effect
-(JAX otherwise keeps the first cache decision of the process)."""
+(JAX otherwise keeps the first cache decision of the process); a relaunch that changes only
+numeric fields loads every program from the cache (numeric fields are program arguments)."""
 
 import dataclasses
 
@@ -37,3 +38,43 @@ def test_cache_on_then_off_then_elsewhere(tmp_path, monkeypatch):
     assert setup_jax(RunOptions()) == str(second)
     _compile(3.5)
     assert _entries(second) and _entries(first) == written
+
+
+def test_relaunch_with_other_numeric_values_compiles_nothing(tmp_path, monkeypatch):
+    """Two ``jaxrl train`` launches that differ only in numeric fields (``--learning-rate``,
+    ``--gamma``): the second finds every program the first stored in the persistent cache
+    (JAX's monitoring events) and writes no new entry. (Programs that compile in under the
+    cache's 0.1 s minimum are never stored: they compile again in any launch.) In-memory
+    caches are cleared in between, as a new process would start without them."""
+    from jaxrl.cli import main
+    from jaxrl.workflow.sweep import segmented
+
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("JAXRL_CACHE_DIR", str(cache))
+    events: list[str] = []
+
+    def listen(name: str, **kwargs) -> None:
+        events.append(name)
+
+    jax.monitoring.register_event_listener(listen)
+    tiny = ["--num-envs", "2", "--unroll-length", "4", "--num-minibatches", "2",
+            "--update-epochs", "1", "--total-timesteps", "32", "--hidden-sizes", "8"]  # fmt: skip
+    common = ["train", "--algo", "ppo", "--env", "CartPole-v1", "--no-progress", "--no-plots"]
+
+    def launch(name: str, *extra: str) -> tuple[int, int, set[str]]:
+        """(cache lookups, cache hits, cache entries after the launch)"""
+        jax.clear_caches()
+        segmented._EXECUTABLES.items.clear()
+        events.clear()
+        assert main([*common, *tiny, "--run-dir", str(tmp_path / name), *extra]) == 0
+        asked = events.count("/jax/compilation_cache/compile_requests_use_cache")
+        return asked, events.count("/jax/compilation_cache/cache_hits"), _entries(cache)
+
+    try:
+        _, hits, first = launch("a")
+        _, hits_again, second = launch("b", "--learning-rate", "3e-4", "--gamma", "0.9")
+    finally:
+        jax.monitoring.unregister_event_listener(listen)
+    assert hits == 0 and len(first) >= 2, "the first launch compiles and stores init, segment"
+    assert second == first, "the second launch stored new programs"
+    assert hits_again == len(first), "every stored program is found again"

@@ -63,7 +63,8 @@ def test_learning_rate_inf_is_rejected_for_every_deep_learner():
 
 
 def test_traced_values_are_not_checked():
-    """Configs are rebuilt inside jit/vmap with traced numeric fields: no check, no error."""
+    """Checks skip traced values (``jaxrl eval`` builds policies from traced configs); sweeps
+    and learners never build a config under a trace (``jaxrl.config.with_numeric``)."""
     out = jax.jit(lambda lr: ppo.PPOConfig(learning_rate=lr).learning_rate)(np.float32(np.inf))
     assert np.isinf(out)
 

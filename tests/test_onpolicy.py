@@ -287,9 +287,10 @@ def test_every_on_policy_learner_runs_the_one_loop():
     }
     for module, config in configs.items():
         trainer = module.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
-        assert trainer.update.func is loop._update, module.__name__
+        assert trainer.program.update.func is loop._program_update, module.__name__
+        assert trainer.hparams is config  # the numeric fields reach the program as arguments
         assert trainer.num_updates == config.num_updates
-        agent = trainer.update.args[0].agent
+        agent = trainer.program.update.args[0].context(config).agent
         assert agent.fresh_episodes == (module is reinforce)
         assert agent.config.rollout_length * agent.config.num_envs == (
             config.num_envs * config.max_episode_steps if module is reinforce else config.batch_size

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from jaxrl.config import check_range
-from jaxrl.training import Trainer
+from jaxrl.training import Program, Trainer
 from jaxrl.workflow.stats import aggregate
 from jaxrl.workflow.sweep import (
     SegmentedSweep,
@@ -36,21 +36,25 @@ class ShapeConfig:
         check_range("rate", self.rate, 0.0, 1.0)
 
 
+def _toy_init(config: ShapeConfig, key):
+    return {"x": jnp.zeros(config.width), "key": key}
+
+
+def _toy_update(config: ShapeConfig, carry):
+    key, sub = jax.random.split(carry["key"])
+    noise = jax.random.normal(sub, (config.width,)) * sum(config.sizes)
+    x = carry["x"] * (1 - config.rate) + (noise if config.mode == "add" else -noise)
+    x = x * config.growth
+    metrics = {"x": x.sum(), "loss": jnp.sum(x * x), "env_steps": jnp.int32(1)}
+    return {"x": x, "key": key}, metrics
+
+
 def make_shape_toy(config: ShapeConfig) -> Trainer:
-    """x [width] <- growth * ((1 - rate) x + noise); carry holds a typed key."""
-
-    def init(key):
-        return {"x": jnp.zeros(config.width), "key": key}
-
-    def update(carry):
-        key, sub = jax.random.split(carry["key"])
-        noise = jax.random.normal(sub, (config.width,)) * sum(config.sizes)
-        x = carry["x"] * (1 - config.rate) + (noise if config.mode == "add" else -noise)
-        x = x * config.growth
-        metrics = {"x": x.sum(), "loss": jnp.sum(x * x), "env_steps": jnp.int32(1)}
-        return {"x": x, "key": key}, metrics
-
-    return Trainer(init, update, config.num_updates, params=lambda c: c["x"])
+    """x [width] <- growth * ((1 - rate) x + noise); carry holds a typed key. A Program: the
+    sweeps build it once per group and pass rate and growth as arguments (``tests/test_sweep``'s
+    toy is made of closures: sweeps rebuild it inside the trace)."""
+    program = Program(_toy_init, _toy_update)
+    return Trainer.from_program(program, config, config.num_updates, params=lambda c: c["x"])
 
 
 @functools.cache

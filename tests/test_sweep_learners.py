@@ -51,6 +51,8 @@ def _algorithm(name):
 
 def _tiny(config_cls, **extra):
     fields = {f.name for f in dataclasses.fields(config_cls)}
+    if fields & {"total_episodes", "num_episodes"}:  # sized in episodes (a budget of steps too)
+        fields.discard("total_timesteps")
     return config_cls(**{k: v for k, v in {**TINY, **extra}.items() if k in fields})
 
 

@@ -443,6 +443,7 @@ RENDERERS: dict[str, Callable[[dict], str]] = {
     "workflow": render_workflow,
     "mjx_env": render_mjx_env,
     "mjx_env_batch": render_mjx_env_batch,
+    "compile_cost": lambda js: importlib.import_module("experiments.bench.compile_cost").render(js),
     "mjx_ppo_ant": lambda js: _budget().render(js),
     "mjx_ppo_humanoid": lambda js: _budget().render(js),
     "mjx_sac": lambda js: _budget().render(js),

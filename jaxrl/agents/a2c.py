@@ -23,17 +23,15 @@ import jax
 
 from envs.core import Environment
 from jaxrl.agents import on_policy
+from jaxrl.config import document_fields
 from jaxrl.losses import policy_gradient_loss
 
 
+@document_fields
 @dataclasses.dataclass(frozen=True)
 class A2CConfig(on_policy.ActorCriticConfig):
     """A2C hyperparameters: the fields of :class:`~jaxrl.agents.on_policy.ActorCriticConfig`
     with its defaults (they learn CartPole-v1 in about 100k steps).
-
-    Structural: ``num_envs, unroll_length, total_timesteps, normalize_observations,
-    hidden_sizes, activation, anneal_lr, normalize_advantages, pmean_axis``. Numeric (may
-    be traced for sweeps): the rest.
     """
 
     def __post_init__(self):

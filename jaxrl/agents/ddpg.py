@@ -21,20 +21,21 @@ from jaxrl.agents.td3 import (
     make_deterministic_policy,
     make_deterministic_train,
 )
+from jaxrl.config import document_fields
 from jaxrl.training import Trainer
 
 
+@document_fields
 @dataclasses.dataclass(frozen=True)
 class DDPGConfig(DeterministicConfig):
     """DDPG settings (:class:`~jaxrl.agents.td3.DeterministicConfig`: ``learning_starts``
-    25,000, ``exploration_noise`` 0.1, ``policy_delay`` 1). Numeric (vmappable):
-    ``learning_rate``, ``gamma``, ``tau``, ``exploration_noise``, ``reward_scaling``."""
+    25,000, ``exploration_noise`` 0.1, ``policy_delay`` 1)."""
 
 
 def make_train(config: DDPGConfig, env: Environment, env_params: Any) -> Trainer:
     """DDPG trainer on the base env ``env`` (``Box`` actions); see :mod:`off_policy`."""
     return make_deterministic_train(
-        config, env, env_params, name="DDPG", num_critics=1, settings=deterministic_settings(config)
+        config, env, env_params, name="DDPG", num_critics=1, settings=deterministic_settings
     )
 
 

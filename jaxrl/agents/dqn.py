@@ -34,17 +34,17 @@ from jaxrl.agents.off_policy import (
 )
 from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.agents.spaces import check_action_space, obs_shape
-from jaxrl.config import check_choice, check_positive_int, check_range
+from jaxrl.config import check_choice, check_positive_int, check_range, document_fields
 from jaxrl.nets.qnets import DiscreteQNetwork
 from jaxrl.replay import Transition
 from jaxrl.targets import bootstrap_target, periodic_update
 from jaxrl.training import Trainer
 
 
+@document_fields
 @dataclasses.dataclass(frozen=True)
 class DQNConfig(OffPolicyConfig):
-    """DQN settings. Numeric (vmappable): ``learning_rate``, ``gamma``, ``tau``,
-    ``start_e``, ``end_e``, ``exploration_fraction``, ``reward_scaling``, ``max_grad_norm``."""
+    """DQN settings."""
 
     total_timesteps: int = 500_000
     learning_rate: float = 2.5e-4
@@ -197,15 +197,21 @@ def _learn(
 
 def make_train(config: DQNConfig, env: Environment, env_params: Any) -> Trainer:
     """DQN trainer on the base env ``env`` (discrete actions); see :mod:`off_policy`."""
+    return make_off_policy_train(
+        config, env, env_params, functools.partial(_agent, env=env, env_params=env_params)
+    )
+
+
+def _agent(config: DQNConfig, env: Environment, env_params: Any) -> OffPolicyAgent:
+    """DQN's agent for ``config`` (built inside the program from the config it receives)."""
     qnet = _network(config, env, env_params)
     optimizer = make_optimizer(config.learning_rate, config.max_grad_norm)
-    agent = OffPolicyAgent(
+    return OffPolicyAgent(
         init=functools.partial(_init, qnet, optimizer),
         explore=functools.partial(_explore, config, qnet),
         learn=functools.partial(_learn, config, qnet, optimizer),
         params=_params,
     )
-    return make_off_policy_train(config, env, env_params, agent)
 
 
 def _params(state: DQNState) -> Any:

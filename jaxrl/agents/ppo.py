@@ -35,7 +35,7 @@ import jax.numpy as jnp
 
 from envs.core import Environment
 from jaxrl.agents import on_policy
-from jaxrl.config import check_divisible, check_positive_int, check_range
+from jaxrl.config import check_divisible, check_positive_int, check_range, document_fields
 from jaxrl.losses import ppo_clip_loss
 
 # brax.training.agents.ppo.train argument names -> PPOConfig fields.
@@ -47,6 +47,7 @@ _BRAX_ALIASES = {
 }
 
 
+@document_fields
 @dataclasses.dataclass(frozen=True)
 class PPOConfig(on_policy.ActorCriticConfig):
     """PPO hyperparameters: the fields of :class:`~jaxrl.agents.on_policy.ActorCriticConfig`
@@ -54,11 +55,6 @@ class PPOConfig(on_policy.ActorCriticConfig):
     CartPole settings, except ``learning_rate`` 1e-3 (purejaxrl: 2.5e-4). On CartPole-v1 after
     499,712 steps their greedy return is 500 on 15 of 16 seeds and 354 on the other
     (``benchmarks/nvidia-h100-80gb-hbm3/suite.json``, an NVIDIA H100).
-
-    Structural: ``num_envs, unroll_length, num_unrolls, num_minibatches, update_epochs,
-    total_timesteps, normalize_observations, hidden_sizes, activation, anneal_lr,
-    normalize_advantages, clip_value_loss, policy_distribution, pmean_axis``. Numeric (may be
-    traced for sweeps): the rest.
     """
 
     num_envs: int = 4

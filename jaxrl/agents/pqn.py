@@ -40,23 +40,19 @@ from jaxrl.agents import on_policy
 from jaxrl.agents.dqn import linear_schedule
 from jaxrl.agents.optim import make_optimizer as make_adam
 from jaxrl.agents.spaces import check_action_space, encoded_obs_shape
-from jaxrl.config import check_choice, check_divisible, check_range
+from jaxrl.config import check_choice, check_divisible, check_range, document_fields
 from jaxrl.nets import MLP, orthogonal, torso_for
 
 Metrics = dict[str, jax.Array]
 
 
+@document_fields
 @dataclasses.dataclass(frozen=True)
 class PQNConfig(on_policy.RolloutBudget):
     """PQN hyperparameters. Defaults: the paper's CartPole settings (purejaxql's
     ``pqn_cartpole.yaml``: 32 envs x 64 steps, 4 epochs x 16 minibatches, 2 x 256 LayerNorm
     MLP, RAdam lr 1e-4 annealed, rewards x 0.1, lambda 0.95) except epsilon ``1 -> 0.05``
     over the first 20% of the steps (the paper's final epsilon is 0.2).
-
-    Structural (shapes, Python values): ``num_envs, rollout_len, num_minibatches,
-    update_epochs, total_timesteps, hidden_sizes, activation, layer_norm, anneal_lr,
-    optimizer``. Numeric (may be traced in a sweep): ``learning_rate, gamma, q_lambda,
-    start_e, end_e, exploration_fraction, reward_scaling, max_grad_norm``.
     """
 
     num_envs: int = 32

@@ -38,10 +38,11 @@ import optax
 from envs.core import Environment
 from envs.wrappers import VecEnv
 from jaxrl.agents import on_policy
+from jaxrl.agents.budget import UpdateBudget
 from jaxrl.agents.on_policy import first_episode_mask
 from jaxrl.agents.optim import make_optimizer
 from jaxrl.agents.spaces import encoded_obs_shape
-from jaxrl.config import check_range
+from jaxrl.config import check_positive_int, check_range, document_fields
 from jaxrl.losses import (
     entropy_loss,
     normalize_advantages,
@@ -53,18 +54,21 @@ from jaxrl.nets import ValueNet, policy_for, torso_for
 Metrics = dict[str, jax.Array]
 
 
-@dataclasses.dataclass(frozen=True)
-class ReinforceConfig:
-    """REINFORCE hyperparameters.
+DEFAULT_EPISODES = 3200  # the run's size when neither total_episodes nor total_timesteps is set
 
-    Structural: ``num_envs, max_episode_steps, total_episodes, baseline,
-    normalize_advantages, hidden_sizes, activation, pmean_axis``. Numeric (may be traced):
-    ``learning_rate, value_learning_rate, gamma, ent_coef, max_grad_norm, init_log_std``.
-    """
+
+@document_fields
+@dataclasses.dataclass(frozen=True)
+class ReinforceConfig(UpdateBudget):
+    """REINFORCE hyperparameters."""
 
     num_envs: int = 16  # episodes per update
     max_episode_steps: int = 500  # steps simulated per episode (>= the env's time limit)
-    total_episodes: int = 3200  # per replica when pmean_axis is set
+    # The run's size, per replica when pmean_axis is set: set at most one of the two (neither:
+    # 3200 episodes). total_timesteps counts simulated env steps, num_envs * max_episode_steps
+    # per update (the env_steps metric counts the steps inside the learned-from episodes).
+    total_episodes: int | None = None
+    total_timesteps: int | None = None
     learning_rate: float = 3e-3  # policy step size (alpha^theta)
     value_learning_rate: float = 3e-3  # baseline step size (alpha^w)
     gamma: float = 0.99
@@ -79,13 +83,22 @@ class ReinforceConfig:
     pmean_axis: str | None = None  # data-parallel axis (see jaxrl.agents.ppo)
 
     def __post_init__(self):
-        positive_ints = ("num_envs", "max_episode_steps", "total_episodes")
-        on_policy.check_common_fields(self, positive_ints)
-        if self.total_episodes < self.num_envs:
+        on_policy.check_common_fields(self, ("num_envs", "max_episode_steps"))
+        if self.total_episodes is not None and self.total_timesteps is not None:
             raise ValueError(
-                f"total_episodes ({self.total_episodes}) must be at least num_envs "
-                f"({self.num_envs}), the episodes of one update"
+                f"total_episodes ({self.total_episodes}) and total_timesteps "
+                f"({self.total_timesteps}) both size the run: set one of them"
             )
+        if self.total_timesteps is not None:
+            check_positive_int("total_timesteps", self.total_timesteps)
+            self.check_budget("num_envs * max_episode_steps")
+        else:
+            check_positive_int("total_episodes", self.episodes)
+            if self.episodes < self.num_envs:
+                raise ValueError(
+                    f"total_episodes ({self.episodes}) must be at least num_envs "
+                    f"({self.num_envs}), the episodes of one update"
+                )
         check_range("value_learning_rate", self.value_learning_rate, 0.0, low_open=True)
         check_range("ent_coef", self.ent_coef, 0.0)
         check_range("max_grad_norm", self.max_grad_norm, 0.0, low_open=True)
@@ -97,8 +110,23 @@ class ReinforceConfig:
         return self.max_episode_steps
 
     @property
+    def steps_per_update(self) -> int:
+        """Env steps simulated per update: ``num_envs * max_episode_steps``."""
+        return self.num_envs * self.max_episode_steps
+
+    @property
+    def episodes(self) -> int:
+        """Episodes of the run: ``num_envs * num_updates`` (``total_episodes``, default
+        3200, without ``total_timesteps``)."""
+        if self.total_timesteps is not None:
+            return self.num_envs * self.num_updates
+        return DEFAULT_EPISODES if self.total_episodes is None else self.total_episodes
+
+    @property
     def num_updates(self) -> int:
-        return self.total_episodes // self.num_envs
+        if self.total_timesteps is not None:
+            return self.total_timesteps // self.steps_per_update
+        return self.episodes // self.num_envs
 
 
 class ReinforceParams(NamedTuple):

@@ -32,7 +32,7 @@ import optax
 from envs.core import Environment
 from jaxrl.agents.off_policy import ActorCriticParams, OffPolicyConfig, actor_critic
 from jaxrl.agents.optim import apply_gradients, make_optimizer
-from jaxrl.config import check_positive_int, check_range
+from jaxrl.config import check_positive_int, check_range, document_fields
 from jaxrl.nets.distributions import TanhGaussian
 from jaxrl.nets.qnets import GaussianActor
 from jaxrl.replay import Transition
@@ -40,10 +40,10 @@ from jaxrl.targets import bootstrap_target, periodic_update
 from jaxrl.training import Trainer
 
 
+@document_fields
 @dataclasses.dataclass(frozen=True)
 class SACConfig(OffPolicyConfig):
-    """SAC settings. Numeric (vmappable): ``learning_rate``, ``gamma``, ``tau``,
-    ``init_alpha``, ``target_entropy_scale``, ``reward_scaling``, ``max_grad_norm``."""
+    """SAC settings."""
 
     autotune: bool = True  # learn alpha; else alpha stays init_alpha
     init_alpha: float = 1.0
@@ -199,12 +199,14 @@ def _learn(
 
 def make_train(config: SACConfig, env: Environment, env_params: Any) -> Trainer:
     """SAC trainer on the base env ``env`` (``Box`` actions); see :mod:`off_policy`."""
+    parts = functools.partial(_parts, env=env, env_params=env_params)
+    return actor_critic.make_trainer(config, env, env_params, parts)
+
+
+def _parts(config: SACConfig, env: Environment, env_params: Any) -> actor_critic.AgentParts:
     nets = _nets(config, env, env_params)
     alpha_opt = make_optimizer(config.learning_rate)
-    return actor_critic.make_trainer(
-        config,
-        env,
-        env_params,
+    return actor_critic.AgentParts(
         init=functools.partial(_init, config, nets, alpha_opt),
         learn=functools.partial(_learn, config, nets, alpha_opt),
         select=functools.partial(_select, nets),

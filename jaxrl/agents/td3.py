@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import flax.struct
@@ -26,13 +27,14 @@ import jax.numpy as jnp
 from envs.core import Environment
 from jaxrl.agents.off_policy import ActorCriticParams, OffPolicyConfig, actor_critic
 from jaxrl.agents.optim import apply_gradients
-from jaxrl.config import check_positive_int, check_range
+from jaxrl.config import check_positive_int, check_range, document_fields
 from jaxrl.nets.qnets import DeterministicActor
 from jaxrl.replay import Transition
 from jaxrl.targets import bootstrap_target, polyak_update
 from jaxrl.training import Trainer
 
 
+@document_fields
 @dataclasses.dataclass(frozen=True)
 class DeterministicConfig(OffPolicyConfig):
     """The fields DDPG and TD3 share (each config subclasses it)."""
@@ -47,10 +49,10 @@ class DeterministicConfig(OffPolicyConfig):
         check_positive_int("policy_delay", self.policy_delay)
 
 
+@document_fields
 @dataclasses.dataclass(frozen=True)
 class TD3Config(DeterministicConfig):
-    """TD3 settings. Numeric (vmappable): ``learning_rate``, ``gamma``, ``tau``,
-    ``exploration_noise``, ``policy_noise``, ``noise_clip``, ``reward_scaling``."""
+    """TD3 settings."""
 
     policy_noise: float = 0.2  # std of the target-policy smoothing noise
     noise_clip: float = 0.5
@@ -203,17 +205,31 @@ def make_deterministic_train(
     *,
     name: str,
     num_critics: int,
-    settings: DeterministicSettings,
+    settings: Callable[[DeterministicConfig], DeterministicSettings],
 ) -> Trainer:
-    """The DDPG/TD3 family: ``num_critics`` critics, smoothing and delay from ``settings``."""
+    """The DDPG/TD3 family: ``num_critics`` critics, smoothing and delay from
+    ``settings(config)`` (applied to the config the program receives)."""
+    parts = functools.partial(
+        _parts, env=env, env_params=env_params, name=name, num_critics=num_critics,
+        settings=settings,
+    )  # fmt: skip
+    return actor_critic.make_trainer(config, env, env_params, parts)
+
+
+def _parts(
+    config: DeterministicConfig,
+    env: Environment,
+    env_params: Any,
+    name: str,
+    num_critics: int,
+    settings: Callable[[DeterministicConfig], DeterministicSettings],
+) -> actor_critic.AgentParts:
     nets = actor_critic.make_nets(config, env, env_params, name, DeterministicActor, num_critics)
-    return actor_critic.make_trainer(
-        config,
-        env,
-        env_params,
+    knobs = settings(config)
+    return actor_critic.AgentParts(
         init=functools.partial(_init, nets),
-        learn=functools.partial(_learn, settings, nets),
-        select=functools.partial(_select, nets, settings.exploration_noise),
+        learn=functools.partial(_learn, knobs, nets),
+        select=functools.partial(_select, nets, knobs.exploration_noise),
     )
 
 
@@ -236,8 +252,12 @@ def make_train(config: TD3Config, env: Environment, env_params: Any) -> Trainer:
         env_params,
         name="TD3",
         num_critics=2,
-        settings=deterministic_settings(config, config.policy_noise, config.noise_clip),
+        settings=_td3_settings,
     )
+
+
+def _td3_settings(config: TD3Config) -> DeterministicSettings:
+    return deterministic_settings(config, config.policy_noise, config.noise_clip)
 
 
 def make_policy(config: TD3Config, env: Environment, env_params: Any):

@@ -14,6 +14,7 @@ from jaxrl.config import (
     check_policy_rows,
     check_positive_int,
     check_range,
+    document_fields,
     is_concrete,
 )
 
@@ -31,13 +32,11 @@ ALPHA_SCHEDULES = ("constant", "visit")
 Q_INITS = ("zeros", "constant", "random")
 
 
+@document_fields
 @dataclasses.dataclass(frozen=True)
 class TabularConfig:
-    """Settings of a tabular TD / MC / model-based learner.
-
-    Numeric fields (may be traced arrays in a sweep): ``alpha``, ``alpha_c``, ``epsilon``,
-    ``temperature``, ``gamma``, ``q_init_value``, ``q_init_scale``. Whether ``temperature``
-    and ``gamma`` are ``None`` is structural. Everything else is structural.
+    """Settings of a tabular TD / MC / model-based learner. Whether ``temperature`` and
+    ``gamma`` are ``None`` is structural (listed below with their numeric values).
 
     Attributes:
       algorithm: ``"td0"`` / ``"mc"`` (prediction of ``policy``), ``"sarsa"``,
@@ -69,6 +68,9 @@ class TabularConfig:
       num_steps: when set, train by steps instead of episodes: a continuing stream with
         auto-reset, ``num_steps`` env steps per run in updates of ``steps_per_update`` steps
         (fixed-length ``lax.scan``; the fast mode for large batches on accelerators).
+      total_timesteps: the same env-step budget under the name every learner shares
+        (``jaxrl train --total-timesteps``); set at most one of ``num_steps`` and
+        ``total_timesteps`` (:attr:`budget_steps` is the one set).
       steps_per_update: env steps per update in step mode.
       scan_unroll: ``unroll`` of the step-mode ``lax.scan``.
       episode_chunk: steps between the episode loop's tests for the end of the episode
@@ -94,6 +96,7 @@ class TabularConfig:
     count_visits: bool = True
     planning_sweeps: int = 25
     num_steps: int | None = None
+    total_timesteps: int | None = None
     steps_per_update: int = 1000
     scan_unroll: int = 1
     episode_chunk: int = 4
@@ -120,16 +123,22 @@ class TabularConfig:
         check_positive_int("steps_per_update", self.steps_per_update)
         check_positive_int("scan_unroll", self.scan_unroll)
         check_positive_int("episode_chunk", self.episode_chunk)
-        if self.num_steps is not None:
-            check_positive_int("num_steps", self.num_steps)
-            if self.num_steps < self.steps_per_update:
+        if self.num_steps is not None and self.total_timesteps is not None:
+            raise ValueError(
+                f"num_steps ({self.num_steps}) and total_timesteps ({self.total_timesteps}) are "
+                "the same env-step budget: set one of them"
+            )
+        name = "num_steps" if self.num_steps is not None else "total_timesteps"
+        if self.budget_steps is not None:
+            check_positive_int(name, self.budget_steps)
+            if self.budget_steps < self.steps_per_update:
                 raise ValueError(
-                    f"num_steps ({self.num_steps}) must be at least steps_per_update "
+                    f"{name} ({self.budget_steps}) must be at least steps_per_update "
                     f"({self.steps_per_update}), the env steps of one update"
                 )
-            check_divisible("num_steps", self.num_steps, self.steps_per_update, "num_steps")
+            check_divisible(name, self.budget_steps, self.steps_per_update, name)
             if self.algorithm == "mc":
-                raise ValueError("algorithm 'mc' needs episodes: leave num_steps=None")
+                raise ValueError(f"algorithm 'mc' needs episodes: leave {name}=None")
         if self.policy is not None:
             if self.algorithm not in PREDICTION:
                 raise ValueError(
@@ -160,11 +169,17 @@ class TabularConfig:
         return self.algorithm in PREDICTION
 
     @property
+    def budget_steps(self) -> int | None:
+        """The env steps of step mode (``num_steps`` or ``total_timesteps``); ``None``:
+        episode mode."""
+        return self.num_steps if self.num_steps is not None else self.total_timesteps
+
+    @property
     def num_updates(self) -> int:
-        """Trainer updates: episodes, or ``num_steps / steps_per_update`` in step mode."""
-        if self.num_steps is None:
+        """Trainer updates: episodes, or ``budget_steps / steps_per_update`` in step mode."""
+        if self.budget_steps is None:
             return self.num_episodes
-        return self.num_steps // self.steps_per_update
+        return self.budget_steps // self.steps_per_update
 
 
 def _check_policy_values(policy: Any) -> np.ndarray:

@@ -8,9 +8,9 @@ Two modes, one transition function (:func:`jaxrl.tabular.learner.env_step`):
   has ended: finished seeds sit out as no-ops, and JAX's batching of ``while_loop`` selects
   the whole carry each iteration. So a batch costs the sum over episodes of its *longest*
   episode: keep very different configurations in separate sweep chunks.
-* **steps** (``num_steps`` set): a continuing stream with auto-reset, ``steps_per_update``
-  steps per update in a fixed-length ``lax.scan``: no idle seeds, no whole-table selects --
-  the fast mode for large batches on accelerators.
+* **steps** (``num_steps`` or ``total_timesteps`` set): a continuing stream with auto-reset,
+  ``steps_per_update`` steps per update in a fixed-length ``lax.scan``: no idle seeds, no
+  whole-table selects -- the fast mode for large batches on accelerators.
 
 Truncated steps bootstrap from the value of the state reached (``discount = gamma``); only
 ``terminated`` zeroes the discount. The trained tables are ``carry.tables`` (a
@@ -48,7 +48,7 @@ from jaxrl.tabular.learner import (
     step_size,
 )
 from jaxrl.tabular.policies import behaviour_probs, sample_action
-from jaxrl.training import Trainer
+from jaxrl.training import Program, Trainer
 
 
 @flax.struct.dataclass
@@ -275,7 +275,7 @@ def run_steps(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, dict[str, 
 def init(spec: Spec, key: jax.Array) -> TabularCarry:
     key, k_tables, k_stream = jax.random.split(key, 3)
     tables = init_tables(spec, k_tables)
-    stream = init_stream(spec, tables, k_stream) if spec.config.num_steps is not None else None
+    stream = init_stream(spec, tables, k_stream) if spec.config.budget_steps is not None else None
     return TabularCarry(tables=tables, key=key, env_steps=jnp.zeros((), jnp.int32), stream=stream)
 
 
@@ -313,20 +313,25 @@ def make_train(config: TabularConfig, env: Environment, env_params: Any = None) 
     """The training run of ``config`` on ``env`` as a :class:`~jaxrl.training.Trainer`.
 
     ``trainer(key) -> TabularResult``; ``jax.jit(jax.vmap(trainer))(keys)`` trains a batch of
-    seeds; numeric config fields may be tracers (sweeps). ``trainer.params(carry)`` is the
+    seeds; the numeric config fields reach the program as its config argument
+    (:class:`~jaxrl.training.Program`: sweeps vmap them). ``trainer.params(carry)`` is the
     carry's :class:`Tables`. Raises ``ValueError`` for envs without discrete spaces, a
     prediction policy of the wrong shape, or ``gamma=None`` on an env whose params carry no
     MDP.
     """
-    spec = make_spec(env, env_params, config)
-    update = run_episode if config.num_steps is None else run_steps
-    return Trainer(
-        init=functools.partial(init, spec),
-        update=functools.partial(update, spec),
-        num_updates=config.num_updates,
-        finalize=functools.partial(finalize, spec),
-        params=tabular_params,
+    make_spec(env, env_params, config)  # checks the env and config against each other
+    update = run_episode if config.budget_steps is None else run_steps
+    program = Program(
+        init=functools.partial(_with_spec, init, env, env_params),
+        update=functools.partial(_with_spec, update, env, env_params),
+        finalize=functools.partial(_with_spec, finalize, env, env_params),
     )
+    return Trainer.from_program(program, config, config.num_updates, tabular_params)
+
+
+def _with_spec(fn, env: Environment, env_params: Any, config: TabularConfig, *args: Any) -> Any:
+    """``fn(spec, *args)`` with the :class:`Spec` of the config the program receives."""
+    return fn(make_spec(env, env_params, config), *args)
 
 
 def _q_rows(spec: Spec, tables_or_q: Any, obs: jax.Array) -> jax.Array:

@@ -121,25 +121,35 @@ def trainable_params(state: Any) -> ActorCriticParams:
     return ActorCriticParams(actor=state.actor_params, critic=state.critic_params)
 
 
+class AgentParts(NamedTuple):
+    """An actor-critic agent's functions for one config (see :func:`make_trainer`)."""
+
+    init: Callable[[jax.Array], Any]
+    learn: Callable[[Any, Transition, jax.Array], tuple[Any, dict[str, jax.Array]]]
+    select: Select
+
+
 def make_trainer(
     config: OffPolicyConfig,
     env: Environment,
     env_params: Any,
-    *,
-    init: Callable[[jax.Array], Any],
-    learn: Callable[[Any, Transition, jax.Array], tuple[Any, dict[str, jax.Array]]],
-    select: Select,
+    parts: Callable[[OffPolicyConfig], AgentParts],
 ) -> Trainer:
-    """The off-policy trainer of an actor-critic agent: ``init`` and ``learn`` as
-    :class:`~jaxrl.agents.off_policy.OffPolicyAgent` takes them, exploration by
-    :func:`explore` with ``select``, ``Trainer.params`` = :func:`trainable_params`."""
-    agent = OffPolicyAgent(
-        init=init,
-        explore=functools.partial(explore, select),
-        learn=learn,
+    """The off-policy trainer of an actor-critic agent: ``parts(config)`` gives ``init`` and
+    ``learn`` as :class:`~jaxrl.agents.off_policy.OffPolicyAgent` takes them and the
+    ``select`` that :func:`explore` acts with; ``Trainer.params`` = :func:`trainable_params`.
+    ``parts`` is called on the config the program receives (numeric fields as arguments)."""
+    return make_off_policy_train(config, env, env_params, functools.partial(_agent, parts))
+
+
+def _agent(parts: Callable[[OffPolicyConfig], AgentParts], config: OffPolicyConfig):
+    p = parts(config)
+    return OffPolicyAgent(
+        init=p.init,
+        explore=functools.partial(explore, p.select),
+        learn=p.learn,
         params=trainable_params,
     )
-    return make_off_policy_train(config, env, env_params, agent)
 
 
 def make_policy(config: OffPolicyConfig, env: Environment, env_params: Any, select: Select):
@@ -160,6 +170,7 @@ def explore(
 
 __all__ = [
     "ActorCriticNets",
+    "AgentParts",
     "ActorCriticParams",
     "Select",
     "critic_loss",

@@ -19,19 +19,15 @@ from jaxrl.config import (
     check_hidden_sizes,
     check_positive_int,
     check_range,
+    document_fields,
 )
 from jaxrl.nets import ACTIVATIONS
 
 
+@document_fields
 @dataclasses.dataclass(frozen=True)
 class OffPolicyConfig(UpdateBudget):
-    """Fields shared by every off-policy agent (agents subclass it and add their own).
-
-    Structural (Python values): ``num_envs``, ``total_timesteps``, ``batch_size``,
-    ``buffer_size``, ``learning_starts``, ``train_frequency``, ``grad_updates_per_step``,
-    ``normalize_observations``, ``hidden_sizes``, ``activation``. Numeric (may be traced in a
-    sweep): ``learning_rate``, ``gamma``, ``tau``, ``reward_scaling``, ``max_grad_norm``.
-    """
+    """Fields shared by every off-policy agent (agents subclass it and add their own)."""
 
     num_envs: int = 1
     total_timesteps: int = 100_000

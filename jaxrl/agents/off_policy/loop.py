@@ -43,7 +43,7 @@ from jaxrl.agents.off_policy.config import OffPolicyConfig
 from jaxrl.agents.spaces import encode_obs, obs_shape
 from jaxrl.replay import ReplayBuffer, Transition, add_batch, init_buffer, sample
 from jaxrl.running_stats import RunningStats, init_stats, normalize, update_stats
-from jaxrl.training import Trainer
+from jaxrl.training import Program, Trainer
 
 Metrics = dict[str, jax.Array]
 
@@ -248,12 +248,41 @@ def _update(ctx: _Context, carry: OffPolicyCarry) -> tuple[OffPolicyCarry, Metri
     return carry, metrics
 
 
+class _Static(NamedTuple):
+    """What the program's functions close over: the context of the concrete config and the
+    agent's builder, which :func:`_bind` applies to the config the program receives."""
+
+    ctx: _Context
+    build: Callable[[Any], OffPolicyAgent]
+
+
+def _bind(static: _Static, config: OffPolicyConfig) -> _Context:
+    return static.ctx._replace(config=config, agent=static.build(config))
+
+
+def _program_init(static: _Static, config: OffPolicyConfig, key: jax.Array) -> OffPolicyCarry:
+    return _init(_bind(static, config), key)
+
+
+def _program_update(
+    static: _Static, config: OffPolicyConfig, carry: OffPolicyCarry
+) -> tuple[OffPolicyCarry, Metrics]:
+    return _update(_bind(static, config), carry)
+
+
 def make_off_policy_train(
-    config: OffPolicyConfig, env: Environment, env_params: Any, agent: OffPolicyAgent
+    config: OffPolicyConfig,
+    env: Environment,
+    env_params: Any,
+    build: Callable[[OffPolicyConfig], OffPolicyAgent],
 ) -> Trainer:
-    """The :class:`~jaxrl.training.Trainer` of ``agent`` on the base env ``env``."""
+    """The :class:`~jaxrl.training.Trainer` of the agent ``build(config)`` on the base env
+    ``env``. ``build`` runs here once on the concrete config (its checks), then inside the
+    program on the config the program receives (:class:`~jaxrl.training.Program`), so the
+    numeric fields are arguments of the compiled program."""
     obs_shape(env, env_params)  # validates the observation space
     venv = wrap_env(env, config.num_envs)
+    agent = build(config)
     ctx = _Context(
         config,
         venv,
@@ -262,12 +291,12 @@ def make_off_policy_train(
         venv.action_space(env_params),
         venv.observation_space(env_params),
     )
-    return Trainer(
-        init=functools.partial(_init, ctx),
-        update=functools.partial(_update, ctx),
-        num_updates=config.num_updates,
-        params=None if agent.params is None else functools.partial(_carry_params, agent),
+    program = Program(
+        init=functools.partial(_program_init, _Static(ctx, build)),
+        update=functools.partial(_program_update, _Static(ctx, build)),
     )
+    params = None if agent.params is None else functools.partial(_carry_params, agent)
+    return Trainer.from_program(program, config, config.num_updates, params)
 
 
 def _carry_params(agent: OffPolicyAgent, carry: OffPolicyCarry) -> Any:

@@ -47,7 +47,7 @@ from jaxrl.agents.on_policy.sgd import gradient_step, sgd_epochs
 from jaxrl.agents.on_policy.targets import gae
 from jaxrl.agents.optim import make_optimizer
 from jaxrl.agents.spaces import encoded_obs_shape
-from jaxrl.config import check_range
+from jaxrl.config import check_range, document_fields
 from jaxrl.losses import normalize_advantages, value_loss
 from jaxrl.nets import ActorCritic, actor_critic_for
 
@@ -95,6 +95,7 @@ def check_actor_critic_config(config: Any) -> None:
     check_init_log_std(config)
 
 
+@document_fields
 @dataclasses.dataclass(frozen=True)
 class ActorCriticConfig(RolloutBudget):
     """The hyperparameters A2C and PPO share, with A2C's defaults (:class:`~jaxrl.agents.a2c.

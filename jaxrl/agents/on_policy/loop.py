@@ -48,7 +48,7 @@ from jaxrl.agents.on_policy.rollout import (
 from jaxrl.agents.on_policy.targets import first_episode_mask
 from jaxrl.agents.spaces import encode_obs, env_action
 from jaxrl.running_stats import RunningStats, init_stats, normalize
-from jaxrl.training import Trainer
+from jaxrl.training import Program, Trainer
 
 Metrics = dict[str, jax.Array]
 
@@ -154,6 +154,31 @@ class _Context(NamedTuple):
     env_params: Any
 
 
+class _Static(NamedTuple):
+    """What the program's functions close over: nothing numeric (the config is their first
+    argument, and the agent is built from it at trace time)."""
+
+    build: Callable[[Any, Environment, Any], OnPolicyAgent]
+    env: Environment
+    vec_env: VecEnv
+    env_params: Any
+
+    def context(self, config: Any) -> _Context:
+        return _Context(
+            self.build(config, self.env, self.env_params), self.vec_env, self.env_params
+        )
+
+
+def _program_init(static: _Static, config: Any, key: jax.Array) -> Any:
+    return static.build(config, static.env, static.env_params).init(
+        key, static.vec_env, static.env_params
+    )
+
+
+def _program_update(static: _Static, config: Any, carry: Any) -> tuple[Any, Metrics]:
+    return _update(static.context(config), carry)
+
+
 def _normalizer(agent: OnPolicyAgent, carry: Any) -> Callable[[jax.Array], jax.Array]:
     if agent.normalize_observations:
         return lambda obs: normalize(carry.obs_stats, obs)
@@ -216,16 +241,19 @@ def make_on_policy_train(
     env_params: Any = None,
 ) -> Trainer:
     """The :class:`~jaxrl.training.Trainer` of ``build(config, env, env_params)`` on the base
-    env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv)."""
+    env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv).
+
+    ``build`` runs here once on the concrete config (its checks), then inside the program
+    on the config the program receives (:class:`~jaxrl.training.Program`), so the numeric
+    fields are arguments of the compiled program."""
     env_params = env.default_params if env_params is None else env_params
     agent = build(config, env, env_params)
-    vec_env = make_vec_env(env, agent.config.num_envs)
-    return Trainer(
-        init=functools.partial(agent.init, vec_env=vec_env, env_params=env_params),
-        update=functools.partial(_update, _Context(agent, vec_env, env_params)),
-        num_updates=agent.config.num_updates,
-        params=agent.params,
+    static = _Static(build, env, make_vec_env(env, agent.config.num_envs), env_params)
+    program = Program(
+        init=functools.partial(_program_init, static),
+        update=functools.partial(_program_update, static),
     )
+    return Trainer.from_program(program, config, agent.config.num_updates, agent.params)
 
 
 def make_on_policy_policy(

@@ -10,6 +10,14 @@ or device count (common random numbers across configurations). For the tabular l
 ``k`` in any batch or chunk is bit for bit seed ``k`` trained alone; for deep-RL learners it
 agrees to about 1e-6 (vmapped matmuls may reduce in another order).
 
+**Compile once.** With a :func:`config_fn`, ``make_trainer`` runs once per structural group,
+on the group's first grid point (concrete values: the config checks itself as written), and
+*every* numeric field of the config -- the grid's and the base config's others
+(:attr:`SweepPlan.constants`) -- reaches the compiled program as an array
+(:meth:`~jaxrl.training.Trainer.with_hparams`): the program does not depend on their values,
+so other values (a new grid, a relaunch) reuse it, from JAX's persistent compilation cache
+across processes.
+
 **Structural sweeps.** A grid field the config declares a ``float`` is numeric: vmapped.
 Any other field (``num_envs``, ``num_minibatches``, ``hidden_sizes``, bools, strings) is
 structural: grid points are grouped by their structural values, each group gets its own
@@ -54,6 +62,7 @@ from jaxrl.workflow.sweep.result import ChunkOutput, SweepResult, assemble, to_h
 from jaxrl.workflow.sweep.run import (
     BATCH_AXIS,
     ChunkInputs,
+    ConfigFn,
     SweepFn,
     _make_batched,  # noqa: F401  (benchmarks time the bare program)
     batch_sharding,
@@ -73,6 +82,7 @@ __all__ = [
     "NONFINITE",
     "ChunkInputs",
     "ChunkOutput",
+    "ConfigFn",
     "ProgressFn",
     "SegmentedSweep",
     "SweepFn",

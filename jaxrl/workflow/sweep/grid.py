@@ -1,10 +1,13 @@
 """Sweep grids: numeric vs structural fields, validation, and the (point, seed) batch plan.
 
 A grid field is **numeric** when the config declares it a float (``learning_rate: float``,
-``init_log_std: float | None``): its values are cast to float32 and vmapped. Every other field
-(ints such as ``num_envs``, bools, strings, tuples such as ``hidden_sizes``) is
-**structural**: it changes shapes or Python control flow, so each combination of structural
-values (a *group*) gets its own compiled program with those values as Python constants.
+``init_log_std: float | None``; the rule is :func:`jaxrl.config.is_numeric_field`): its values
+are cast to float32 and vmapped, and so are the base config's other numeric fields
+(:attr:`SweepPlan.constants`, one value for every run), so no numeric value is a constant of
+a compiled program. Every other field (ints such as ``num_envs``, bools, strings, tuples such
+as ``hidden_sizes``) is **structural**: it changes shapes or Python control flow, so each
+combination of structural values (a *group*) gets its own compiled program with those values
+as Python constants.
 Without a config (a plain ``fn(key, hparams)``), a field is numeric when its values are
 numbers and at least one is a float.
 
@@ -21,51 +24,19 @@ from __future__ import annotations
 import dataclasses
 import functools
 import itertools
-import logging
 import math
-import typing
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-log = logging.getLogger(__name__)
+from jaxrl.config import is_numeric_field
 
 Grid = Mapping[str, Sequence[Any]]
 
 
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-
-
-def _declares_float(config_cls: type, name: str) -> bool | None:
-    """Whether the dataclass field's annotation admits ``float`` (``None``: unknown)."""
-    try:
-        hint = typing.get_type_hints(config_cls)[name]
-    except (NameError, TypeError, KeyError) as exc:  # annotations that do not resolve here
-        log.debug("Type of %s.%s unknown (%s); judging by values", config_cls, name, exc)
-        return None
-    args = typing.get_args(hint) or (hint,)
-    return float in args
-
-
-def is_numeric_field(base_config: Any | None, name: str, values: Sequence[Any]) -> bool:
-    """The rule of the module docstring: float config fields are numeric, all others structural."""
-    if base_config is None:
-        return all(_is_number(v) for v in values) and any(
-            isinstance(v, (float, np.floating)) for v in values
-        )
-    value = getattr(base_config, name)
-    if isinstance(value, bool):
-        return False
-    if isinstance(value, (float, np.floating)):
-        return True
-    if value is None:
-        declared = _declares_float(type(base_config), name)
-        if declared is not None:
-            return declared
-        return all(isinstance(v, (float, np.floating)) for v in values)
-    return False
 
 
 def _check_structural_value(name: str, default: Any, v: Any) -> Any:
@@ -156,6 +127,9 @@ class SweepPlan:
     base_seed: int
     chunk_size: int
     structural: tuple[str, ...] = ()  # structural grid fields (one program per combination)
+    # The base config's other numeric fields and their values: every run receives them as
+    # arguments too, so the compiled programs do not depend on them.
+    constants: dict[str, float] = dataclasses.field(default_factory=dict)
 
     @property
     def num_points(self) -> int:
@@ -176,6 +150,16 @@ class SweepPlan:
     @property
     def numeric(self) -> tuple[str, ...]:
         return tuple(n for n in self.grid if n not in self.structural)
+
+    @property
+    def arguments(self) -> tuple[str, ...]:
+        """Every numeric hyperparameter a run receives: :attr:`numeric`, then
+        :attr:`constants`."""
+        return self.numeric + tuple(self.constants)
+
+    def group_point(self, group: int) -> dict[str, Any]:
+        """The first grid point of ``group`` (the concrete values its Trainer is built on)."""
+        return points(self.grid)[int(np.flatnonzero(self.point_group == group)[0])]
 
     @functools.cached_property
     def groups(self) -> list[dict[str, Any]]:
@@ -236,14 +220,16 @@ class SweepPlan:
             start += len(runs)
 
     def flat_inputs(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Seed indices ``[total]`` and numeric hyperparameters ``{name: [total]}`` float32,
-        point-major (structural values are per group: :attr:`groups`)."""
+        """Seed indices ``[total]`` and numeric hyperparameters ``{name: [total]}`` float32
+        (:attr:`arguments`), point-major (structural values are per group: :attr:`groups`)."""
         pts = points(self.grid)
         seeds = np.tile(np.arange(self.num_seeds, dtype=np.int32), len(pts))
         hparams = {
             name: np.repeat(np.asarray([p[name] for p in pts], np.float32), self.num_seeds)
             for name in self.numeric
         }
+        for name, value in self.constants.items():
+            hparams[name] = np.full(self.total, value, np.float32)
         return seeds, hparams
 
 

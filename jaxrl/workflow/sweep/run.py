@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from jaxrl.config import is_numeric_field, numeric_values, with_numeric
 from jaxrl.workflow.sweep.grid import SweepPlan, normalize_grid, structural_fields, validate_grid
 from jaxrl.workflow.sweep.result import ChunkOutput, SweepResult, assemble, to_host
 
@@ -70,28 +71,75 @@ def train_flagged(trainer: Any, key: jax.Array) -> tuple[Any, jax.Array]:
     return trainer.finalize(carry, metrics), bad
 
 
-def config_fn(make_trainer: Callable[[Any], Callable], base_config: Any) -> SweepFn:
+class ConfigFn:
+    """The sweep function of :func:`config_fn`: ``fn(key, hparams) -> result`` (and
+    ``fn.flagged(key, hparams) -> (result, diverged)``), plus :meth:`trainer`, the Trainer of
+    one concrete point, and :meth:`batched_run`, the per-run function a sweep vmaps."""
+
+    def __init__(self, make_trainer: Callable[[Any], Any], base_config: Any):
+        self.make_trainer = make_trainer
+        self.base_config = base_config
+        self._trainers: dict[tuple, Any] = {}
+
+    def trainer(self, point: Mapping[str, Any] | None = None) -> Any:
+        """``make_trainer`` of the base config at ``point`` (concrete values, validated; built
+        once per point)."""
+        point = dict(point or {})
+        key = tuple(sorted(point.items()))
+        if key not in self._trainers:
+            self._trainers[key] = self.make_trainer(dataclasses.replace(self.base_config, **point))
+        return self._trainers[key]
+
+    def bound_trainer(self, point: Mapping[str, Any], hparams: Mapping[str, Any]) -> Any:
+        """The Trainer of ``point``'s structural group with the numeric ``hparams`` (traced):
+        :meth:`trainer` of ``point`` (built once, on concrete values) with its program rebound
+        (:meth:`~jaxrl.training.Trainer.with_hparams`). A Trainer of plain closures (no
+        program) is built again, inside the trace, from the config with ``hparams``."""
+        trainer = self.trainer(point)
+        if getattr(trainer, "program", None) is not None:
+            return trainer.with_hparams(with_numeric(trainer.hparams, hparams))
+        base = self.base_config
+        static = {k: v for k, v in point.items() if not is_numeric_field(base, k, (v,))}
+        return self.make_trainer(with_numeric(dataclasses.replace(base, **static), hparams))
+
+    def batched_run(self, point: Mapping[str, Any] | None = None) -> Callable:
+        """``run(key, hparams) -> (result, diverged or None)`` of the runs of ``point``'s
+        structural group (:meth:`bound_trainer`; :func:`train_flagged`)."""
+        point = dict(point or {})
+        self.trainer(point)  # built (and validated) before anything is traced
+
+        def run(key: jax.Array, hparams: dict[str, Any]) -> tuple[Any, jax.Array | None]:
+            trainer = self.bound_trainer(point, hparams)
+            return train_flagged(trainer, key) if _is_trainer(trainer) else (trainer(key), None)
+
+        return run
+
+    def __call__(self, key: jax.Array, hparams: dict[str, Any]) -> Any:
+        return self.flagged(key, hparams)[0]
+
+    def flagged(self, key: jax.Array, hparams: dict[str, Any]) -> tuple[Any, jax.Array | None]:
+        """``(result, diverged)`` of one run; ``hparams`` may mix structural (Python) values
+        and numeric (traced) ones."""
+        static = {k: v for k, v in hparams.items() if not _is_traced(v)}
+        numeric = {k: v for k, v in hparams.items() if _is_traced(v)}
+        return self.batched_run(static)(key, numeric)
+
+
+def _is_traced(value: Any) -> bool:
+    return isinstance(value, jax.core.Tracer)
+
+
+def config_fn(make_trainer: Callable[[Any], Callable], base_config: Any) -> ConfigFn:
     """Turn ``config -> Trainer`` into a sweep function over the config's grid fields.
 
-    The returned function validates nothing itself (tracers skip checks); :func:`run_sweep`
-    validates every grid point concretely first through :func:`validate_grid`. Its
-    ``flagged(key, hparams) -> (result, diverged)`` is what :func:`run_sweep` runs when
-    ``make_trainer`` returns a :class:`~jaxrl.training.Trainer` (see :func:`train_flagged`).
+    :func:`run_sweep` validates every grid point concretely first (:func:`validate_grid`),
+    builds one Trainer per structural group from the group's first point, and passes every
+    numeric field of the config (the grid's values and the base config's others) to its
+    program as arrays: the compiled program serves any numeric values (see
+    :class:`ConfigFn`). A ``make_trainer`` returning a plain ``train(key)`` function is run as
+    it is (no divergence flag).
     """
-
-    def fn(key: jax.Array, hparams: dict[str, Any]) -> Any:
-        return make_trainer(dataclasses.replace(base_config, **hparams))(key)
-
-    def flagged(key: jax.Array, hparams: dict[str, Any]) -> tuple[Any, jax.Array | None]:
-        trainer = make_trainer(dataclasses.replace(base_config, **hparams))
-        if not _is_trainer(trainer):
-            return trainer(key), None
-        return train_flagged(trainer, key)
-
-    fn.base_config = base_config  # type: ignore[attr-defined]
-    fn.make_trainer = make_trainer  # type: ignore[attr-defined]
-    fn.flagged = flagged  # type: ignore[attr-defined]
-    return fn
+    return ConfigFn(make_trainer, base_config)
 
 
 def _mesh(devices: Sequence[jax.Device] | None) -> Mesh:
@@ -159,21 +207,30 @@ def _device_memory(device: jax.Device) -> int:
         return 4 << 30
 
 
-def _make_batched(fn: SweepFn, base_seed: int, static: Mapping[str, Any] | None = None):
+def _make_batched(
+    fn: SweepFn,
+    base_seed: int,
+    static: Mapping[str, Any] | None = None,
+    point: Mapping[str, Any] | None = None,
+):
     """``jit(vmap(seed_index, hparams -> fn(key, {**hparams, **static})))``; with a
-    :func:`config_fn` it returns ``(outputs, diverged [B])``, else ``outputs``."""
+    :func:`config_fn` it returns ``(outputs, diverged [B])``, else ``outputs``. A
+    :func:`config_fn`'s Trainer is built on ``point`` (the group's first grid point; default:
+    ``static``) before anything is traced."""
     static = dict(static or {})
-    flagged = getattr(fn, "flagged", None)
+    if isinstance(fn, ConfigFn):
+        run = fn.batched_run({**static, **(point or {})})
+
+        def one_flagged(seed_index, hparams):
+            return run(jax.random.fold_in(jax.random.key(base_seed), seed_index), hparams)
+
+        return jax.jit(jax.vmap(one_flagged))
 
     def one(seed_index, hparams):
         key = jax.random.fold_in(jax.random.key(base_seed), seed_index)
         return fn(key, {**hparams, **static})
 
-    def one_flagged(seed_index, hparams):
-        key = jax.random.fold_in(jax.random.key(base_seed), seed_index)
-        return flagged(key, {**hparams, **static})
-
-    return jax.jit(jax.vmap(one if flagged is None else one_flagged))
+    return jax.jit(jax.vmap(one))
 
 
 def batch_sharding(devices: Sequence[jax.Device] | None = None) -> NamedSharding:
@@ -191,7 +248,8 @@ class ChunkInputs(NamedTuple):
     """The inputs of one chunk, padded to ``plan.chunk_size`` by repeating its first run."""
 
     seeds: jax.Array  # [chunk_size] int32 seed index k of each run
-    hparams: dict[str, jax.Array]  # {numeric name: [chunk_size]} float32
+    hparams: dict[str, jax.Array]  # {name: [chunk_size]} float32, every numeric field
+    #   (plan.arguments: the grid's and the base config's others)
     valid: jax.Array  # [chunk_size] bool, False on padding
     num_valid: int  # real runs (the first num_valid entries)
     group: int = 0  # structural group (plan.groups[group] are its Python values)
@@ -237,13 +295,17 @@ def plan_sweep(
     if base_config is not None:
         validate_grid(base_config, grid)
     n_dev = len(_mesh(devices).devices.ravel())
-    plan = SweepPlan(grid, num_seeds, base_seed, 1, structural_fields(base_config, grid))
+    constants = {}
+    if isinstance(fn, ConfigFn):
+        values = numeric_values(base_config).items()
+        constants = {k: float(v) for k, v in values if k not in grid}
+    plan = SweepPlan(grid, num_seeds, base_seed, 1, structural_fields(base_config, grid), constants)
     largest = _round_up(plan.max_group_runs, n_dev)
     plan = dataclasses.replace(
         plan, chunk_size=_round_up(min(chunk_size or largest, largest), n_dev)
     )
     if chunk_size is None:
-        programs = [_make_batched(fn, base_seed, static) for static in plan.groups]
+        programs = _programs(fn, plan)
         plan, _ = _fit_batched(programs, plan, devices, memory_fraction)
     return plan
 
@@ -259,10 +321,18 @@ def _fit_batched(
 
     def compile_groups(p: SweepPlan) -> list[Any]:
         spec = lambda dtype: jax.ShapeDtypeStruct((p.chunk_size,), dtype, sharding=sharding)  # noqa: E731
-        args = (spec(jnp.int32), {k: spec(jnp.float32) for k in p.numeric})
+        args = (spec(jnp.int32), {k: spec(jnp.float32) for k in p.arguments})
         return [program.lower(*args).compile() for program in programs]
 
     return fit_plan(plan, compile_groups, devices, memory_fraction)
+
+
+def _programs(fn: SweepFn, plan: SweepPlan) -> list[Callable]:
+    """:func:`_make_batched` of every group (a Trainer built on each group's first point)."""
+    return [
+        _make_batched(fn, plan.base_seed, static, plan.group_point(g))
+        for g, static in enumerate(plan.groups)
+    ]
 
 
 def _run(
@@ -270,7 +340,7 @@ def _run(
 ) -> ChunkOutput:
     seeds, hparams, _, n, *_ = chunk_inputs(plan, chunk, sharding)
     out = batched(seeds, hparams)
-    values, flags = out if hasattr(fn, "flagged") else (out, None)
+    values, flags = out if isinstance(fn, ConfigFn) else (out, None)
     trim = lambda x: to_host(x)[:n]  # noqa: E731
     return ChunkOutput(jax.tree.map(trim, values), None if flags is None else trim(flags))
 
@@ -281,7 +351,7 @@ def _check_structures(plan: SweepPlan, programs: Sequence[Callable]) -> None:
     b = plan.chunk_size
     args = (
         jax.ShapeDtypeStruct((b,), jnp.int32),
-        {k: jax.ShapeDtypeStruct((b,), jnp.float32) for k in plan.numeric},
+        {k: jax.ShapeDtypeStruct((b,), jnp.float32) for k in plan.arguments},
     )
     trees = [jax.tree.structure(jax.eval_shape(p, *args)) for p in programs]
     for g, tree in enumerate(trees):
@@ -302,8 +372,10 @@ def run_chunk(
 ) -> Any:
     """Run one chunk (padded to ``plan.chunk_size`` so a group's chunks share one compilation);
     its outputs, leaves ``[num_valid, ...]`` (the runs ``plan.chunk_runs(chunk)``)."""
-    static = plan.groups[plan.group_of_chunk(chunk)]
-    batched = _batched or _make_batched(fn, plan.base_seed, static)
+    group = plan.group_of_chunk(chunk)
+    batched = _batched or _make_batched(
+        fn, plan.base_seed, plan.groups[group], plan.group_point(group)
+    )
     return _run(fn, batched, plan, chunk, batch_sharding(devices)).values
 
 
@@ -338,7 +410,7 @@ def run_sweep(
                          "indices depend on it); pass chunk_size")  # fmt: skip
     plan = plan_sweep(fn, grid, num_seeds, base_seed, chunk_size or 1 << 62, devices)
     sharding = batch_sharding(devices)
-    programs = [_make_batched(fn, base_seed, static) for static in plan.groups]
+    programs = _programs(fn, plan)
     if len(programs) > 1:
         _check_structures(plan, programs)
     if chunk_size is None:  # the chunk that fits, and its compiled programs serve the run
@@ -356,6 +428,7 @@ def run_sweep(
 __all__ = [
     "BATCH_AXIS",
     "ChunkInputs",
+    "ConfigFn",
     "SweepFn",
     "batch_sharding",
     "chunk_inputs",

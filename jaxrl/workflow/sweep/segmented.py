@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import collections
-import dataclasses
 import functools
 import hashlib
 import logging
@@ -14,7 +13,6 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from jaxrl.workflow.sweep.grid import points
 from jaxrl.workflow.sweep.run import (
     ChunkInputs,
     _memory_need,
@@ -82,6 +80,11 @@ class SegmentedSweep:
     the fused result (the :class:`~jaxrl.training.Trainer` contract), so the carry can be
     checkpointed between calls and resumed.
 
+    Each group's Trainer is built once, on the group's first grid point (:meth:`trainer`);
+    every numeric field of the config is an argument of the programs (``inputs.hparams``), so
+    a sweep of other numeric values, in this process or a later one (JAX's persistent cache),
+    runs the same compiled programs.
+
     Every chunk belongs to one structural group (:attr:`groups`, :meth:`group_of_chunk`);
     ``init``/``run``/``run_fused``/``finalize``/``abstract_carry`` compile one program per
     (group, kind) and dispatch on ``inputs.group``. Groups may differ in their number of
@@ -121,34 +124,28 @@ class SegmentedSweep:
             raise ValueError(f"progress_interval must be >= 0, got {progress_interval}")
         self.make_trainer = make_trainer
         self.base_config = base_config
-        fn = config_fn(make_trainer, base_config)
+        self._fn = config_fn(make_trainer, base_config)
         # chunk_size=None: start with the largest group in one chunk; fit_chunk_size() shrinks
         # it from the memory analysis of the real programs (no extra compilation when it fits).
         self._auto_chunk = chunk_size is None
         self._devices = devices
-        self.plan = plan_sweep(fn, grid, num_seeds, base_seed, chunk_size or 1 << 62, devices)
+        self.plan = plan_sweep(self._fn, grid, num_seeds, base_seed, chunk_size or 1 << 62, devices)
         self.sharding = batch_sharding(devices)
         self.progress = progress
         self.progress_interval = progress_interval if progress is not None else 0
+        # One Trainer per structural group, built on the group's first point (concrete values).
+        self._points = [self.plan.group_point(g) for g in range(len(self.plan.groups))]
         self.group_num_updates: list[int] = [
-            self._count_updates(g) for g in range(len(self.plan.groups))
+            self.trainer(g).num_updates for g in range(len(self._points))
         ]
         self.num_updates: int = max(self.group_num_updates)
         self.lower_seconds: dict[str, float] = {}  # tracing + lowering, per program
         self.compile_seconds: dict[str, float] = {}  # XLA compilation (or cache load)
         self._compiled: dict[tuple[int, str], Any] = {}
 
-    def _count_updates(self, group: int) -> int:
-        pts = [p for i, p in enumerate(points(self.plan.grid)) if self.plan.point_group[i] == group]
-        counts = {self.make_trainer(dataclasses.replace(self.base_config, **p)).num_updates
-                  for p in pts}  # fmt: skip
-        if len(counts) != 1:
-            raise ValueError(
-                f"Grid points that differ only in numeric fields ({', '.join(self.plan.numeric)})"
-                f" must have the same num_updates; group {self.plan.groups[group]} has "
-                f"{sorted(counts)}"
-            )
-        return counts.pop()
+    def trainer(self, group: int) -> Any:
+        """The Trainer of ``group``, built once on its first grid point (concrete values)."""
+        return self._fn.trainer(self._points[group])
 
     @property
     def groups(self) -> list[dict[str, Any]]:
@@ -164,8 +161,7 @@ class SegmentedSweep:
 
     # -- the per-run pieces, vmapped over the batch ------------------------------------
     def _trainer(self, hparams: dict[str, jax.Array], group: int) -> Any:
-        config = dataclasses.replace(self.base_config, **self.plan.groups[group], **hparams)
-        return self.make_trainer(config)
+        return self._fn.bound_trainer(self._points[group], hparams)
 
     def _init(self, seeds: jax.Array, hparams: dict[str, jax.Array], group: int) -> Any:
         def one(seed, h):
@@ -242,7 +238,7 @@ class SegmentedSweep:
     def _abstract_inputs(self, group: int) -> ChunkInputs:
         c, sh = self.plan.chunk_size, self.sharding
         spec = lambda dtype: jax.ShapeDtypeStruct((c,), dtype, sharding=sh)  # noqa: E731
-        hparams = {k: spec(jnp.float32) for k in self.plan.numeric}
+        hparams = {k: spec(jnp.float32) for k in self.plan.arguments}
         return ChunkInputs(spec(jnp.int32), hparams, spec(bool), c, group)
 
     def _program_for_fit(self, group: int, segment_updates: int | None) -> Any:
