@@ -1,15 +1,18 @@
-"""``envs.make(name) -> (env, params)`` for every named environment.
+"""``envs.make(name) -> (env, params)`` for every named environment; ``envs.register`` adds one.
 
-Entries are lazy ``"module:attr"`` strings, so importing :mod:`envs` stays cheap and the
-MuJoCo stack is only imported when an MJX env is asked for. A factory returns either an
+Built-in entries are lazy ``"module:attr"`` strings, so importing :mod:`envs` stays cheap and
+the MuJoCo stack is only imported when an MJX env is asked for. A factory returns either an
 :class:`envs.core.Environment` or a :class:`envs.tabular.TabularMDP` (wrapped in
-:class:`envs.tabular.TabularEnv`).
+:class:`envs.tabular.TabularEnv`). :func:`make` also takes a ``"module:attr"`` path itself
+(``envs.make("mypkg.envs:make_env")``), which is how ``jaxrl train --env`` reaches a factory
+that no registry names.
 """
 
 from __future__ import annotations
 
 import difflib
 import importlib
+from collections.abc import Callable
 from typing import Any
 
 from envs.core import Environment
@@ -18,7 +21,9 @@ _TABULAR = "envs.tabular"
 _CLASSIC = "envs.classic_control"
 _MJX = "envs.mjx"
 
-_REGISTRY: dict[str, str] = {
+Factory = Callable[..., Any]  # (**kwargs) -> Environment | TabularMDP
+
+_REGISTRY: dict[str, str | Factory] = {
     # Tabular problems (envs/tabular): each returns a TabularMDP.
     "russell_norvig_4x3": f"{_TABULAR}:russell_norvig_4x3",
     "sutton_barto_4x4": f"{_TABULAR}:sutton_barto_4x4",
@@ -51,24 +56,67 @@ _REGISTRY: dict[str, str] = {
 }
 
 
+def register(name: str, factory: str | Factory) -> None:
+    """Add an environment: ``make(name, **kwargs)`` calls ``factory(**kwargs)``, which returns
+    an :class:`~envs.core.Environment` or a :class:`~envs.tabular.TabularMDP`. ``factory`` may
+    be a lazy ``"module:attr"`` string (imported at the first ``make``). Registering a name
+    again with the same factory does nothing; a name taken by another factory is a
+    ``ValueError``."""
+    if not isinstance(name, str) or not name or ":" in name:
+        raise ValueError(
+            f"An environment's name must be a non-empty string without ':', got {name!r}"
+        )
+    if isinstance(factory, str):
+        _split_path(factory)
+    elif not callable(factory):
+        raise ValueError(
+            f"register({name!r}): factory must be callable or 'module:attr', got {factory!r}"
+        )
+    if _REGISTRY.get(name, factory) != factory:
+        raise ValueError(f"An environment named {name!r} is already registered")
+    _REGISTRY[name] = factory
+
+
 def registered_names() -> list[str]:
     """All names accepted by :func:`make`."""
     return sorted(_REGISTRY)
 
 
-def _resolve(name: str) -> Any:
-    if name not in _REGISTRY:
-        close = difflib.get_close_matches(name, _REGISTRY, n=3)
-        hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-        raise ValueError(
-            f"Unknown environment {name!r}.{hint} Known: {', '.join(registered_names())}"
-        )
-    module, attr = _REGISTRY[name].split(":")
-    return getattr(importlib.import_module(module), attr)
+def _split_path(path: str) -> tuple[str, str]:
+    module, sep, attr = path.partition(":")
+    if not (sep and module and attr):
+        raise ValueError(f"An environment path is 'module:attr' (a factory), got {path!r}")
+    return module, attr
+
+
+def _from_path(path: str) -> Factory:
+    module, attr = _split_path(path)
+    try:
+        factory = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"Environment {path!r}: cannot import it ({exc})") from None
+    if not callable(factory):
+        raise ValueError(f"Environment {path!r} is not callable (a factory is)")
+    return factory
+
+
+def _resolve(name: str) -> Factory:
+    if name in _REGISTRY:
+        entry = _REGISTRY[name]
+        return _from_path(entry) if isinstance(entry, str) else entry
+    if ":" in name:
+        return _from_path(name)
+    close = difflib.get_close_matches(name, _REGISTRY, n=3)
+    hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+    raise ValueError(
+        f"Unknown environment {name!r}.{hint} Known: {', '.join(registered_names())}, or a "
+        "factory's 'module:attr' path (docs/envs.md, Add your own environment)"
+    )
 
 
 def make(name: str, **kwargs: Any) -> tuple[Environment, Any]:
-    """Build a named environment: returns ``(env, env.default_params)``.
+    """Build a named environment (or the one a ``"module:attr"`` factory path builds):
+    returns ``(env, env.default_params)``.
 
     ``kwargs`` go to the factory (e.g. ``make("frozen_lake", is_slippery=False)``);
     for tabular problems ``max_steps_in_episode`` sets the time limit of the
@@ -86,8 +134,8 @@ def make(name: str, **kwargs: Any) -> tuple[Environment, Any]:
     elif max_steps is not None:
         raise ValueError(f"max_steps_in_episode is only accepted by tabular problems, not {name!r}")
     if not isinstance(made, Environment):
-        raise TypeError(f"Factory for {name!r} returned {type(made).__name__}, not an Environment")
+        raise ValueError(f"Factory for {name!r} returned {type(made).__name__}, not an Environment")
     return made, made.default_params
 
 
-__all__ = ["make", "registered_names"]
+__all__ = ["make", "register", "registered_names"]

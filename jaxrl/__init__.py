@@ -2,7 +2,8 @@
 
 The jittable library: :mod:`jaxrl.dp` (dynamic programming), :mod:`jaxrl.tabular` (tabular
 TD), :mod:`jaxrl.agents` (deep RL), :mod:`jaxrl.nets` (networks). The host-side workflow:
-:mod:`jaxrl.workflow` (sweeps, run directories, checkpoints, plots) and :mod:`jaxrl.cli`.
+:mod:`jaxrl.workflow` (sweeps, run directories, checkpoints, plots), and on top of it the
+command line, :mod:`jaxrl.cli`.
 """
 
 from jaxrl.training import Trainer
@@ -12,10 +13,10 @@ __version__ = "0.1.0"
 
 def load_policy(run_dir, run: int = 0, checkpoint: int | None = None):
     """``policy(obs, key=None) -> action`` of a trained run of a ``jaxrl train`` run directory
-    (greedy when ``key`` is None); see :func:`jaxrl.cli.eval.load_policy`."""
-    from jaxrl.cli.eval import load_policy as _load
+    (greedy when ``key`` is None); see :func:`jaxrl.workflow.policy.load_policy`."""
+    from jaxrl.workflow.policy import load_policy as load  # (keeps `import jaxrl` light)
 
-    return _load(run_dir, run, checkpoint)
+    return load(run_dir, run, checkpoint)
 
 
 __all__ = ["Trainer", "__version__", "load_policy"]

@@ -55,8 +55,8 @@ def discounted_sum(
         g = r + d * g
         return g, g
 
-    _, g = jax.lax.scan(step, jnp.asarray(bootstrap, reward_t.dtype), (reward_t, discount_t),
-                        reverse=True)  # fmt: skip
+    init = jnp.asarray(bootstrap, reward_t.dtype)
+    _, g = jax.lax.scan(step, init, (reward_t, discount_t), reverse=True)
     return g
 
 

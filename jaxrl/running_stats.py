@@ -26,12 +26,12 @@ def init_stats(obs_shape: tuple[int, ...]) -> RunningStats:
     )
 
 
-def update_stats(stats: RunningStats, batch: jax.Array) -> RunningStats:
-    """Fold a batch ``[B, *obs_shape]`` into the statistics."""
-    batch = batch.reshape((-1,) + stats.mean.shape).astype(jnp.float32)
-    b_mean = jnp.mean(batch, axis=0)
-    b_var = jnp.var(batch, axis=0)
-    b_count = jnp.asarray(batch.shape[0], jnp.float32)
+def merge_moments(
+    stats: RunningStats, b_mean: jax.Array, b_var: jax.Array, b_count: jax.Array
+) -> RunningStats:
+    """The statistics of ``stats``' samples together with a batch of ``b_count`` samples of
+    mean ``b_mean`` and (population) variance ``b_var`` (``[*obs_shape]`` each): Chan, Golub &
+    LeVeque (1979), the pairwise update of the sum of squared deviations."""
     total = stats.count + b_count
     delta = b_mean - stats.mean
     mean = stats.mean + delta * b_count / total
@@ -39,9 +39,16 @@ def update_stats(stats: RunningStats, batch: jax.Array) -> RunningStats:
     return RunningStats(mean=mean, var=m2 / total, count=total)
 
 
+def update_stats(stats: RunningStats, batch: jax.Array) -> RunningStats:
+    """Fold a batch ``[B, *obs_shape]`` into the statistics."""
+    batch = batch.reshape((-1,) + stats.mean.shape).astype(jnp.float32)
+    b_count = jnp.asarray(batch.shape[0], jnp.float32)
+    return merge_moments(stats, jnp.mean(batch, axis=0), jnp.var(batch, axis=0), b_count)
+
+
 def normalize(stats: RunningStats, x: jax.Array, clip: float = 10.0) -> jax.Array:
     """``clip((x - mean) / sqrt(var + 1e-8), -clip, clip)``."""
     return jnp.clip((x - stats.mean) / jnp.sqrt(stats.var + 1e-8), -clip, clip)
 
 
-__all__ = ["RunningStats", "init_stats", "normalize", "update_stats"]
+__all__ = ["RunningStats", "init_stats", "merge_moments", "normalize", "update_stats"]

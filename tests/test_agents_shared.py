@@ -1,6 +1,7 @@
 """The pieces the learners share instead of copies: ActorCriticConfig (A2C/PPO fields),
-UpdateBudget (num_updates and its check), on_policy_learner (make_train/make_policy of an
-on-policy module) and the off-policy actor-critic explore/select."""
+UpdateBudget (num_updates and its check), the on-policy loop behind each on-policy module's
+make_train/make_policy, the off-policy continuous-control explore/select, and the one
+carry-or-params switch of every policy."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ import envs
 from jaxrl.agents import a2c, dqn, ppo, pqn, reinforce, sac
 from jaxrl.agents import on_policy as ro
 from jaxrl.agents.budget import UpdateBudget
-from jaxrl.agents.off_policy import OffPolicyConfig, actor_critic
+from jaxrl.agents.off_policy import OffPolicyConfig, continuous
 
 CARTPOLE, CARTPOLE_PARAMS = envs.make("CartPole-v1")
 
@@ -71,18 +72,17 @@ def test_update_budget_is_shared_by_on_and_off_policy_configs():
 
 
 @pytest.mark.parametrize("module", [a2c, ppo, pqn, reinforce], ids=lambda m: m.__name__)
-def test_on_policy_modules_get_their_entry_points_from_on_policy_learner(module):
+def test_on_policy_entry_points_are_the_modules_own_functions(module):
     for fn in (module.make_train, module.make_policy):
         assert fn.__module__ == module.__name__
+        assert fn.__qualname__ == fn.__name__  # module-level: tracebacks and help() are true
         assert fn.__doc__
     assert module.make_policy.__doc__.startswith("``act(carry_or_params, obs, key=None)")
 
 
-def test_on_policy_learner_is_the_shared_loop_of_the_agent():
+def test_on_policy_make_train_is_the_shared_loop_of_the_agent():
     config = a2c.A2CConfig(num_envs=2, unroll_length=4, total_timesteps=16, hidden_sizes=(8,))
-    make_train, make_policy = ro.on_policy_learner(a2c.a2c_agent, "A2C", "doc.")
-    assert "A2C" in make_train.__doc__ and make_policy.__doc__.endswith("of A2C: doc.")
-    trainer = make_train(config, CARTPOLE, CARTPOLE_PARAMS)
+    trainer = a2c.make_train(config, CARTPOLE, CARTPOLE_PARAMS)
     loop = ro.make_on_policy_train(a2c.a2c_agent, config, CARTPOLE, CARTPOLE_PARAMS)
     # One program runs both: XLA merges identical computations, so the pair costs one
     # compilation when the claim holds (and is compared like two programs when it does not).
@@ -95,8 +95,9 @@ def test_on_policy_learner_is_the_shared_loop_of_the_agent():
     for x, y in zip(ours, theirs, strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     obs = CARTPOLE.reset(jax.random.key(1), CARTPOLE_PARAMS)[0]
-    act = make_policy(config, CARTPOLE)  # env_params defaults to the env's
-    assert int(act(carry, obs)) == int(a2c.make_policy(config, CARTPOLE)(carry, obs))
+    act = a2c.make_policy(config, CARTPOLE)  # env_params defaults to the env's
+    loop_act = ro.make_on_policy_policy(a2c.a2c_agent, config, CARTPOLE)
+    assert int(act(carry, obs)) == int(loop_act(carry, obs)) == int(act(carry.params, obs))
 
 
 class _State(NamedTuple):
@@ -104,12 +105,25 @@ class _State(NamedTuple):
     critic_params: Any
 
 
-def test_off_policy_actor_critic_explores_with_its_select():
-    def select(params: actor_critic.ActorCriticParams, obs, key):
+def test_off_policy_continuous_agents_explore_with_their_select():
+    def select(params: continuous.ActorCriticParams, obs, key):
         return params.actor * obs + (0.0 if key is None else jax.random.uniform(key))
 
     state, obs, key = _State(jnp.float32(2.0), None), jnp.arange(3.0), jax.random.key(0)
-    action, metrics = actor_critic.explore(select, state, obs, key, jnp.int32(5))
+    action, metrics = continuous.explore(select, state, obs, key, jnp.int32(5))
     assert metrics == {}
     np.testing.assert_array_equal(action, 2.0 * obs + jax.random.uniform(key))
     assert sac.make_policy.__module__ == "jaxrl.agents.sac"
+
+
+def test_every_family_asks_for_the_carry_in_one_words():
+    """The carry-or-params switch is one helper: bare params where the carry is needed (the
+    observation statistics live in it) are refused the same way on and off policy."""
+    pendulum, pendulum_params = envs.make("Pendulum-v1")
+    acts = [
+        ppo.make_policy(ppo.PPOConfig(normalize_observations=True), CARTPOLE, CARTPOLE_PARAMS),
+        sac.make_policy(sac.SACConfig(normalize_observations=True), pendulum, pendulum_params),
+    ]
+    for act in acts:
+        with pytest.raises(ValueError, match="normalize_observations=True .*: pass the training"):
+            act({}, jnp.zeros(3))

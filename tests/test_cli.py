@@ -24,7 +24,8 @@ import yaml
 from jaxrl.cli import main
 from jaxrl.config import check_positive_int, check_range
 from jaxrl.training import Trainer
-from jaxrl.workflow.runs import RunDir, sort_rows
+from jaxrl.workflow.run_dir import RunDir
+from jaxrl.workflow.runs import sort_rows
 from tests.in_process import pythonpath
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -245,8 +246,18 @@ def test_resume_equals_uninterrupted_and_skips_finished_chunks(sweep_run, tmp_pa
 
 def test_resume_of_single_chunk_mid_run(sweep_run, tmp_path):
     d = tmp_path / "stopped"
-    run_cli("--grid", "rate=0.1,0.9", "--num-seeds", 3, "--segment-updates", 5, "--run-dir", d,
-            "--stop-after", 1)  # fmt: skip
+    run_cli(
+        "--grid",
+        "rate=0.1,0.9",
+        "--num-seeds",
+        3,
+        "--segment-updates",
+        5,
+        "--run-dir",
+        d,
+        "--stop-after",
+        1,
+    )
     assert main(["train", "--resume", str(d), "--no-progress"]) == 0
     assert_same_run(sweep_run, d)
 
@@ -312,9 +323,26 @@ def test_end_to_end_tabular_train_stop_resume_plot(tmp_path):
     (Bit-for-bit equality of resumed runs is checked in-process and after SIGKILL below.)"""
     env = _env(JAXRL_CACHE_DIR=str(tmp_path / "cache"))
     a = tmp_path / "a"
-    _jaxrl("train", "--algo", "tabular", "--env", "cliff_walking", "--num-episodes", 6,
-           "--num-seeds", 2, "--segment-updates", 3, "--max-episode-steps", 200, "--run-dir", a,
-           "--stop-after", 1, env=env)  # fmt: skip
+    _jaxrl(
+        "train",
+        "--algo",
+        "tabular",
+        "--env",
+        "cliff_walking",
+        "--num-episodes",
+        6,
+        "--num-seeds",
+        2,
+        "--segment-updates",
+        3,
+        "--max-episode-steps",
+        200,
+        "--run-dir",
+        a,
+        "--stop-after",
+        1,
+        env=env,
+    )
     rd = RunDir(a)
     assert not rd.metrics_npz.exists() and any((tmp_path / "cache").iterdir())
     out = _jaxrl("train", "--resume", a, env=env)

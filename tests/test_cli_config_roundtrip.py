@@ -14,24 +14,58 @@ import pytest
 
 from jaxrl.algorithms import get_algorithm
 from jaxrl.cli import main
-from jaxrl.cli.args import config_fields, config_from_dict, parse_train
-from jaxrl.workflow.runs import RunDir, plain
+from jaxrl.cli.args import parse_train
+from jaxrl.workflow.coercion import config_fields, config_from_dict
+from jaxrl.workflow.run_dir import RunDir
+from jaxrl.workflow.runs import plain
 
 # (algo, flags, the config values those flags set)
 CASES = {
     "ppo": (
-        ["--num-envs", "2", "--learning-rate", "3e-4", "--hidden-sizes", "32", "16",
-         "--no-anneal-lr", "--activation", "relu", "--total-timesteps", "1e4"],
-        {"num_envs": 2, "learning_rate": 3e-4, "hidden_sizes": (32, 16), "anneal_lr": False,
-         "activation": "relu", "total_timesteps": 10_000},
+        [
+            "--num-envs",
+            "2",
+            "--learning-rate",
+            "3e-4",
+            "--hidden-sizes",
+            "32",
+            "16",
+            "--no-anneal-lr",
+            "--activation",
+            "relu",
+            "--total-timesteps",
+            "1e4",
+        ],
+        {
+            "num_envs": 2,
+            "learning_rate": 3e-4,
+            "hidden_sizes": (32, 16),
+            "anneal_lr": False,
+            "activation": "relu",
+            "total_timesteps": 10_000,
+        },
     ),
     "dqn": (
-        ["--batch-size", "32", "--double-dqn", "--max-grad-norm", "10", "--loss", "huber",
-         "--start-e", "0.5"],
-        {"batch_size": 32, "double_dqn": True, "max_grad_norm": 10.0, "loss": "huber",
-         "start_e": 0.5},
+        [
+            "--batch-size",
+            "32",
+            "--double-dqn",
+            "--max-grad-norm",
+            "10",
+            "--loss",
+            "huber",
+            "--start-e",
+            "0.5",
+        ],
+        {
+            "batch_size": 32,
+            "double_dqn": True,
+            "max_grad_norm": 10.0,
+            "loss": "huber",
+            "start_e": 0.5,
+        },
     ),
-}  # fmt: skip
+}
 
 
 @pytest.mark.parametrize("algo", sorted(CASES))
@@ -57,9 +91,24 @@ def test_spec_config_holds_every_field_with_the_flags_applied(algo, tmp_path):
 
 def test_config_yaml_of_a_run_round_trips(tmp_path):
     run_dir = tmp_path / "run"
-    flags = ["--algo", "tabular", "--env", "cliff_walking", "--num-episodes", "2",
-             "--max-episode-steps", "50", "--alpha", "0.3", "--epsilon", "0.2",
-             "--algorithm", "sarsa", "--num-seeds", "2"]  # fmt: skip
+    flags = [
+        "--algo",
+        "tabular",
+        "--env",
+        "cliff_walking",
+        "--num-episodes",
+        "2",
+        "--max-episode-steps",
+        "50",
+        "--alpha",
+        "0.3",
+        "--epsilon",
+        "0.2",
+        "--algorithm",
+        "sarsa",
+        "--num-seeds",
+        "2",
+    ]
     run = ["--no-compile-cache", "--no-progress", "--no-plots", "--no-save-final"]
     req = parse_train([*flags, "--run-dir", str(run_dir)])
     assert (req.config.alpha, req.config.epsilon, req.config.algorithm) == (0.3, 0.2, "sarsa")

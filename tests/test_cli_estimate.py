@@ -1,5 +1,5 @@
 """The up-front estimate states evaluation's env steps against training's and warns, before
-anything compiles, when evaluation's are more (issue 27, item 4)."""
+anything compiles, when evaluation's are more."""
 
 from __future__ import annotations
 
@@ -9,8 +9,7 @@ import pytest
 
 import envs
 from jaxrl.agents import ppo, reinforce, sac
-from jaxrl.cli import main
-from jaxrl.cli import train as train_module
+from jaxrl.cli import main, prepare
 from jaxrl.cli.preflight import EVAL_MAX_STEPS, EvalCost, episode_limit, eval_cost, update_env_steps
 from jaxrl.tabular import TabularConfig
 
@@ -83,11 +82,11 @@ def _train_until_build(monkeypatch, capsys, args, tmp_path):
     stdout printed by then."""
     seen = []
 
-    def stop(driver):
+    def stop(state):
         seen.append(capsys.readouterr().out)
         raise ValueError("stopped before building the sweep")
 
-    monkeypatch.setattr(train_module.Driver, "_build", stop)
+    monkeypatch.setattr(prepare, "build", stop)
     argv = ["train", *args, "--no-compile-cache", "--no-progress", "--run-dir", str(tmp_path)]
     assert main(argv) == 2
     assert "stopped before building the sweep" in capsys.readouterr().err
@@ -95,8 +94,18 @@ def _train_until_build(monkeypatch, capsys, args, tmp_path):
 
 
 def test_cli_warns_before_compiling(monkeypatch, capsys, tmp_path):
-    args = ["--algo", "sac", "--env", "Pendulum-v1", "--total-timesteps", "20000",
-            "--eval-every", "10", "--eval-episodes", "8"]  # fmt: skip
+    args = [
+        "--algo",
+        "sac",
+        "--env",
+        "Pendulum-v1",
+        "--total-timesteps",
+        "20000",
+        "--eval-every",
+        "10",
+        "--eval-episodes",
+        "8",
+    ]
     out = _train_until_build(monkeypatch, capsys, args, tmp_path / "r")
     lines = out.splitlines()
     (estimate,) = [line for line in lines if line.startswith("[jaxrl] 1 runs")]
@@ -107,8 +116,18 @@ def test_cli_warns_before_compiling(monkeypatch, capsys, tmp_path):
 
 
 def test_cli_says_nothing_of_evaluation_within_training(monkeypatch, capsys, tmp_path):
-    args = ["--algo", "sac", "--env", "Pendulum-v1", "--total-timesteps", "20000",
-            "--eval-every", "5000", "--eval-episodes", "8"]  # fmt: skip
+    args = [
+        "--algo",
+        "sac",
+        "--env",
+        "Pendulum-v1",
+        "--total-timesteps",
+        "20000",
+        "--eval-every",
+        "5000",
+        "--eval-episodes",
+        "8",
+    ]
     out = _train_until_build(monkeypatch, capsys, args, tmp_path / "r")
     assert (
         "evaluation up to 6,400 (4 evaluations x 8 episodes x up to 200 steps; 24% of all)" in out

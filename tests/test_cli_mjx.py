@@ -32,10 +32,28 @@ pytestmark = [
 # A tiny PPO budget: 4 updates of 8 envs x 32 steps, each update one segment (a checkpoint).
 # Episodes are truncated at 50 steps, so that every run finishes training episodes (also on
 # HalfCheetah, which never terminates) and an evaluation is 50 steps, not 1,000.
-TINY = ["--algo", "ppo", "--num-seeds", "2", "--total-timesteps", "1024", "--num-envs", "8",
-        "--unroll-length", "32", "--segment-updates", "1", "--eval-every", "2",
-        "--eval-episodes", "2", "--env-kwargs", "max_steps=50", "--no-progress",
-        "--no-plots"]  # fmt: skip
+TINY = [
+    "--algo",
+    "ppo",
+    "--num-seeds",
+    "2",
+    "--total-timesteps",
+    "1024",
+    "--num-envs",
+    "8",
+    "--unroll-length",
+    "32",
+    "--segment-updates",
+    "1",
+    "--eval-every",
+    "2",
+    "--eval-episodes",
+    "2",
+    "--env-kwargs",
+    "max_steps=50",
+    "--no-progress",
+    "--no-plots",
+]
 # On the CPU, MJX's nested scans compile in about 2/3 of the time without loop-invariant code
 # motion (a generic HLO pass: the programs compute the same).
 FAST = {"xla_disable_hlo_passes": "while-loop-invariant-code-motion"}

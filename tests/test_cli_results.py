@@ -16,10 +16,18 @@ import pytest
 
 import jaxrl
 from jaxrl.cli import main
-from jaxrl.workflow.runs import RunDir, sort_rows
+from jaxrl.workflow.run_dir import RunDir
+from jaxrl.workflow.runs import sort_rows
 
-TOY = ["--algo", "tests.test_cli", "--env", "chain", "--no-compile-cache", "--no-progress",
-       "--no-plots"]  # fmt: skip
+TOY = [
+    "--algo",
+    "tests.test_cli",
+    "--env",
+    "chain",
+    "--no-compile-cache",
+    "--no-progress",
+    "--no-plots",
+]
 
 
 def train(*args, expect: int = 0) -> None:
@@ -30,8 +38,18 @@ def train(*args, expect: int = 0) -> None:
 def diverged(tmp_path_factory):
     """growth 1 vs 1e30 (which overflows), 3 seeds; exits 3."""
     d = tmp_path_factory.mktemp("div") / "run"
-    train("--grid", "growth=1,1e30", "--num-seeds", 3, "--segment-updates", 4, "--plots",
-          "--run-dir", d, expect=3)  # fmt: skip
+    train(
+        "--grid",
+        "growth=1,1e30",
+        "--num-seeds",
+        3,
+        "--segment-updates",
+        4,
+        "--plots",
+        "--run-dir",
+        d,
+        expect=3,
+    )
     return d
 
 
@@ -68,10 +86,28 @@ def test_divergence_warning_and_exit_status(tmp_path, capsys):
 @pytest.mark.slow
 def test_ppo_with_a_diverging_learning_rate(tmp_path, capsys):
     """The real learner: inf is rejected before anything runs; 1e30 diverges (exit 3)."""
-    ppo = ["--algo", "ppo", "--env", "CartPole-v1", "--no-compile-cache", "--no-progress",
-           "--no-plots", "--total-timesteps", "256", "--unroll-length", "16",
-           "--num-minibatches", "1", "--update-epochs", "1", "--hidden-sizes", "8",
-           "--num-seeds", "2", "--fused"]  # fmt: skip
+    ppo = [
+        "--algo",
+        "ppo",
+        "--env",
+        "CartPole-v1",
+        "--no-compile-cache",
+        "--no-progress",
+        "--no-plots",
+        "--total-timesteps",
+        "256",
+        "--unroll-length",
+        "16",
+        "--num-minibatches",
+        "1",
+        "--update-epochs",
+        "1",
+        "--hidden-sizes",
+        "8",
+        "--num-seeds",
+        "2",
+        "--fused",
+    ]
     assert main(["train", *ppo, "--learning-rate", "inf", "--run-dir", str(tmp_path / "i")]) == 2
     assert "learning_rate" in capsys.readouterr().err
     assert not (tmp_path / "i").exists()
@@ -106,10 +142,32 @@ def test_ppo_on_cliff_walking_reports_every_seed(tmp_path, capsys):
     test_all_seeds_are_counted_and_finished_is_its_own_column above (seeds without a finished
     episode counted, `finished` apart) and test_runs.py's
     test_summary_counts_every_seed_and_excludes_diverged (the printed table's columns)."""
-    args = ["--algo", "ppo", "--env", "cliff_walking", "--no-compile-cache", "--no-progress",
-            "--no-plots", "--total-timesteps", "128", "--unroll-length", "16", "--num-envs", "2",
-            "--num-minibatches", "1", "--update-epochs", "1", "--hidden-sizes", "8",
-            "--num-seeds", "3", "--fused", "--run-dir", str(tmp_path / "r")]  # fmt: skip
+    args = [
+        "--algo",
+        "ppo",
+        "--env",
+        "cliff_walking",
+        "--no-compile-cache",
+        "--no-progress",
+        "--no-plots",
+        "--total-timesteps",
+        "128",
+        "--unroll-length",
+        "16",
+        "--num-envs",
+        "2",
+        "--num-minibatches",
+        "1",
+        "--update-epochs",
+        "1",
+        "--hidden-sizes",
+        "8",
+        "--num-seeds",
+        "3",
+        "--fused",
+        "--run-dir",
+        str(tmp_path / "r"),
+    ]
     assert main(["train", *args]) == 0
     (row,) = json.loads((tmp_path / "r" / "summary.json").read_text())["configs"]
     assert row["num_seeds"] == 3 and row["finished"] < 3
@@ -122,8 +180,20 @@ def test_ppo_on_cliff_walking_reports_every_seed(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def evaluated(tmp_path_factory):
     d = tmp_path_factory.mktemp("eval") / "run"
-    train("--grid", "rate=0.1,0.9", "--num-seeds", 2, "--segment-updates", 5, "--eval-every", 4,
-          "--eval-episodes", 3, "--run-dir", d)  # fmt: skip
+    train(
+        "--grid",
+        "rate=0.1,0.9",
+        "--num-seeds",
+        2,
+        "--segment-updates",
+        5,
+        "--eval-every",
+        4,
+        "--eval-episodes",
+        3,
+        "--run-dir",
+        d,
+    )
     return d
 
 

@@ -22,15 +22,31 @@ import pytest
 
 from jaxrl.cli import main
 from jaxrl.cli.lock import RunLock
-from jaxrl.workflow.runs import RunDir, read_csv, sort_rows
+from jaxrl.workflow.run_dir import RunDir
+from jaxrl.workflow.runs import read_csv, sort_rows
 from tests.in_process import pythonpath
 
 ROOT = Path(__file__).resolve().parent.parent
-TOY = ["--algo", "tests.test_cli", "--env", "chain", "--no-compile-cache", "--no-progress",
-       "--no-plots"]  # fmt: skip
+TOY = [
+    "--algo",
+    "tests.test_cli",
+    "--env",
+    "chain",
+    "--no-compile-cache",
+    "--no-progress",
+    "--no-plots",
+]
 # 2 configs x 2 seeds in chunks of 2 (2 chunks), 12 updates in segments of 3 (4 per chunk).
-SWEEP = ["--grid", "rate=0.1,0.9", "--num-seeds", "2", "--segment-updates", "3",
-         "--chunk-size", "2"]  # fmt: skip
+SWEEP = [
+    "--grid",
+    "rate=0.1,0.9",
+    "--num-seeds",
+    "2",
+    "--segment-updates",
+    "3",
+    "--chunk-size",
+    "2",
+]
 
 
 def train(*args, expect: int = 0) -> None:
@@ -121,8 +137,9 @@ def test_stale_lock_of_a_killed_process_does_not_block_resume(tmp_path, referenc
         "time.sleep(600)"
     )
     env = {**os.environ, "PYTHONPATH": pythonpath(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE,
-                            text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True
+    )
     try:
         assert proc.stdout.readline().strip() == "locked"
         assert main(["train", "--resume", str(d), "--no-progress"]) == 2  # held: refused
@@ -275,8 +292,21 @@ def test_integral_floats_for_int_fields(tmp_path):
     assert "num_updates: 12" in spec and "num_seeds: 2" in spec
     cfg = tmp_path / "c.yaml"
     cfg.write_text("algo: tests.test_cli\nenv: chain\nnum_seeds: 2.0\nconfig: {num_updates: 1e1}\n")
-    assert main(["train", "--config", str(cfg), "--no-progress", "--no-plots",
-                 "--no-compile-cache", "--run-dir", str(tmp_path / "b")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "train",
+                "--config",
+                str(cfg),
+                "--no-progress",
+                "--no-plots",
+                "--no-compile-cache",
+                "--run-dir",
+                str(tmp_path / "b"),
+            ]
+        )
+        == 0
+    )
     assert "num_updates: 10" in (tmp_path / "b" / "config.yaml").read_text()
 
 
@@ -287,8 +317,15 @@ def test_files_get_the_umask_mode(tmp_path):
     finally:
         os.umask(old)
     d = tmp_path / "run"
-    for name in ("metrics.csv", "metrics.npz", "summary.json", "config.yaml", ".jaxrl-run",
-                 "chunks/chunk_0000.npz", "plots/learning_curves.png"):  # fmt: skip
+    for name in (
+        "metrics.csv",
+        "metrics.npz",
+        "summary.json",
+        "config.yaml",
+        ".jaxrl-run",
+        "chunks/chunk_0000.npz",
+        "plots/learning_curves.png",
+    ):
         assert stat.S_IMODE((d / name).stat().st_mode) == 0o640, name
 
 

@@ -14,13 +14,31 @@ import numpy as np
 import pytest
 
 from jaxrl.cli import main
-from jaxrl.cli.args import parse_grid
-from jaxrl.workflow.runs import RunDir, sort_rows
+from jaxrl.cli.grid import parse_grid
+from jaxrl.workflow.run_dir import RunDir
+from jaxrl.workflow.runs import sort_rows
 
-TOY = ["--algo", "tests.test_cli", "--env", "chain", "--no-compile-cache", "--no-progress",
-       "--no-plots"]  # fmt: skip
-GRID = ["--grid", "num_updates=6,12", "--grid", "rate=0.1,0.9", "--num-seeds", "2",
-        "--segment-updates", "4", "--chunk-size", "2"]  # fmt: skip
+TOY = [
+    "--algo",
+    "tests.test_cli",
+    "--env",
+    "chain",
+    "--no-compile-cache",
+    "--no-progress",
+    "--no-plots",
+]
+GRID = [
+    "--grid",
+    "num_updates=6,12",
+    "--grid",
+    "rate=0.1,0.9",
+    "--num-seeds",
+    "2",
+    "--segment-updates",
+    "4",
+    "--chunk-size",
+    "2",
+]
 
 
 def table(d) -> dict[str, np.ndarray]:
@@ -110,7 +128,7 @@ def test_a2c_structural_and_numeric_grid_equals_points_alone(tmp_path):
         "2",
         "--fused",
         "--no-save-final",
-    ]  # fmt: skip (one program each; the final carries are not compared)
+    ]  # one program each; the final carries are not compared
     d = tmp_path / "sweep"
     grid = ["--grid", "num_envs=4,8", "--grid", "learning_rate=1e-3,3e-4"]
     assert main(["sweep", *a2c, *grid, "--run-dir", str(d)]) == 0
@@ -129,6 +147,9 @@ def test_a2c_structural_and_numeric_grid_equals_points_alone(tmp_path):
                 if k in ("config", "num_envs", "learning_rate"):
                     continue
                 np.testing.assert_allclose(
-                    m[k][sel].astype(float), alone[k].astype(float), rtol=1e-5, atol=1e-5,
+                    m[k][sel].astype(float),
+                    alone[k].astype(float),
+                    rtol=1e-5,
+                    atol=1e-5,
                     err_msg=f"num_envs={n} lr={lr} {k}",
-                )  # fmt: skip
+                )

@@ -95,8 +95,9 @@ def figure_texts(monkeypatch):
 
 
 @pytest.mark.parametrize("allow, code", [(False, 3), (True, 0)])
-def test_every_seed_diverged_ends_with_the_warning(tmp_path, capsys, recwarn, figure_texts,
-                                                   allow, code):  # fmt: skip
+def test_every_seed_diverged_ends_with_the_warning(
+    tmp_path, capsys, recwarn, figure_texts, allow, code
+):
     d = tmp_path / "run"
     args = ["--growth", "1e30", "--num-seeds", "2", "--segment-updates", "4", "--no-progress"]
     args += ["--allow-divergence"] if allow else []
@@ -202,7 +203,9 @@ def _printed_rates(err: str) -> list[float]:
     return [float(v) * scale[u] for v, u in found]
 
 
-@pytest.mark.parametrize("mode", [["--segment-updates", "20"], ["--fused", "--progress-interval", "20"]])  # fmt: skip
+@pytest.mark.parametrize(
+    "mode", [["--segment-updates", "20"], ["--fused", "--progress-interval", "20"]]
+)
 def test_every_printed_rate_is_near_the_measured_rate(tmp_path, capsys, mode):
     """Each progress line's steps/s against env steps / training time of the whole run
     (summary.json's env_steps_per_s): the first line's rate used to be 1e4x too high."""

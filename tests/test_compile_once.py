@@ -1,4 +1,4 @@
-"""Hyperparameters are arguments of the compiled program (issue 25).
+"""Hyperparameters are arguments of the compiled program.
 
 * Every numeric field (``jaxrl.config.numeric_fields``) of every registered learner is traced
   under ``vmap`` with two values: lane ``i`` of one vmapped program (the sweep's own per-run

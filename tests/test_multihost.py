@@ -42,12 +42,28 @@ def _launch(args, run_dir: Path, logs: Path, timeout: int) -> list[subprocess.Po
     port = _port()
     procs = []
     for i in range(2):
-        cmd = [sys.executable, "-m", "jaxrl", "train", *TOY, *map(str, args), "--run-dir",
-               str(run_dir), "--coordinator-address", f"localhost:{port}", "--num-processes",
-               "2", "--process-id", str(i), "--multihost-timeout", str(timeout)]  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-m",
+            "jaxrl",
+            "train",
+            *TOY,
+            *map(str, args),
+            "--run-dir",
+            str(run_dir),
+            "--coordinator-address",
+            f"localhost:{port}",
+            "--num-processes",
+            "2",
+            "--process-id",
+            str(i),
+            "--multihost-timeout",
+            str(timeout),
+        ]
         with open(logs / f"log{i}.txt", "w") as f:
-            procs.append(subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=f,
-                                          stderr=subprocess.STDOUT))  # fmt: skip
+            procs.append(
+                subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=f, stderr=subprocess.STDOUT)
+            )
     return procs
 
 

@@ -18,7 +18,7 @@ from envs.spaces import Box, Discrete
 from jaxrl.agents import ddpg, dqn, sac, td3
 from jaxrl.agents.exploration import epsilon_greedy, uniform_actions
 from jaxrl.agents.off_policy import bootstrap_target, wrap_env
-from jaxrl.agents.optim import clip_by_global_norm
+from jaxrl.agents.optim import clip_by_global_norm, make_optimizer
 from jaxrl.evaluate import evaluate, with_evaluation
 from jaxrl.replay import Transition
 
@@ -300,7 +300,7 @@ def test_dqn_loss_is_td_error_of_hand_computed_target():
     env = CountEnv()
     config = dqn.DQNConfig(**TINY, total_timesteps=16, gamma=0.5)
     qnet = dqn._network(config, env, env.default_params)
-    optimizer = dqn.make_optimizer(1e-3, None)
+    optimizer = make_optimizer(1e-3, None)
     online = jax.jit(qnet.init)(jax.random.key(0), jnp.zeros(2))
     target_params = jax.tree.map(lambda x: x + 0.1, online)  # distinct target network
     state = dqn.DQNState(online, target_params, optimizer.init(online), jnp.zeros((), jnp.int32))

@@ -266,7 +266,7 @@ def test_reinforce_segmented_equals_fused_without_baseline():
 
 def test_first_episode_mask():
     done = jnp.array([[0, 0], [1, 0], [0, 0], [1, 1]], bool)
-    mask = reinforce.first_episode_mask(done)
+    mask = ro.first_episode_mask(done)
     np.testing.assert_array_equal(mask, [[1, 1], [1, 1], [0, 1], [0, 1]])
 
 
@@ -353,7 +353,7 @@ def test_pmean_replicas_stay_identical_on_continuous_env():
     replica0 = jax.tree.map(lambda x: x[0], carry)
     action = jax.jit(act)(replica0, jnp.zeros((5, 3)))  # one program (eager: op by op)
     assert action.shape == (5, 1) and bool(jnp.all(jnp.abs(action) <= 2.0))
-    with pytest.raises(ValueError, match="pass the whole carry"):
+    with pytest.raises(ValueError, match="pass the training carry"):
         act(replica0.params, jnp.zeros(3), None)
 
 
@@ -384,7 +384,7 @@ def test_pmean_update_equals_global_batch():
 
     def step(config, batch):
         key = jax.random.key(1)
-        out = ppo.sgd_epochs(key, params, optimizer.init(params), batch, network, optimizer, config)
+        out = ppo.ppo_update(key, params, optimizer.init(params), batch, network, optimizer, config)
         return out[0]
 
     expected = jax.jit(lambda bt: step(full, bt))(batch)

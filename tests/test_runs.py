@@ -58,8 +58,15 @@ def test_tidy_metrics_rows_by_hand():
     ret = np.arange(12, dtype=np.float32).reshape(4, 3)
     steps = np.tile(np.array([10, 20, 30]), (4, 1))
     cols = tidy_metrics(grid, 2, {"episode_return": ret, "env_steps": steps, "seed": ret})
-    assert list(cols) == ["config", "lr", "seed", "update", "env_steps", "episode_return",
-                          "metric_seed"]  # fmt: skip
+    assert list(cols) == [
+        "config",
+        "lr",
+        "seed",
+        "update",
+        "env_steps",
+        "episode_return",
+        "metric_seed",
+    ]
     np.testing.assert_array_equal(cols["config"], [0, 0, 1, 1] * 3)
     np.testing.assert_array_equal(cols["lr"], [0.1, 0.1, 0.2, 0.2] * 3)
     np.testing.assert_array_equal(cols["seed"], [0, 1, 0, 1] * 3)

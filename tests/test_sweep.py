@@ -149,9 +149,14 @@ def make_toy_with_return(config: NoisyConfig) -> Trainer:
 def test_segmented_progress_fires_once_per_interval_with_batch_means():
     calls = []
     seg = SegmentedSweep(
-        make_toy_with_return, NoisyConfig(num_updates=7), {"rate": [0.5]}, num_seeds=3, chunk_size=4,
-        progress=lambda *a: calls.append(tuple(float(x) for x in a)), progress_interval=3,
-    )  # fmt: skip
+        make_toy_with_return,
+        NoisyConfig(num_updates=7),
+        {"rate": [0.5]},
+        num_seeds=3,
+        chunk_size=4,
+        progress=lambda *a: calls.append(tuple(float(x) for x in a)),
+        progress_interval=3,
+    )
     inputs = seg.inputs(0)  # 3 runs + 1 padding run
     carry, m = seg.run(seg.init(inputs), inputs, 0, 4)
     carry, m2 = seg.run(carry, inputs, 4, 3)

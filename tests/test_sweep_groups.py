@@ -284,9 +284,12 @@ def test_groups_of_different_output_structure_fail_before_running():
     calls = []
     with pytest.raises(ValueError, match="different structure"):
         run_sweep(
-            config_fn(make, ShapeConfig()), {"sizes": [(4,), (4, 4)]}, 2, chunk_size=2,
+            config_fn(make, ShapeConfig()),
+            {"sizes": [(4,), (4, 4)]},
+            2,
+            chunk_size=2,
             on_chunk=lambda c, out: calls.append(c),
-        )  # fmt: skip
+        )
     assert calls == []
     same = run_sweep(config_fn(make, ShapeConfig()), {"sizes": [(4,), (8,)]}, 2, chunk_size=2)
     assert list(same.coords["sizes"]) == [(4,), (8,)] and same.select(sizes=[8])["w0"].shape == (

@@ -96,9 +96,13 @@ def _ppo():
 
     env, env_params = envs.make("CartPole-v1")
     base = ppo.PPOConfig(
-        num_envs=4, unroll_length=4, num_minibatches=2, update_epochs=1,
-        total_timesteps=64, hidden_sizes=(8,),
-    )  # fmt: skip
+        num_envs=4,
+        unroll_length=4,
+        num_minibatches=2,
+        update_epochs=1,
+        total_timesteps=64,
+        hidden_sizes=(8,),
+    )
     return ppo, base, (lambda cfg: ppo.make_train(cfg, env, env_params))
 
 

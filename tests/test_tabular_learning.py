@@ -148,9 +148,14 @@ def test_truncation_bootstraps():
 def test_segmented_equals_fused_and_chunking_is_invisible(problem):
     env = problem[0]
     cfg = TabularConfig(
-        algorithm="expected_sarsa", num_episodes=2, temperature=0.5, q_init="random",
-        q_init_scale=0.5, alpha_schedule="visit", episode_chunk=1,
-    )  # fmt: skip
+        algorithm="expected_sarsa",
+        num_episodes=2,
+        temperature=0.5,
+        q_init="random",
+        q_init_scale=0.5,
+        alpha_schedule="visit",
+        episode_chunk=1,
+    )
     trainer = make_train(cfg, env, env.default_params)
     key = jax.random.key(7)
     fused = jax.jit(trainer)(key)

@@ -40,8 +40,12 @@ from envs.tabular import (
 
 
 def np_model(m: TabularMDP):
-    return (np.asarray(m.P, np.float64), np.asarray(m.R, np.float64), float(m.gamma),
-            np.asarray(m.terminal))  # fmt: skip
+    return (
+        np.asarray(m.P, np.float64),
+        np.asarray(m.R, np.float64),
+        float(m.gamma),
+        np.asarray(m.terminal),
+    )
 
 
 def value_iteration(m: TabularMDP, tol: float = 1e-11, max_iters: int = 100_000) -> np.ndarray:
@@ -76,8 +80,15 @@ TINY = ("S.#", "..G")  # states: (0,0)=0 (0,1)=1 (1,0)=2 (1,1)=3 (1,2)=4; wall a
 
 
 def test_gridworld_by_hand():
-    m, info = gridworld_with_info(TINY, terminal="G", rewards={"G": 10.0}, step_reward=-1.0,
-                                  bump_reward=-5.0, slip=0.2, gamma=0.9)  # fmt: skip
+    m, info = gridworld_with_info(
+        TINY,
+        terminal="G",
+        rewards={"G": 10.0},
+        step_reward=-1.0,
+        bump_reward=-5.0,
+        slip=0.2,
+        gamma=0.9,
+    )
     P, R, g, term = np_model(m)
     assert P.shape == (5, 4, 5) and g == pytest.approx(0.9)
     right, up = 1, 0
@@ -145,7 +156,7 @@ BAD_GRIDS = [
     (
         dict(layout=("S..", "..."), teleports={".": ("S", 1.0)}, pits={"S": (".", 0.0)}),
         "exactly one cell",
-    ),  # fmt: skip
+    ),
     (dict(layout=TINY, teleports={"S": "G"}), r"\(dest_char, reward\)"),
     (dict(layout=TINY, gamma=1.5), "gamma"),
 ]
@@ -190,8 +201,11 @@ def test_sutton_barto_5x5_values():  # Figures 3.2 and 3.5
 def test_russell_norvig_4x3_optimal_values():  # AIMA Figure 17.3
     v = value_iteration(russell_norvig_4x3())
     grid = problem_grid_info("russell_norvig_4x3").to_grid(v)
-    expected = [[0.812, 0.868, 0.918, 0.0], [0.762, np.nan, 0.660, 0.0],
-                [0.705, 0.655, 0.611, 0.388]]  # fmt: skip
+    expected = [
+        [0.812, 0.868, 0.918, 0.0],
+        [0.762, np.nan, 0.660, 0.0],
+        [0.705, 0.655, 0.611, 0.388],
+    ]
     np.testing.assert_array_equal(np.round(grid, 3), expected)
     # living reward is paid on every move, terminal rewards come on top
     # (states: top row 0..3, middle 4, 5, 6, bottom 7..10)
@@ -217,8 +231,13 @@ def test_random_walk_true_values():  # Example 6.2 and Example 7.1
 def test_six_state_policy_returns():
     m = six_state_decision()
     P, R, _, _ = np_model(m)
-    edges = {(s, int(t)): R[s, a, t] for s in range(6) for a in range(2) for t in np.flatnonzero(P[s, a])
-             if s != 5}  # fmt: skip
+    edges = {
+        (s, int(t)): R[s, a, t]
+        for s in range(6)
+        for a in range(2)
+        for t in np.flatnonzero(P[s, a])
+        if s != 5
+    }
     assert edges == {
         (0, 1): 1,
         (0, 2): 2,
@@ -354,7 +373,7 @@ def test_markov_chain():
         (maximization_bias, dict(num_b_actions=0), "num_b_actions"),
         (maximization_bias, dict(num_reward_atoms=0), "num_reward_atoms"),
         (russell_norvig_4x3, dict(slip=-0.1), "slip"),
-    ],  # fmt: skip
+    ],
 )
 def test_problems_reject_bad_arguments(fn, kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -363,7 +382,9 @@ def test_problems_reject_bad_arguments(fn, kwargs, match):
 
 # ----------------------------------------------------------------------------- registry
 
-TABULAR_NAMES = sorted(n for n, target in _REGISTRY.items() if target.startswith("envs.tabular:"))
+TABULAR_NAMES = sorted(
+    n for n, t in _REGISTRY.items() if isinstance(t, str) and t.startswith("envs.tabular:")
+)
 
 
 def test_every_tabular_registry_name_builds():

@@ -25,9 +25,13 @@ UNIT_PENDULUM = RescaleAction(PENDULUM)  # torque in [-2, 2] reached from action
 CARTPOLE, CARTPOLE_PARAMS = envs.make("CartPole-v1")
 # hidden_sizes (8,): one small layer, a smaller program to compile than the default (64, 64).
 TINY = dict(
-    num_envs=4, unroll_length=16, num_minibatches=2, update_epochs=2, total_timesteps=128,
+    num_envs=4,
+    unroll_length=16,
+    num_minibatches=2,
+    update_epochs=2,
+    total_timesteps=128,
     hidden_sizes=(8,),
-)  # fmt: skip
+)
 
 LOC = np.array([[0.3, -1.2, 2.0], [0.0, 0.5, -0.7]], np.float32)  # [B=2, d=3]
 RAW = np.array([[0.0, -2.0, 1.5], [-5.0, 0.4, 0.1]], np.float32)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from experiments.bench import workflow
-from jaxrl.cli.train import fetch
+from jaxrl.cli.segments import fetch
 from jaxrl.workflow.checkpoint import Checkpointer
 from jaxrl.workflow.sweep import to_host
 
@@ -91,8 +91,14 @@ def test_start_up_modules_do_not_import_orbax():
 def _rows():
     fused = {"key": "fused", "run_s": 2.0}
     main = {"key": "segments_progress", "run_s": 2.1, "checkpoint_s": 0.06}
-    ckpt = {"key": "segments_progress_checkpoints", "run_s": 2.54, "checkpoint_s": 0.2,
-            "checkpoints_written": 5, "num_updates": 240, "segment_updates": 24}  # fmt: skip
+    ckpt = {
+        "key": "segments_progress_checkpoints",
+        "run_s": 2.54,
+        "checkpoint_s": 0.2,
+        "checkpoints_written": 5,
+        "num_updates": 240,
+        "segment_updates": 24,
+    }
     for r in (main,):
         r["run_s_no_ckpt_s"] = r["run_s"] - r["checkpoint_s"]
     return [fused, main, ckpt]

@@ -30,8 +30,11 @@ def _float_dtype():
 
 
 def _check(num_states, num_actions, branching, gamma) -> None:
-    for name, v in (("num_states", num_states), ("num_actions", num_actions),
-                    ("branching", branching)):  # fmt: skip
+    for name, v in (
+        ("num_states", num_states),
+        ("num_actions", num_actions),
+        ("branching", branching),
+    ):
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             raise ValueError(f"garnet: {name} must be a positive Python int, got {v!r}")
     if branching > num_states:

@@ -118,12 +118,17 @@ def gamblers_problem(goal: int = 100, p_heads: float = 0.4) -> TabularMDP:
     return make_mdp(_absorbing(P, terminal), R, 1.0, terminal=terminal)
 
 
-SIX_STATE_EDGES = {0: ((1, 1.0), (2, 2.0)), 1: ((3, 1.0), (4, 1.0)), 2: ((4, -1000.0),),
-                   3: ((5, 1.0),), 4: ((5, 10.0),)}  # fmt: skip
+SIX_STATE_EDGES = {
+    0: ((1, 1.0), (2, 2.0)),
+    1: ((3, 1.0), (4, 1.0)),
+    2: ((4, -1000.0),),
+    3: ((5, 1.0),),
+    4: ((5, 10.0),),
+}
 
 
 def six_state_decision() -> TabularMDP:
-    """A six-state deterministic decision graph (the lecture example of jaxrl's issue #2).
+    """A six-state deterministic decision graph (a lecture example).
 
     Edges ``0->1 (+1), 0->2 (+2), 1->3 (+1), 1->4 (+1), 2->4 (-1000), 3->5 (+1), 4->5 (+10)``;
     state 5 terminal; start 0; gamma 1. Two actions: action ``i`` follows the ``i``-th edge

@@ -68,9 +68,12 @@ def _program(workload: str, quick: bool) -> tuple[Any, Any, dict]:
         minibatches = 2 if quick else brax.num_minibatches
         steps = batch * brax.unroll_length * minibatches * (1 if quick else 4)
         brax = dataclasses.replace(
-            brax, num_timesteps=steps, num_envs=num_envs, batch_size=batch,
+            brax,
+            num_timesteps=steps,
+            num_envs=num_envs,
+            batch_size=batch,
             num_minibatches=minibatches,
-        )  # fmt: skip
+        )
         config = brax.ppo_config()
         seeds = 1
         env, params = envs.make("hopper")

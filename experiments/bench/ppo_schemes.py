@@ -125,16 +125,20 @@ def main(argv: list[str] | None = None) -> dict:
         overrides, context = VARIANTS[name]
         with context():  # the network and optimiser are built inside ``ours``
             fn = ours("ppo", args.steps, args.episodes, **overrides)
-        rows.append({"lib": "jaxrl", "variant": name,
-                     **evaluate_variant(fn, args.seeds, context)})  # fmt: skip
+        rows.append({"lib": "jaxrl", "variant": name, **evaluate_variant(fn, args.seeds, context)})
         print(name, rows[-1]["greedy_mean"], flush=True)
     if have("rejax"):
-        row = evaluate_variant(peer("ppo", args.steps, args.episodes), args.seeds,
-                               contextlib.nullcontext)  # fmt: skip
+        row = evaluate_variant(
+            peer("ppo", args.steps, args.episodes), args.seeds, contextlib.nullcontext
+        )
         rows.append({"lib": "rejax", "variant": "rejax", **row})
-    result = with_meta("ppo_schemes", False, time.perf_counter() - t0,
-                       {"steps": args.steps, "eval_episodes": args.episodes, "rows": rows},
-                       argv)  # fmt: skip
+    result = with_meta(
+        "ppo_schemes",
+        False,
+        time.perf_counter() - t0,
+        {"steps": args.steps, "eval_episodes": args.episodes, "rows": rows},
+        argv,
+    )
     write_json(args.out / "ppo_schemes.json", result)
     return result
 

@@ -6,7 +6,7 @@ CartPole settings), in 20 equal segments of updates (:meth:`jaxrl.training.Train
 After each segment the 16 greedy policies are evaluated (32 episodes each, up to 500 steps,
 :func:`jaxrl.evaluate.evaluate`) and the run stops once their mean return reaches 475.
 ``time_to_475_s`` counts the training segments only (compilation and evaluations excluded;
-both are reported apart). Target (issue 12): PQN's time below DQN's and PPO's. ``--quick``
+both are reported apart). Target: PQN's time below DQN's and PPO's. ``--quick``
 (CPU smoke run): the three learners, 2 seeds, 2 one-update segments.
 """
 
@@ -43,7 +43,7 @@ def time_to_goal(agent: str, quick: bool) -> dict:
     alg = get_algorithm(agent)
     config, source = learner_config(agent, quick)
     trainer = alg.make_train(config, env, params)
-    act = alg.module.make_policy(config, env, params)
+    act = alg.make_policy(config, env, params)
     seeds = QUICK["seeds"] if quick else SEEDS
     segments = QUICK["segments"] if quick else SEGMENTS
     episodes = QUICK["eval_episodes"] if quick else EVAL_EPISODES
@@ -71,20 +71,32 @@ def time_to_goal(agent: str, quick: bool) -> dict:
         t0 = time.perf_counter()
         returns = np.asarray(ev(carry, eval_keys)).mean(axis=1)  # [seeds]
         eval_s += time.perf_counter() - t0
-        points.append({"updates": (i + 1) * k, "env_steps_per_seed": int(np.asarray(steps)[0]),
-                       "train_s": train_s, "greedy_mean": float(returns.mean()),
-                       "greedy_min": float(returns.min())})  # fmt: skip
+        points.append(
+            {
+                "updates": (i + 1) * k,
+                "env_steps_per_seed": int(np.asarray(steps)[0]),
+                "train_s": train_s,
+                "greedy_mean": float(returns.mean()),
+                "greedy_min": float(returns.min()),
+            }
+        )
         print(agent, points[-1], flush=True)
         if returns.mean() >= GOAL:
             reached = points[-1]
             break
     return {
-        "agent": agent, "config_source": source, "config": repr(config), "seeds": seeds,
-        "compile_s": c0 + c1 + c2, "eval_s": eval_s, "updates_per_segment": k,
+        "agent": agent,
+        "config_source": source,
+        "config": repr(config),
+        "seeds": seeds,
+        "compile_s": c0 + c1 + c2,
+        "eval_s": eval_s,
+        "updates_per_segment": k,
         "time_to_475_s": reached["train_s"] if reached else None,
         "env_steps_to_475": reached["env_steps_per_seed"] if reached else None,
-        "final_greedy_mean": points[-1]["greedy_mean"], "points": points,
-    }  # fmt: skip
+        "final_greedy_mean": points[-1]["greedy_mean"],
+        "points": points,
+    }
 
 
 def run(args: SectionArgs) -> dict:
@@ -112,7 +124,7 @@ def run(args: SectionArgs) -> dict:
                 dqn=t.get("dqn"),
                 ppo=t.get("ppo"),
             ),
-        },  # fmt: skip
+        },
     }
 
 

@@ -120,8 +120,9 @@ def batched_vi(devices, num_mdps: int, states: int, actions: int, sweeps: int, r
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
-    p = cli.parser(__doc__, __spec__.name, out="results/bench_scaling",
-                   quick="tiny sizes for a CPU smoke run")  # fmt: skip
+    p = cli.parser(
+        __doc__, __spec__.name, out="results/bench_scaling", quick="tiny sizes for a CPU smoke run"
+    )
     p.add_argument("--devices", type=int, nargs="+", default=None)
     p.add_argument("--dp-env", default=None)
     p.add_argument("--repeats", type=int, default=3)
@@ -174,8 +175,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
         print(json.dumps(row))
     args.out.mkdir(parents=True, exist_ok=True)
     result = {"sizes": sizes, "rows": rows}
-    write_json(args.out / "bench_scaling.json",
-               with_meta("scaling", args.quick, time.perf_counter() - t0, result, argv))  # fmt: skip
+    write_json(
+        args.out / "bench_scaling.json",
+        with_meta("scaling", args.quick, time.perf_counter() - t0, result, argv),
+    )
     print("\n| N | sweep steps/s | eff. | equal | DP steps/s | eff. | VI sweeps/s | eff. |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:

@@ -13,8 +13,19 @@ from experiments.classic_control import suite as classic_control_suite
 
 FULL = ["--gpu"]
 # the cheapest pair at its quick budget (the suite's own tests cover the rest)
-QUICK = ["--quick", "--seeds", "2", "--agents", "a2c", "--envs", "CartPole-v1",
-         "--eval-episodes", "2", "--curve-points", "4"]  # fmt: skip
+QUICK = [
+    "--quick",
+    "--seeds",
+    "2",
+    "--agents",
+    "a2c",
+    "--envs",
+    "CartPole-v1",
+    "--eval-episodes",
+    "2",
+    "--curve-points",
+    "4",
+]
 
 
 def run(args: SectionArgs) -> dict:
@@ -32,7 +43,7 @@ def run(args: SectionArgs) -> dict:
                 pairs_with_target=len(known),
                 pairs=len(summaries),
             ),
-        },  # fmt: skip
+        },
         "suite_args": QUICK if args.quick else FULL,  # of classic_control.suite.main, in-process
     }
 

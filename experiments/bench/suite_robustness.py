@@ -107,9 +107,11 @@ def run_one(agent: str, env: str, seeds: int, quick: bool, episodes: int, block:
 
 def main(argv: list[str] | None = None) -> dict:
     p = cli.parser(
-        __doc__, __spec__.name, out=cli.REQUIRED,
+        __doc__,
+        __spec__.name,
+        out=cli.REQUIRED,
         quick="quick budgets, 4 seeds, 2 episodes (smoke run)",
-    )  # fmt: skip
+    )
     p.add_argument("--pairs", default=DEFAULT_PAIRS, help=f"AGENT:ENV,... ({DEFAULT_PAIRS})")
     p.add_argument("--seeds", type=int, default=None, help="seeds per pair (16; --quick 4)")
     p.add_argument("--eval-episodes", type=int, default=None, help="greedy episodes (32; 2)")
@@ -126,11 +128,15 @@ def main(argv: list[str] | None = None) -> dict:
     for agent, env in pairs:
         rows.append(run_one(agent, env, seeds, a.quick, episodes, a.block))
         r = rows[-1]
-        print(f"{agent:>4} {env:<12} mean {r['mean']:7.1f}  min block {r['min_block_mean']:7.1f}"
-              f"  robust {r['robust']}  ({r['wall_s']} s)", flush=True)  # fmt: skip
+        print(
+            f"{agent:>4} {env:<12} mean {r['mean']:7.1f}  min block {r['min_block_mean']:7.1f}"
+            f"  robust {r['robust']}  ({r['wall_s']} s)",
+            flush=True,
+        )
     result = {"rows": rows, "robust": all(r["robust"] for r in rows)}
-    write_json(a.out / f"{NAME}.json", with_meta(NAME, a.quick, time.perf_counter() - t0,
-                                                result, argv))  # fmt: skip
+    write_json(
+        a.out / f"{NAME}.json", with_meta(NAME, a.quick, time.perf_counter() - t0, result, argv)
+    )
     return result
 
 

@@ -15,8 +15,8 @@ bottom-right terminal, -1 per step, time limit 200) through the generic ``Tabula
 Visit counts are off (``count_visits=False``: plain Q-learning does not need them). Side by
 side, in the same run: a plain Python/NumPy Q-learning loop on the same MDP (how tabular RL
 is usually written). Compile time is measured separately (``lower().compile()``); the
-steady-state time is the median of ``repeats`` calls after one warm-up call. Targets (issue
-3, asked for an H100): >= 2e9 env steps/s at 2^17 seeds and >= 10,000x the NumPy loop.
+steady-state time is the median of ``repeats`` calls after one warm-up call. Targets (for an
+H100): >= 2e9 env steps/s at 2^17 seeds and >= 10,000x the NumPy loop.
 Writes ``DIR/tabular.json`` and ``DIR/tabular.png``.
 """
 
@@ -35,11 +35,27 @@ from jaxrl.tabular import TabularConfig, make_train
 NAME = "tabular"
 SIZE, TIME_LIMIT = 10, 200
 ALPHA, EPSILON = 0.1, 0.1
-FULL = dict(seeds=(1, 64, 1024, 16384, 131072), modes=("steps",), steps=2000,
-            steps_per_update=500, scan_unroll=4, episodes=10, repeats=3, numpy_steps=200_000)  # fmt: skip
+FULL = dict(
+    seeds=(1, 64, 1024, 16384, 131072),
+    modes=("steps",),
+    steps=2000,
+    steps_per_update=500,
+    scan_unroll=4,
+    episodes=10,
+    repeats=3,
+    numpy_steps=200_000,
+)
 # one seed count per mode at quick sizes: each (mode, seed count) is a program to compile
-QUICK = dict(seeds=(2,), modes=("steps", "episodes"), steps=200, steps_per_update=100,
-             scan_unroll=4, episodes=2, repeats=1, numpy_steps=2000)  # fmt: skip
+QUICK = dict(
+    seeds=(2,),
+    modes=("steps", "episodes"),
+    steps=200,
+    steps_per_update=100,
+    scan_unroll=4,
+    episodes=2,
+    repeats=1,
+    numpy_steps=2000,
+)
 
 
 def make_env() -> TabularEnv:
@@ -87,15 +103,22 @@ def configs(c: dict) -> dict[str, TabularConfig]:
     """The learner of each mode at the sizes ``c`` (:data:`FULL` or :data:`QUICK`)."""
     return {
         "steps": TabularConfig(
-            alpha=ALPHA, epsilon=EPSILON, num_steps=c["steps"],
-            steps_per_update=c["steps_per_update"], scan_unroll=c["scan_unroll"],
-            max_episode_steps=TIME_LIMIT, count_visits=False,
+            alpha=ALPHA,
+            epsilon=EPSILON,
+            num_steps=c["steps"],
+            steps_per_update=c["steps_per_update"],
+            scan_unroll=c["scan_unroll"],
+            max_episode_steps=TIME_LIMIT,
+            count_visits=False,
         ),
         "episodes": TabularConfig(
-            alpha=ALPHA, epsilon=EPSILON, num_episodes=c["episodes"],
-            max_episode_steps=TIME_LIMIT, count_visits=False,
+            alpha=ALPHA,
+            epsilon=EPSILON,
+            num_episodes=c["episodes"],
+            max_episode_steps=TIME_LIMIT,
+            count_visits=False,
         ),
-    }  # fmt: skip
+    }
 
 
 def time_jax(env: TabularEnv, cfg: TabularConfig, num_seeds: int, repeats: int) -> dict:
@@ -114,9 +137,14 @@ def time_jax(env: TabularEnv, cfg: TabularConfig, num_seeds: int, repeats: int) 
     run_s = float(np.median(times))
     env_steps = float(np.sum(np.asarray(out.env_steps[:, -1], np.float64)))  # [seeds]
     last = np.asarray(out.episode_returns[:, -1], np.float64)
-    return {"num_seeds": num_seeds, "compile_s": compile_s, "run_s": run_s,
-            "env_steps": env_steps, "steps_per_s": env_steps / run_s,
-            "final_return_mean": float(np.nanmean(last))}  # fmt: skip
+    return {
+        "num_seeds": num_seeds,
+        "compile_s": compile_s,
+        "run_s": run_s,
+        "env_steps": env_steps,
+        "steps_per_s": env_steps / run_s,
+        "final_return_mean": float(np.nanmean(last)),
+    }
 
 
 def measure(c: dict) -> dict:
@@ -132,15 +160,19 @@ def measure(c: dict) -> dict:
             r = time_jax(env, cfgs[mode], num_seeds, c["repeats"])
             r["speedup_vs_numpy"] = r["steps_per_s"] / np_sps
             rows[mode].append(r)
-            print(f"{mode:9s} {num_seeds:7d} seeds: compile {r['compile_s']:.2f} s, run "
-                  f"{r['run_s']:.4f} s, {r['steps_per_s']:.3g} steps/s "
-                  f"({r['speedup_vs_numpy']:.1f}x NumPy)", flush=True)  # fmt: skip
+            print(
+                f"{mode:9s} {num_seeds:7d} seeds: compile {r['compile_s']:.2f} s, run "
+                f"{r['run_s']:.4f} s, {r['steps_per_s']:.3g} steps/s "
+                f"({r['speedup_vs_numpy']:.1f}x NumPy)",
+                flush=True,
+            )
     return {
         "env": f"{SIZE}x{SIZE} gridworld, TabularEnv (time limit {TIME_LIMIT})",
         "algorithm": f"q_learning, epsilon {EPSILON}, alpha {ALPHA}",
         "args": {k: str(v) for k, v in c.items()},
-        "numpy_steps_per_s": np_sps, "modes": rows,
-    }  # fmt: skip
+        "numpy_steps_per_s": np_sps,
+        "modes": rows,
+    }
 
 
 def plot(result: dict, path: Path) -> None:
@@ -153,12 +185,20 @@ def plot(result: dict, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for mode, label in (("steps", "jaxrl step mode"), ("episodes", "jaxrl episode mode")):
         if rows.get(mode):
-            ax.plot([r["num_seeds"] for r in rows[mode]], [r["steps_per_s"] for r in rows[mode]],
-                    "o-", label=label)  # fmt: skip
+            ax.plot(
+                [r["num_seeds"] for r in rows[mode]],
+                [r["steps_per_s"] for r in rows[mode]],
+                "o-",
+                label=label,
+            )
     ax.axhline(np_sps, color="k", ls="--", label=f"NumPy loop ({np_sps:.2g} steps/s)")
     device = jax.devices()[0].device_kind
-    ax.set(yscale="log", xlabel="parallel seeds", ylabel="environment steps / s",
-           title=f"Tabular Q-learning, {SIZE}x{SIZE} gridworld ({device})")  # fmt: skip
+    ax.set(
+        yscale="log",
+        xlabel="parallel seeds",
+        ylabel="environment steps / s",
+        title=f"Tabular Q-learning, {SIZE}x{SIZE} gridworld ({device})",
+    )
     ax.set_xscale("log", base=2)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
@@ -173,12 +213,18 @@ def run(args: SectionArgs) -> dict:
     best = max(result["modes"]["steps"], key=lambda r: r["num_seeds"])
     result["targets"] = {
         "tabular_steps_per_s": target(
-            f"tabular Q-learning env steps/s at {best['num_seeds']:,} seeds", ">= 2e9",
-            best["steps_per_s"], best["steps_per_s"] >= 2e9),
+            f"tabular Q-learning env steps/s at {best['num_seeds']:,} seeds",
+            ">= 2e9",
+            best["steps_per_s"],
+            best["steps_per_s"] >= 2e9,
+        ),
         "tabular_vs_numpy": target(
-            "tabular Q-learning vs the NumPy loop", ">= 10,000x",
-            best["speedup_vs_numpy"], best["speedup_vs_numpy"] >= 1e4),
-    }  # fmt: skip
+            "tabular Q-learning vs the NumPy loop",
+            ">= 10,000x",
+            best["speedup_vs_numpy"],
+            best["speedup_vs_numpy"] >= 1e4,
+        ),
+    }
     return result
 
 

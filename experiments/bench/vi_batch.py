@@ -41,12 +41,29 @@ from jaxrl import dp
 
 NAME = "vi_batch"
 HIGHEST = jax.lax.Precision.HIGHEST
-QUICK = dict(copy_mb=64, dense=((1, 256, 4), (16, 128, 4), (256, 64, 4), (1000, 50, 4)),
-             target_bytes=2e9, numpy_seconds=0.5, toolbox_max_elems=2**22)  # fmt: skip
-FULL = dict(copy_mb=2048,
-            dense=((1, 1024, 4), (1000, 50, 4), (1, 4096, 4), (64, 512, 4), (1024, 128, 4),
-                   (16, 1024, 4), (1, 8192, 4), (4, 8192, 4)),
-            target_bytes=4e11, numpy_seconds=1.0, toolbox_max_elems=2**26)  # fmt: skip
+QUICK = dict(
+    copy_mb=64,
+    dense=((1, 256, 4), (16, 128, 4), (256, 64, 4), (1000, 50, 4)),
+    target_bytes=2e9,
+    numpy_seconds=0.5,
+    toolbox_max_elems=2**22,
+)
+FULL = dict(
+    copy_mb=2048,
+    dense=(
+        (1, 1024, 4),
+        (1000, 50, 4),
+        (1, 4096, 4),
+        (64, 512, 4),
+        (1024, 128, 4),
+        (16, 1024, 4),
+        (1, 8192, 4),
+        (4, 8192, 4),
+    ),
+    target_bytes=4e11,
+    numpy_seconds=1.0,
+    toolbox_max_elems=2**26,
+)
 
 
 def median_time(fn, *args, repeats: int = 5) -> float:
@@ -73,9 +90,12 @@ def copy_bandwidth(megabytes: int) -> dict:
         k: nbytes / median_time(f, arg, repeats=10) / 1e9
         for k, (f, arg, nbytes) in variants.items()
     }
-    return dict(bytes=4 * n, variants_GBps=gbps,
-                copy_GBps=max(v for k, v in gbps.items() if k.startswith("copy")),
-                read_GBps=max(v for k, v in gbps.items() if k.startswith("read")))  # fmt: skip
+    return dict(
+        bytes=4 * n,
+        variants_GBps=gbps,
+        copy_GBps=max(v for k, v in gbps.items() if k.startswith("copy")),
+        read_GBps=max(v for k, v in gbps.items() if k.startswith("read")),
+    )
 
 
 # --- 2. dense sweeps -------------------------------------------------------------------------
@@ -147,8 +167,16 @@ def dense_row(B: int, S: int, A: int, preset: dict, copy: dict) -> dict:
     n = int(np.clip(preset["target_bytes"] / p_bytes, 10, 5000))
     t_lib = median_time(library_sweeps, mdps, n) / n
     r = jax.vmap(lambda m: m.expected_reward())(mdps)
-    row = dict(B=B, S=S, A=A, P_MB=p_bytes / 2**20, sweeps=n, jaxrl_ms=1e3 * t_lib,
-               jaxrl_sweeps_per_s=1 / t_lib, jaxrl_GBps=p_bytes / t_lib / 1e9)  # fmt: skip
+    row = dict(
+        B=B,
+        S=S,
+        A=A,
+        P_MB=p_bytes / 2**20,
+        sweeps=n,
+        jaxrl_ms=1e3 * t_lib,
+        jaxrl_sweeps_per_s=1 / t_lib,
+        jaxrl_GBps=p_bytes / t_lib / 1e9,
+    )
     row["jaxrl_pct_copy"] = 100 * row["jaxrl_GBps"] / copy["copy_GBps"]
     row["jaxrl_pct_read"] = 100 * row["jaxrl_GBps"] / copy["read_GBps"]
     for kernel in ("einsum", "reduce"):
@@ -158,15 +186,18 @@ def dense_row(B: int, S: int, A: int, preset: dict, copy: dict) -> dict:
     P_np, r_np, g_np = np.asarray(mdps.P), np.asarray(r), np.asarray(mdps.gamma)
     t_np, n_np, v_np = numpy_sweep_time(P_np, r_np, g_np, preset["numpy_seconds"])
     v_jax = np.asarray(library_sweeps(mdps, n_np))
-    row.update(numpy_ms=1e3 * t_np, numpy_sweeps=n_np, speedup_vs_numpy=t_np / t_lib,
-               max_abs_diff_vs_numpy=float(np.abs(v_jax - v_np).max()))  # fmt: skip
+    row.update(
+        numpy_ms=1e3 * t_np,
+        numpy_sweeps=n_np,
+        speedup_vs_numpy=t_np / t_lib,
+        max_abs_diff_vs_numpy=float(np.abs(v_jax - v_np).max()),
+    )
     row["toolbox_ms"] = row["speedup_vs_toolbox"] = None
     if preset["toolbox_max_elems"] >= S * S * A:
         k = min(B, 2)
         sweeps = max(2, min(50, n_np))
         t1 = np.mean([toolbox_sweep_time(P_np[i], r_np[i], gamma, sweeps) for i in range(k)])
-        row.update(toolbox_ms=1e3 * t1 * B, toolbox_mdps_timed=k,
-                   speedup_vs_toolbox=t1 * B / t_lib)  # fmt: skip
+        row.update(toolbox_ms=1e3 * t1 * B, toolbox_mdps_timed=k, speedup_vs_toolbox=t1 * B / t_lib)
     return row
 
 
@@ -179,22 +210,38 @@ def run(args: SectionArgs) -> dict:
     device = jax.devices()[0].device_kind
     print(f"device: {device} ({jax.default_backend()}), sizes {'quick' if quick else 'full'}")
     copy = copy_bandwidth(preset["copy_mb"])
-    print(f"copy bandwidth over {copy['bytes'] / 2**20:.0f} MiB (read + write): "
-          f"{copy['copy_GBps']:.1f} GB/s; read only: {copy['read_GBps']:.1f} GB/s ("
-          + ", ".join(f"{k} {v:.0f}" for k, v in copy["variants_GBps"].items()) + ")")  # fmt: skip
+    print(
+        f"copy bandwidth over {copy['bytes'] / 2**20:.0f} MiB (read + write): "
+        f"{copy['copy_GBps']:.1f} GB/s; read only: {copy['read_GBps']:.1f} GB/s ("
+        + ", ".join(f"{k} {v:.0f}" for k, v in copy["variants_GBps"].items())
+        + ")"
+    )
     dense = []
     for B, S, A in preset["dense"]:
         dense.append(dense_row(B, S, A, preset, copy))
         print(f"  dense B={B} S={S} A={A}: {dense[-1]['jaxrl_GBps']:.1f} GB/s", flush=True)
-    print_table("dense sweeps (ms per sweep of all B MDPs; GB/s of P)", dense, [
-        ("B", "B", 5, "d"), ("S", "S", 5, "d"), ("A", "A", 2, "d"), ("P MiB", "P_MB", 7, ".1f"),
-        ("sweeps", "sweeps", 6, "d"), ("jaxrl ms", "jaxrl_ms", 9, ".4f"),
-        ("sweeps/s", "jaxrl_sweeps_per_s", 9, ".4g"), ("GB/s", "jaxrl_GBps", 7, ".1f"),
-        ("%copy", "jaxrl_pct_copy", 6, ".0f"), ("%read", "jaxrl_pct_read", 6, ".0f"),
-        ("einsum", "einsum_GBps", 7, ".1f"),
-        ("mul+sum", "reduce_GBps", 7, ".1f"), ("numpy ms", "numpy_ms", 9, ".3f"),
-        ("x numpy", "speedup_vs_numpy", 8, ".1f"), ("mdptb ms", "toolbox_ms", 9, ".3f"),
-        ("x mdptb", "speedup_vs_toolbox", 8, ".1f")])  # fmt: skip
+    print_table(
+        "dense sweeps (ms per sweep of all B MDPs; GB/s of P)",
+        dense,
+        [
+            ("B", "B", 5, "d"),
+            ("S", "S", 5, "d"),
+            ("A", "A", 2, "d"),
+            ("P MiB", "P_MB", 7, ".1f"),
+            ("sweeps", "sweeps", 6, "d"),
+            ("jaxrl ms", "jaxrl_ms", 9, ".4f"),
+            ("sweeps/s", "jaxrl_sweeps_per_s", 9, ".4g"),
+            ("GB/s", "jaxrl_GBps", 7, ".1f"),
+            ("%copy", "jaxrl_pct_copy", 6, ".0f"),
+            ("%read", "jaxrl_pct_read", 6, ".0f"),
+            ("einsum", "einsum_GBps", 7, ".1f"),
+            ("mul+sum", "reduce_GBps", 7, ".1f"),
+            ("numpy ms", "numpy_ms", 9, ".3f"),
+            ("x numpy", "speedup_vs_numpy", 8, ".1f"),
+            ("mdptb ms", "toolbox_ms", 9, ".3f"),
+            ("x mdptb", "speedup_vs_toolbox", 8, ".1f"),
+        ],
+    )
     save_figure(args.out / f"{NAME}.png", copy, dense, device)
     return {"preset": "quick" if quick else "full", "copy": copy, "dense": dense}
 
@@ -222,8 +269,13 @@ def save_figure(path: Path, copy: dict, dense: list[dict], device: str) -> None:
     fig, ax = plt.subplots(figsize=(7, 4.5))
     labels = [f"B={r['B']}\nS={r['S']}" for r in dense]
     x = np.arange(len(dense))
-    for i, (key, name) in enumerate((("jaxrl_GBps", "jaxrl VI"), ("einsum_GBps", "bare einsum"),
-                                     ("reduce_GBps", "bare mul+sum"))):  # fmt: skip
+    for i, (key, name) in enumerate(
+        (
+            ("jaxrl_GBps", "jaxrl VI"),
+            ("einsum_GBps", "bare einsum"),
+            ("reduce_GBps", "bare mul+sum"),
+        )
+    ):
         ax.bar(x + (i - 1) * 0.27, [r[key] for r in dense], 0.27, label=name)
     ax.axhline(copy["copy_GBps"], color="k", ls="--", label="copy (best of 2)")
     ax.axhline(copy["read_GBps"], color="gray", ls=":", label="read only (best of 2)")

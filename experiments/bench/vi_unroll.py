@@ -77,7 +77,7 @@ def run(args: SectionArgs) -> dict:
                 bandwidth_note=f"device {large['device_GBps']:.0f} GB/s vs host "
                 f"{large['host_GBps']:.0f} GB/s",
             ),
-        },  # fmt: skip
+        },
     }
 
 

@@ -59,40 +59,81 @@ SEEDS = (1, 16, 256, 1024)
 STEPS = {"ppo": 500_000, "dqn": 100_000}
 QUICK = dict(seeds=(2,), steps={"ppo": 4096, "dqn": 1_200}, eval_episodes=4, variant_seeds=2)
 EVAL_EPISODES, MAX_STEPS, VARIANT_SEEDS = 128, 500, 256
-SPEED_GOAL = {"ppo": 1.5, "dqn": 2.0}  # issue 12: x rejax's throughput at 256 seeds
+SPEED_GOAL = {"ppo": 1.5, "dqn": 2.0}  # targets: x rejax's throughput at 256 seeds
 
 # Matched hyperparameters: rejax's CartPole settings (rejax's names), constant learning rate.
-PPO_HP = dict(num_envs=16, num_steps=128, num_minibatches=8, num_epochs=4, learning_rate=2.5e-4,
-              gamma=0.99, gae_lambda=0.95, clip_eps=0.2, ent_coef=0.01, vf_coef=0.5,
-              max_grad_norm=0.5)  # fmt: skip
-DQN_HP = dict(num_envs=1, buffer_size=10_000, learning_starts=1_000, batch_size=64,
-              learning_rate=2.5e-4, gamma=0.99, eps_start=1.0, eps_end=0.05,
-              exploration_fraction=0.5, target_update_freq=500, max_grad_norm=10.0)  # fmt: skip
+PPO_HP = dict(
+    num_envs=16,
+    num_steps=128,
+    num_minibatches=8,
+    num_epochs=4,
+    learning_rate=2.5e-4,
+    gamma=0.99,
+    gae_lambda=0.95,
+    clip_eps=0.2,
+    ent_coef=0.01,
+    vf_coef=0.5,
+    max_grad_norm=0.5,
+)
+DQN_HP = dict(
+    num_envs=1,
+    buffer_size=10_000,
+    learning_starts=1_000,
+    batch_size=64,
+    learning_rate=2.5e-4,
+    gamma=0.99,
+    eps_start=1.0,
+    eps_end=0.05,
+    exploration_fraction=0.5,
+    target_update_freq=500,
+    max_grad_norm=10.0,
+)
 
 
 def ppo_config(total_steps: int, **overrides) -> ppo.PPOConfig:
     hp = PPO_HP
     return ppo.PPOConfig(
-        num_envs=hp["num_envs"], unroll_length=hp["num_steps"],
-        num_minibatches=hp["num_minibatches"], update_epochs=hp["num_epochs"],
-        total_timesteps=total_steps, learning_rate=hp["learning_rate"], gamma=hp["gamma"],
-        gae_lambda=hp["gae_lambda"], clip_eps=hp["clip_eps"], ent_coef=hp["ent_coef"],
-        vf_coef=hp["vf_coef"], max_grad_norm=hp["max_grad_norm"], hidden_sizes=(64, 64),
-        activation="tanh", anneal_lr=False, **overrides,
-    )  # fmt: skip
+        num_envs=hp["num_envs"],
+        unroll_length=hp["num_steps"],
+        num_minibatches=hp["num_minibatches"],
+        update_epochs=hp["num_epochs"],
+        total_timesteps=total_steps,
+        learning_rate=hp["learning_rate"],
+        gamma=hp["gamma"],
+        gae_lambda=hp["gae_lambda"],
+        clip_eps=hp["clip_eps"],
+        ent_coef=hp["ent_coef"],
+        vf_coef=hp["vf_coef"],
+        max_grad_norm=hp["max_grad_norm"],
+        hidden_sizes=(64, 64),
+        activation="tanh",
+        anneal_lr=False,
+        **overrides,
+    )
 
 
 def dqn_config(total_steps: int) -> dqn.DQNConfig:
     hp = DQN_HP
     return dqn.DQNConfig(
-        num_envs=hp["num_envs"], total_timesteps=total_steps, buffer_size=hp["buffer_size"],
-        learning_starts=hp["learning_starts"], batch_size=hp["batch_size"],
-        learning_rate=hp["learning_rate"], gamma=hp["gamma"], start_e=hp["eps_start"],
-        end_e=hp["eps_end"], exploration_fraction=hp["exploration_fraction"], tau=1.0,
-        target_update_period=hp["target_update_freq"], train_frequency=1,
-        grad_updates_per_step=1, max_grad_norm=hp["max_grad_norm"], double_dqn=True,
-        hidden_sizes=(64, 64), activation="silu",
-    )  # fmt: skip
+        num_envs=hp["num_envs"],
+        total_timesteps=total_steps,
+        buffer_size=hp["buffer_size"],
+        learning_starts=hp["learning_starts"],
+        batch_size=hp["batch_size"],
+        learning_rate=hp["learning_rate"],
+        gamma=hp["gamma"],
+        start_e=hp["eps_start"],
+        end_e=hp["eps_end"],
+        exploration_fraction=hp["exploration_fraction"],
+        tau=1.0,
+        target_update_period=hp["target_update_freq"],
+        train_frequency=1,
+        grad_updates_per_step=1,
+        max_grad_norm=hp["max_grad_norm"],
+        double_dqn=True,
+        hidden_sizes=(64, 64),
+        activation="silu",
+    )
 
 
 # jaxrl PPO variants at rejax's settings (PPOConfig fields; run where the installed jaxrl
@@ -138,8 +179,9 @@ def ours(algo: str, steps: int, episodes: int, **overrides) -> Callable:
 def peer(algo: str, steps: int, episodes: int) -> Callable:
     """The same for rejax: its trainer, then jaxrl's evaluator on its greedy/sampled policy."""
     rejax = import_rejax()
-    common = dict(env="CartPole-v1", total_timesteps=steps, eval_freq=steps,
-                  skip_initial_evaluation=True)  # fmt: skip
+    common = dict(
+        env="CartPole-v1", total_timesteps=steps, eval_freq=steps, skip_initial_evaluation=True
+    )
     if algo == "ppo":
         hp = dict(PPO_HP, agent_kwargs={"activation": "tanh", "hidden_layer_sizes": (64, 64)})
         agent = rejax.PPO.create(**common, **hp)
@@ -274,8 +316,10 @@ def compare(algo: str, args: SectionArgs) -> dict:
     previous = read_previous(path)
     rows, todo, kernels = resume_compare(previous, args.quick, header, planned)
     calls = calls_so_far(previous, bool(rows))
-    print(f"[{section}] kept {len(rows)} rows of {path}; to run (seeds, lib, variant): {todo}",
-          flush=True)  # fmt: skip
+    print(
+        f"[{section}] kept {len(rows)} rows of {path}; to run (seeds, lib, variant): {todo}",
+        flush=True,
+    )
     for n, lib, variant in todo:
         if lib == "jaxrl":
             fn = ours(algo, steps, episodes, **variants[variant])
@@ -286,15 +330,32 @@ def compare(algo: str, args: SectionArgs) -> dict:
         row.update(algo=algo, lib=lib, variant=variant, steps_per_seed=steps)
         row["env_steps_per_s"] = n * steps / row["run_s"]
         rows.append(row)
-        print(f"{algo} {lib:5s} {variant} seeds={n:5d} compile {row['compile_s']:5.1f}s run "
-              f"{row['run_s']:7.3f}s greedy {row['greedy_return_mean']:.1f}", flush=True)  # fmt: skip
+        print(
+            f"{algo} {lib:5s} {variant} seeds={n:5d} compile {row['compile_s']:5.1f}s run "
+            f"{row['run_s']:7.3f}s greedy {row['greedy_return_mean']:.1f}",
+            flush=True,
+        )
         if (n, variant) == (seeds[0], "default"):
             kernels[lib] = kernel_counts(algo, compiled)
         done = sorted({k[0] for k in map(_key, rows) if k[1:] == ("jaxrl", "default")})
-        write_partial(args, section, {**header, "rows": rows, "kernels": kernels,
-                                      "targets": targets(algo, rows, done), "calls": calls})  # fmt: skip
-    result = {**header, "rows": rows, "kernels": kernels, "targets": targets(algo, rows, seeds),
-              "calls": calls}  # fmt: skip
+        write_partial(
+            args,
+            section,
+            {
+                **header,
+                "rows": rows,
+                "kernels": kernels,
+                "targets": targets(algo, rows, done),
+                "calls": calls,
+            },
+        )
+    result = {
+        **header,
+        "rows": rows,
+        "kernels": kernels,
+        "targets": targets(algo, rows, seeds),
+        "calls": calls,
+    }
     if note:
         result["note"] = note
     result["complete"] = with_peer
@@ -319,12 +380,18 @@ def targets(algo: str, rows: list[dict], seeds) -> dict:
     goal = SPEED_GOAL[algo]
     out = {
         f"{algo}_speed_{n}": target(
-            f"{algo.upper()} throughput vs rejax, {n} seeds", f">= {goal}x",
-            speed, None if speed is None else speed >= goal),
+            f"{algo.upper()} throughput vs rejax, {n} seeds",
+            f">= {goal}x",
+            speed,
+            None if speed is None else speed >= goal,
+        ),
         f"{algo}_never_slower": target(
-            f"{algo.upper()} never slower than rejax (min ratio over seed counts)", ">= 1.0x",
-            min(ratios) if ratios else None, min(ratios) >= 1.0 if ratios else None),
-    }  # fmt: skip
+            f"{algo.upper()} never slower than rejax (min ratio over seed counts)",
+            ">= 1.0x",
+            min(ratios) if ratios else None,
+            min(ratios) >= 1.0 if ratios else None,
+        ),
+    }
     best = max(
         (r for r in rows if r["lib"] == "jaxrl" and r["seeds"] == n),
         key=lambda r: r["greedy_return_mean"],
@@ -332,13 +399,19 @@ def targets(algo: str, rows: list[dict], seeds) -> dict:
     theirs = theirs_n["greedy_return_mean"] if theirs_n else None
     out[f"{algo}_return_{n}"] = target(
         f"{algo.upper()} final greedy return at rejax's settings, {n} seeds (default scheme)",
-        ">= rejax", ours_n["greedy_return_mean"] if theirs else None,
-        ours_n["greedy_return_mean"] >= theirs if theirs else None, peer=theirs)  # fmt: skip
+        ">= rejax",
+        ours_n["greedy_return_mean"] if theirs else None,
+        ours_n["greedy_return_mean"] >= theirs if theirs else None,
+        peer=theirs,
+    )
     if best["variant"] != "default" or algo == "ppo":
         out[f"{algo}_return_{n}_best"] = target(
             f"{algo.upper()} final greedy return, best jaxrl variant ({best['variant']})",
-            ">= rejax", best["greedy_return_mean"] if theirs else None,
-            best["greedy_return_mean"] >= theirs if theirs else None, peer=theirs)  # fmt: skip
+            ">= rejax",
+            best["greedy_return_mean"] if theirs else None,
+            best["greedy_return_mean"] >= theirs if theirs else None,
+            peer=theirs,
+        )
     return out
 
 
@@ -350,8 +423,10 @@ def _plot(rows: list[dict], path) -> None:
 
     fig, ax = plt.subplots(figsize=(5, 3.6))
     for lib in ("jaxrl", "rejax"):
-        rs = sorted((r for r in rows if r["lib"] == lib and r["variant"] == "default"),
-                    key=lambda r: r["seeds"])  # fmt: skip
+        rs = sorted(
+            (r for r in rows if r["lib"] == lib and r["variant"] == "default"),
+            key=lambda r: r["seeds"],
+        )
         if rs:
             ax.plot([r["seeds"] for r in rs], [r["env_steps_per_s"] for r in rs], "o-", label=lib)
     ax.set(xscale="log", yscale="log", xlabel="seeds", ylabel="env steps / s")

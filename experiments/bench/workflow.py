@@ -21,7 +21,7 @@ updates in 10 segments of 24; ``--quick``: tabular Q-learning on cliff walking, 
      per segment and appended to ``metrics.csv`` with fsync, progress reported) pipelined
      behind the next segment; checkpoints only at the chunk's end, and the time spent in that
      one checkpoint (``checkpoint_s``) is subtracted (``run_s_no_ckpt_s``). This is what the
-     target (issue 12) measures: <= 3% slower than the fused program.
+     target measures: <= 3% slower than the fused program.
    * the same with an orbax checkpoint after every segment (``--checkpoint-every 1``, the CLI
      default; a save is skipped while the previous one is still being written): the cost per
      checkpoint written and as % of the fused run are reported apart (``checkpoints``).
@@ -83,8 +83,15 @@ QUICK = Settings(
 
 
 def train_argv(args: Settings) -> list[str]:
-    return ["--algo", args.algo, "--env", args.env, "--num-seeds", str(args.num_seeds),
-            *shlex.split(args.train_args)]  # fmt: skip
+    return [
+        "--algo",
+        args.algo,
+        "--env",
+        args.env,
+        "--num-seeds",
+        str(args.num_seeds),
+        *shlex.split(args.train_args),
+    ]
 
 
 def workflow_modes(args: Settings) -> list[tuple[str, dict]]:
@@ -93,18 +100,28 @@ def workflow_modes(args: Settings) -> list[tuple[str, dict]]:
     n = args.progress_interval
     return [
         ("segments_progress", "segments + progress", base),
-        ("segments_progress_checkpoints", "segments + progress + checkpoint/segment",
-         {**base, "checkpoint_every": 1}),
-        ("segments_progress_in_program", f"segments + in-program progress/{n}",
-         {**base, "progress_interval": n}),
-        ("driver_fused", "driver, one call per chunk (--fused)",
-         {"progress": True, "progress_interval": 0, "fused": True}),
-    ]  # fmt: skip
+        (
+            "segments_progress_checkpoints",
+            "segments + progress + checkpoint/segment",
+            {**base, "checkpoint_every": 1},
+        ),
+        (
+            "segments_progress_in_program",
+            f"segments + in-program progress/{n}",
+            {**base, "progress_interval": n},
+        ),
+        (
+            "driver_fused",
+            "driver, one call per chunk (--fused)",
+            {"progress": True, "progress_interval": 0, "fused": True},
+        ),
+    ]
 
 
 def _request(args: Settings):
     from jaxrl.cli.args import parse_train
-    from jaxrl.cli.train import auto_segment_updates, build_sweep, setup_jax
+    from jaxrl.cli.build import setup_jax
+    from jaxrl.workflow.build import auto_segment_updates, build_sweep
 
     req = parse_train([*train_argv(args), "--no-compile-cache"])
     setup_jax(req.options)
@@ -172,9 +189,20 @@ def checkpoint_cost(rows: list[dict]) -> dict | None:
 
 
 def launch(args: Settings, cache: Path, run_dir: Path) -> dict:
-    cmd = [sys.executable, "-m", "jaxrl", "train", *train_argv(args),
-           *shlex.split(args.launch_args), "--run-dir", str(run_dir),
-           "--progress-interval", "0", "--no-plots", "--no-progress"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "jaxrl",
+        "train",
+        *train_argv(args),
+        *shlex.split(args.launch_args),
+        "--run-dir",
+        str(run_dir),
+        "--progress-interval",
+        "0",
+        "--no-plots",
+        "--no-progress",
+    ]
     env = dict(os.environ, JAXRL_CACHE_DIR=str(cache))
     t = time.time()
     out = subprocess.run(cmd, env=env, capture_output=True, text=True)
@@ -200,10 +228,14 @@ def launches(args: Settings) -> dict:
     def phase(r):
         return r["lower_s"] + r["compile_s"]
 
-    return {"first": first, "second": second, "args": args.launch_args,
-            "speedup": first["process_start_to_train_start_s"]
-            / second["process_start_to_train_start_s"],
-            "compile_phase_speedup": phase(first) / phase(second)}  # fmt: skip
+    return {
+        "first": first,
+        "second": second,
+        "args": args.launch_args,
+        "speedup": first["process_start_to_train_start_s"]
+        / second["process_start_to_train_start_s"],
+        "compile_phase_speedup": phase(first) / phase(second),
+    }
 
 
 def print_launches(la: dict) -> None:
@@ -212,10 +244,14 @@ def print_launches(la: dict) -> None:
     print("|---|---|---|---|---|")
     for name in ("first", "second"):
         r = la[name]
-        print(f"| {name} | {r['process_start_to_train_start_s']:.2f} | {r['lower_s']:.2f} | "
-              f"{r['compile_s']:.2f} | {r['wall_s']:.2f} |")  # fmt: skip
-    print(f"second launch reaches training {la['speedup']:.1f}x sooner "
-          f"(trace+compile phase {la['compile_phase_speedup']:.1f}x)")  # fmt: skip
+        print(
+            f"| {name} | {r['process_start_to_train_start_s']:.2f} | {r['lower_s']:.2f} | "
+            f"{r['compile_s']:.2f} | {r['wall_s']:.2f} |"
+        )
+    print(
+        f"second launch reaches training {la['speedup']:.1f}x sooner "
+        f"(trace+compile phase {la['compile_phase_speedup']:.1f}x)"
+    )
 
 
 def device_name() -> str:
@@ -226,21 +262,27 @@ def device_name() -> str:
 
 def print_steady(result: dict) -> None:
     rows, args = result["steady_state"], result["args"]
-    print(f"\nSteady state ({device_name()}; {args['algo']} on {args['env']}, "
-          f"{args['num_seeds']} seeds, {rows[0]['num_updates']} updates, segments of "
-          f"{rows[0]['segment_updates']}):")  # fmt: skip
+    print(
+        f"\nSteady state ({device_name()}; {args['algo']} on {args['env']}, "
+        f"{args['num_seeds']} seeds, {rows[0]['num_updates']} updates, segments of "
+        f"{rows[0]['segment_updates']}):"
+    )
     print("| mode | compile s | run s | env steps/s | overhead | w/o the final checkpoint |")
     print("|---|---|---|---|---|---|")
     for r in rows:
         alone = r.get("overhead_no_ckpt_pct")
-        print(f"| {r['mode']} | {r['compile_s']:.2f} | {r['run_s']:.3f} | "
-              f"{r['env_steps_per_s']:.4g} | {r['overhead_pct']:+.1f}% | "
-              f"{'-' if alone is None else f'{alone:+.1f}%'} |")  # fmt: skip
+        print(
+            f"| {r['mode']} | {r['compile_s']:.2f} | {r['run_s']:.3f} | "
+            f"{r['env_steps_per_s']:.4g} | {r['overhead_pct']:+.1f}% | "
+            f"{'-' if alone is None else f'{alone:+.1f}%'} |"
+        )
     ck = result.get("checkpoints")
     if ck:
-        print(f"checkpoint every segment: {ck['checkpoints_written']} written of "
-              f"{ck['segments']} segments, {ck['per_checkpoint_s'] * 1e3:.1f} ms each, "
-              f"{ck['pct_of_fused']:+.1f}% of the fused run")  # fmt: skip
+        print(
+            f"checkpoint every segment: {ck['checkpoints_written']} written of "
+            f"{ck['segments']} segments, {ck['per_checkpoint_s'] * 1e3:.1f} ms each, "
+            f"{ck['pct_of_fused']:+.1f}% of the fused run"
+        )
 
 
 def targets(result: dict) -> dict:
@@ -255,18 +297,30 @@ def targets(result: dict) -> dict:
     return {
         "workflow_overhead": target(
             "workflow (segments + progress between segments, no checkpoints) vs the fused "
-            "program, steady state", "<= 3%", value, None if value is None else value <= 3.0,
-            in_program_progress_pct=inprog["overhead_no_ckpt_pct"] if inprog else None),
-        "workflow_checkpoints": {**target(
-            "extra time of a checkpoint after every segment, % of the fused run "
-            "(no goal in issue 12)", "reported", cost, None,
-            per_checkpoint_s=ck.get("per_checkpoint_s")),
-            **({} if cost is None else {"status": "reported"})},
+            "program, steady state",
+            "<= 3%",
+            value,
+            None if value is None else value <= 3.0,
+            in_program_progress_pct=inprog["overhead_no_ckpt_pct"] if inprog else None,
+        ),
+        "workflow_checkpoints": {
+            **target(
+                "extra time of a checkpoint after every segment, % of the fused run (no target)",
+                "reported",
+                cost,
+                None,
+                per_checkpoint_s=ck.get("per_checkpoint_s"),
+            ),
+            **({} if cost is None else {"status": "reported"}),
+        },
         "workflow_relaunch": target(
-            "second launch reaches training sooner (compilation cache)", ">= 5x",
-            speedup, None if speedup is None else speedup >= 5.0,
-            compile_phase_speedup=la.get("compile_phase_speedup")),
-    }  # fmt: skip
+            "second launch reaches training sooner (compilation cache)",
+            ">= 5x",
+            speedup,
+            None if speedup is None else speedup >= 5.0,
+            compile_phase_speedup=la.get("compile_phase_speedup"),
+        ),
+    }
 
 
 def plot(result: dict, path: Path) -> None:
@@ -338,8 +392,18 @@ def run(args: SectionArgs) -> dict:
     return result
 
 
-__all__ = ["NEVER", "QUICK", "Settings", "checkpoint_cost", "launches", "measure", "run",
-           "steady_state", "targets", "workflow_modes"]  # fmt: skip
+__all__ = [
+    "NEVER",
+    "QUICK",
+    "Settings",
+    "checkpoint_cost",
+    "launches",
+    "measure",
+    "run",
+    "steady_state",
+    "targets",
+    "workflow_modes",
+]
 
 if __name__ == "__main__":
     section_main("workflow", run)

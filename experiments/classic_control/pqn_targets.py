@@ -29,8 +29,13 @@ ENVS = ("CartPole-v1", "Acrobot-v1", "MountainCar-v0")
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    p = cli.parser(__doc__, __spec__.name, out="benchmarks/cpu/pqn_targets.json",
-                   quick="the suite's small budgets", seeds=4)  # fmt: skip
+    p = cli.parser(
+        __doc__,
+        __spec__.name,
+        out="benchmarks/cpu/pqn_targets.json",
+        quick="the suite's small budgets",
+        seeds=4,
+    )
     p.add_argument("--envs", nargs="+", default=list(ENVS))
     p.add_argument("--eval-episodes", type=int, default=32)
     argv = sys.argv[1:] if argv is None else list(argv)

@@ -154,7 +154,7 @@ def run_pair(
     config = entry.get(quick)
     env, env_params = envs.make(entry.env)
     algorithm = get_algorithm(entry.agent)
-    act = algorithm.module.make_policy(config, env, env_params)
+    act = algorithm.make_policy(config, env, env_params)
     max_steps = int(env_params.max_steps_in_episode)
     # The trainer is built here, outside the traced program: make_train may build
     # wrappers that inspect the action space with Python control flow (RescaleAction),
@@ -363,9 +363,11 @@ def _file_name(text: str) -> str:
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p = cli.parser(
-        __doc__, __spec__.name, out="results/classic_control_suite",
+        __doc__,
+        __spec__.name,
+        out="results/classic_control_suite",
         quick="small budgets (CPU smoke runs)",
-    )  # fmt: skip
+    )
     p.add_argument("--agents", nargs="+", default=None, help="subset of agents (default: all)")
     p.add_argument("--envs", nargs="+", default=None, help="subset of envs (default: all)")
     p.add_argument("--seeds", type=int, default=None, help="seeds per pair (default 4; --gpu 16)")

@@ -56,8 +56,14 @@ def draw_grid(ax, info, paths: dict) -> None:
     ax.text(cols / 2 - 0.5, rows - 1, "The Cliff", ha="center", va="center")
     for i, (label, (path, share)) in enumerate(paths.items()):
         rc = info.cells[np.asarray(path)] + (0.08 * (1 - 2 * i))
-        ax.plot(rc[:, 1], rc[:, 0], "-", color=COLORS[i], lw=2,
-                label=f"{label}: {len(path) - 1} steps ({100 * share:.0f}% of runs)")  # fmt: skip
+        ax.plot(
+            rc[:, 1],
+            rc[:, 0],
+            "-",
+            color=COLORS[i],
+            lw=2,
+            label=f"{label}: {len(path) - 1} steps ({100 * share:.0f}% of runs)",
+        )
     ax.set_xlim(-0.5, cols - 0.5)
     ax.set_ylim(rows - 0.5, -0.5)
     ax.set_xticks([])

@@ -66,9 +66,12 @@ def main(argv: list[str] | None = None) -> None:
         band(ax1, values, late, f"{label}: last 100", COLORS[i], marker="s", ls="--")
         best = int(np.argmax(overall.mean))
         summary[field] = {
-            "values": values, "mean_return_all": overall.mean, "mean_return_last100": late.mean,
-            "ci_all": [overall.ci_low, overall.ci_high], "best": values[best],
-        }  # fmt: skip
+            "values": values,
+            "mean_return_all": overall.mean,
+            "mean_return_last100": late.mean,
+            "ci_all": [overall.ci_low, overall.ci_high],
+            "best": values[best],
+        }
         table[f"{field}"] = np.asarray(values)
         table[f"{field}_mean_all"], table[f"{field}_mean_last100"] = overall.mean, late.mean
         print(f"{label:15s} {field:11s} " + " ".join(f"{v:7g}" for v in values))

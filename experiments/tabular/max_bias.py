@@ -33,9 +33,11 @@ def main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     env = TabularEnv(maximization_bias(num_b_actions=10), max_steps_in_episode=10)
     base = TabularConfig(
-        alpha=0.1, epsilon=0.1, num_episodes=args.num_episodes,
+        alpha=0.1,
+        epsilon=0.1,
+        num_episodes=args.num_episodes,
         action_mask=maximization_bias_action_mask(10),
-    )  # fmt: skip
+    )
     fig, ax = plt.subplots(figsize=(7, 4.5))
     episodes = np.arange(1, args.num_episodes + 1)
     summary = {"num_seeds": args.seeds, "num_episodes": args.num_episodes}
@@ -55,9 +57,11 @@ def main(argv: list[str] | None = None) -> None:
         peak = int(agg.mean.argmax())
         last = summarize(left[:, -50:].mean(1), axis=0)
         summary[alg] = {
-            "peak_left_pct": agg.mean[peak], "peak_episode": peak + 1,
-            "left_pct_last50": last.mean, "left_pct_last50_ci": [last.ci_low, last.ci_high],
-        }  # fmt: skip
+            "peak_left_pct": agg.mean[peak],
+            "peak_episode": peak + 1,
+            "left_pct_last50": last.mean,
+            "left_pct_last50_ci": [last.ci_low, last.ci_high],
+        }
         print(
             f"{label:18s} % left from A: peak {agg.mean[peak]:.1f}% at episode {peak + 1}, "
             f"episodes {args.num_episodes - 49}-{args.num_episodes}: {last.mean:.2f}% "

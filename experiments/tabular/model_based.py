@@ -71,9 +71,12 @@ def main(argv: list[str] | None = None) -> None:
         curves, x_max = {}, 0.0
         for alg, (label, kw) in LEARNERS.items():
             cfg = TabularConfig(
-                algorithm=alg, epsilon=0.1, num_episodes=args.num_episodes,
-                max_episode_steps=100_000, **kw,
-            )  # fmt: skip
+                algorithm=alg,
+                epsilon=0.1,
+                num_episodes=args.num_episodes,
+                max_episode_steps=100_000,
+                **kw,
+            )
             fn = history_fn(env, env.default_params, cfg, greedy_length)
             with Timer(f"{pname}, {label}: {args.seeds} runs"):
                 result, hist = run_sweep(fn, None, args.seeds, chunk_size=args.seeds).values
@@ -100,8 +103,12 @@ def main(argv: list[str] | None = None) -> None:
             y = on_grid(steps, lengths, grid, before=CAP)
             agg = summarize(y, axis=0)
             band(ax, grid, agg, LEARNERS[alg][0], COLORS[i])
-            tables[f"{pname}_{alg}"] = {"env_steps": grid, "greedy_length_mean": agg.mean,
-                                        "ci_low": agg.ci_low, "ci_high": agg.ci_high}  # fmt: skip
+            tables[f"{pname}_{alg}"] = {
+                "env_steps": grid,
+                "greedy_length_mean": agg.mean,
+                "ci_low": agg.ci_low,
+                "ci_high": agg.ci_high,
+            }
         ax.axhline(optimum, color="k", ls="--", lw=1, label=f"optimal ({optimum})")
         ax.set_xscale("log")
         ax.set_ylim(0, CAP + 5)

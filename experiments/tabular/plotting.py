@@ -21,8 +21,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-ARROWS = {(-1, 0): "^", (0, 1): ">", (1, 0): "v", (0, -1): "<", (0, 0): "o",
-          (-1, 1): "/", (1, 1): "\\", (1, -1): "/", (-1, -1): "\\"}  # fmt: skip
+ARROWS = {
+    (-1, 0): "^",
+    (0, 1): ">",
+    (1, 0): "v",
+    (0, -1): "<",
+    (0, 0): "o",
+    (-1, 1): "/",
+    (1, 1): "\\",
+    (1, -1): "/",
+    (-1, -1): "\\",
+}
 
 
 def best_actions(q: np.ndarray, tie_tol: float = 1e-4) -> list[list[int]]:
@@ -72,8 +81,16 @@ def plot_grid_values(
         frac = 0.5 if hi == lo else (values[s] - lo) / (hi - lo)
         color = "black" if frac > 0.6 else "white"
         label = fmt.format(values[s])
-        ax.text(c, r + 0.28, label, ha="center", va="center", fontsize=7, color=color,
-                fontweight="bold" if terminal[s] else "normal")  # fmt: skip
+        ax.text(
+            c,
+            r + 0.28,
+            label,
+            ha="center",
+            va="center",
+            fontsize=7,
+            color=color,
+            fontweight="bold" if terminal[s] else "normal",
+        )
         if terminal[s]:
             continue
         for a in actions[s]:
@@ -82,9 +99,17 @@ def plot_grid_values(
                 ax.plot(c, r - 0.08, "o", ms=3, color=color)
                 continue
             norm = max(1.0, float(np.hypot(dr, dc)))
-            ax.arrow(c - 0.15 * dc / norm, r - 0.08 - 0.15 * dr / norm, 0.3 * dc / norm,
-                     0.3 * dr / norm, head_width=0.12, head_length=0.1, length_includes_head=True,
-                     color=color, lw=0.8)  # fmt: skip
+            ax.arrow(
+                c - 0.15 * dc / norm,
+                r - 0.08 - 0.15 * dr / norm,
+                0.3 * dc / norm,
+                0.3 * dr / norm,
+                head_width=0.12,
+                head_length=0.1,
+                length_includes_head=True,
+                color=color,
+                lw=0.8,
+            )
     ax.set_xticks(range(info.shape[1]))
     ax.set_yticks(range(info.shape[0]))
     ax.set_title(title, fontsize=9)
@@ -109,8 +134,9 @@ def save_grid_figure(path: str | Path, info, panels: Sequence[dict], suptitle: s
     return path
 
 
-def grid_table(info, values=None, *, policy=None, q=None, terminal=None, fmt="{:7.3f}",
-               tie_tol: float = 1e-4) -> str:  # fmt: skip
+def grid_table(
+    info, values=None, *, policy=None, q=None, terminal=None, fmt="{:7.3f}", tie_tol: float = 1e-4
+) -> str:
     """Values (``values [S]``) or arrows (``policy``/``q``) laid out on the grid as text."""
     rows, cols = info.shape
     terminal = np.zeros(len(info.cells), bool) if terminal is None else np.asarray(terminal, bool)
@@ -123,7 +149,7 @@ def grid_table(info, values=None, *, policy=None, q=None, terminal=None, fmt="{:
         cells = [
             "T"
             if terminal[s]
-            else "".join(ARROWS.get(tuple(info.action_deltas[a]), "?") for a in acts)  # fmt: skip
+            else "".join(ARROWS.get(tuple(info.action_deltas[a]), "?") for a in acts)
             for s, acts in enumerate(actions)
         ]
         width = max(2, max(len(x) for x in cells))

@@ -40,9 +40,12 @@ def main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     env = TabularEnv(random_walk(), max_steps_in_episode=1000)
     base = TabularConfig(
-        algorithm="td0", num_episodes=args.num_episodes, q_init="constant", q_init_value=0.5,
+        algorithm="td0",
+        num_episodes=args.num_episodes,
+        q_init="constant",
+        q_init_value=0.5,
         max_episode_steps=100,
-    )  # fmt: skip
+    )
     record = lambda carry: carry.tables.v  # noqa: E731
     rms = {}
     histories = {}
@@ -96,9 +99,11 @@ def main(argv: list[str] | None = None) -> None:
         final = f"{agg.mean[-1]:.4f} [{agg.ci_low[-1]:.4f}, {agg.ci_high[-1]:.4f}]"
         print(f"  {alg:4s} alpha={a:<5} {final}   min {agg.mean.min():.4f} at {agg.mean.argmin()}")
         summary["rms"][f"{alg}_alpha{a}"] = {
-            "final": agg.mean[-1], "ci": [agg.ci_low[-1], agg.ci_high[-1]],
-            "min": agg.mean.min(), "argmin": int(agg.mean.argmin()),
-        }  # fmt: skip
+            "final": agg.mean[-1],
+            "ci": [agg.ci_low[-1], agg.ci_high[-1]],
+            "min": agg.mean.min(),
+            "argmin": int(agg.mean.argmin()),
+        }
         for col, val in zip(
             table, (alg, a, episodes, agg.mean, agg.ci_low, agg.ci_high), strict=True
         ):

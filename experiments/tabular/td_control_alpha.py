@@ -41,8 +41,10 @@ def main(argv: list[str] | None = None) -> None:
     summary = {"num_seeds": args.seeds, "num_episodes": args.num_episodes, "alphas": ALPHAS}
     table = {"alpha": np.asarray(ALPHAS)}
     for i, (alg, label) in enumerate(ALGORITHMS.items()):
-        fn = config_fn(lambda c: make_train(c, env, env.default_params), dataclasses.replace(
-            base, algorithm=alg))  # fmt: skip
+        fn = config_fn(
+            lambda c: make_train(c, env, env.default_params),
+            dataclasses.replace(base, algorithm=alg),
+        )
         with Timer(f"{label}: {len(ALPHAS)} alphas x {args.seeds} runs"):
             # One chunk per alpha: a batch's episode loop runs until its longest episode ends,
             # so large alphas (long, erratic SARSA episodes) must not hold up the others.
@@ -53,9 +55,11 @@ def main(argv: list[str] | None = None) -> None:
         band(ax, ALPHAS, interim, f"Interim {label}", COLORS[i], marker=MARKERS[alg], ls="--")
         band(ax, ALPHAS, asym, f"Asymptotic {label}", COLORS[i], marker=MARKERS[alg])
         summary[alg] = {
-            "interim": interim.mean, "interim_ci": [interim.ci_low, interim.ci_high],
-            "asymptotic": asym.mean, "asymptotic_ci": [asym.ci_low, asym.ci_high],
-        }  # fmt: skip
+            "interim": interim.mean,
+            "interim_ci": [interim.ci_low, interim.ci_high],
+            "asymptotic": asym.mean,
+            "asymptotic_ci": [asym.ci_low, asym.ci_high],
+        }
         table[f"{alg}_interim"], table[f"{alg}_asymptotic"] = interim.mean, asym.mean
         print(f"{label:15s} interim    " + " ".join(f"{x:7.1f}" for x in interim.mean))
         print(f"{'':15s} asymptotic " + " ".join(f"{x:7.1f}" for x in asym.mean))

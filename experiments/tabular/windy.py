@@ -55,9 +55,12 @@ def main(argv: list[str] | None = None) -> None:
     env = TabularEnv(mdp, max_steps_in_episode=100_000)
     info = problem_grid_info("windy_gridworld")
     cfg = TabularConfig(
-        algorithm="sarsa", alpha=0.5, epsilon=0.1, num_episodes=args.num_episodes,
+        algorithm="sarsa",
+        alpha=0.5,
+        epsilon=0.1,
+        num_episodes=args.num_episodes,
         max_episode_steps=100_000,
-    )  # fmt: skip
+    )
     fn = config_fn(lambda c: make_train(c, env, env.default_params), cfg)
     with Timer(f"SARSA, {args.seeds} runs x {args.num_episodes} episodes"):
         res = run_sweep(fn, None, num_seeds=args.seeds, chunk_size=args.seeds)
@@ -80,10 +83,12 @@ def main(argv: list[str] | None = None) -> None:
     ax0.legend()
     shown = int(np.argmin(greedy_len))  # the first run with the shortest greedy path
     draw_path(
-        ax1, info, roll.states[shown][: int(roll.length[shown]) + 1],
+        ax1,
+        info,
+        roll.states[shown][: int(roll.length[shown]) + 1],
         f"greedy path of run {shown} after {args.num_episodes} episodes: "
         f"{int(roll.length[shown])} steps",
-    )  # fmt: skip
+    )
 
     total = summarize(steps[:, -1], axis=0)
     late = summarize(lengths[:, -20:].mean(1), axis=0)
@@ -106,8 +111,12 @@ def main(argv: list[str] | None = None) -> None:
         f"greedy path: reaches the goal in {100 * finite.mean():.1f}% of runs, mean length "
         f"{greedy_len[finite].mean():.2f}, optimal (15 steps) in {100 * optimal:.1f}%"
     )
-    curve = {"time_step": t_grid, "episodes_mean": agg.mean, "ci_low": agg.ci_low,
-             "ci_high": agg.ci_high}  # fmt: skip
+    curve = {
+        "time_step": t_grid,
+        "episodes_mean": agg.mean,
+        "ci_low": agg.ci_low,
+        "ci_high": agg.ci_high,
+    }
     save_outputs(NAME, args.out, fig, summary, {"episodes_vs_steps": curve})
 
 

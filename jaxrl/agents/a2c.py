@@ -23,8 +23,10 @@ import jax
 
 from envs.core import Environment
 from jaxrl.agents import on_policy
+from jaxrl.algorithms import Act
 from jaxrl.config import document_fields
 from jaxrl.losses import policy_gradient_loss
+from jaxrl.training import Metrics, Trainer
 
 
 @document_fields
@@ -51,7 +53,7 @@ class A2CConfig(on_policy.ActorCriticConfig):
 
 def a2c_policy_term(
     log_prob: jax.Array, advantage: jax.Array, batch: on_policy.Batch, config: A2CConfig
-) -> tuple[jax.Array, dict[str, jax.Array]]:
+) -> tuple[jax.Array, Metrics]:
     """The vanilla policy-gradient surrogate ``-mean(A_t log pi(a_t|s_t))``."""
     del batch, config
     return policy_gradient_loss(log_prob, advantage), {}
@@ -59,26 +61,41 @@ def a2c_policy_term(
 
 def a2c_loss(
     params: Any, network: Any, batch: on_policy.Batch, config: A2CConfig
-) -> tuple[jax.Array, dict[str, jax.Array]]:
+) -> tuple[jax.Array, Metrics]:
     """Policy-gradient + ``vf_coef`` * value loss - ``ent_coef`` * entropy on the batch."""
     return on_policy.actor_critic_loss(
         a2c_policy_term, on_policy.squared_value_term, params, network, batch, config
     )
 
 
-def a2c_agent(config: A2CConfig, env: Environment, env_params: Any):
+# A2C's update rule, (key, params, opt_state, batch, network, optimizer, config) ->
+# (params, opt_state, metrics): one gradient step of a2c_loss on the whole batch.
+a2c_update = on_policy.sgd_rule(a2c_loss, minibatches=False)
+
+
+def a2c_agent(config: A2CConfig, env: Environment, env_params: Any) -> on_policy.OnPolicyAgent:
     """A2C's :class:`~jaxrl.agents.on_policy.OnPolicyAgent`."""
-    return on_policy.actor_critic_agent(
-        config, env, env_params, "A2C", on_policy.sgd_rule(a2c_loss, minibatches=False)
-    )
+    return on_policy.actor_critic_agent(config, env, env_params, "A2C", a2c_update)
 
 
-make_train, make_policy = on_policy.on_policy_learner(
-    a2c_agent,
-    "A2C",
-    "greedy when ``key`` is None, else a sample. Params: ``Trainer.params(carry)`` = "
-    "``carry.params``.",
-)
+def make_train(config: A2CConfig, env: Environment, env_params: Any = None) -> Trainer:
+    """A2C on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv):
+    :func:`~jaxrl.agents.on_policy.make_on_policy_train` of :func:`a2c_agent`."""
+    return on_policy.make_on_policy_train(a2c_agent, config, env, env_params)
 
 
-__all__ = ["A2CConfig", "a2c_agent", "a2c_loss", "a2c_policy_term", "make_policy", "make_train"]
+def make_policy(config: A2CConfig, env: Environment, env_params: Any = None) -> Act:
+    """``act(carry_or_params, obs, key=None) -> action`` of A2C: greedy when ``key`` is None,
+    else a sample. Params: ``Trainer.params(carry)`` = ``carry.params``."""
+    return on_policy.make_on_policy_policy(a2c_agent, config, env, env_params)
+
+
+__all__ = [
+    "A2CConfig",
+    "a2c_agent",
+    "a2c_loss",
+    "a2c_policy_term",
+    "a2c_update",
+    "make_policy",
+    "make_train",
+]

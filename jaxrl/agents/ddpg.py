@@ -21,6 +21,7 @@ from jaxrl.agents.td3 import (
     make_deterministic_policy,
     make_deterministic_train,
 )
+from jaxrl.algorithms import Act
 from jaxrl.config import document_fields
 from jaxrl.training import Trainer
 
@@ -39,8 +40,8 @@ def make_train(config: DDPGConfig, env: Environment, env_params: Any) -> Trainer
     )
 
 
-def make_policy(config: DDPGConfig, env: Environment, env_params: Any):
-    """``act(params_or_carry, obs, key=None)``: ``mu(obs)`` when ``key`` is None, else with
+def make_policy(config: DDPGConfig, env: Environment, env_params: Any) -> Act:
+    """``act(carry_or_params, obs, key=None)``: ``mu(obs)`` when ``key`` is None, else with
     exploration noise; actions in the base env's bounds. Params: ``Trainer.params(carry)``
     (an ``ActorCriticParams``)."""
     return make_deterministic_policy(config, env, env_params, name="DDPG")

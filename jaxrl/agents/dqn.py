@@ -29,16 +29,17 @@ from jaxrl.agents.exploration import epsilon_greedy
 from jaxrl.agents.off_policy import (
     OffPolicyAgent,
     OffPolicyConfig,
-    make_act,
+    make_off_policy_policy,
     make_off_policy_train,
 )
 from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.agents.spaces import check_action_space, obs_shape
+from jaxrl.algorithms import Act
 from jaxrl.config import check_choice, check_positive_int, check_range, document_fields
 from jaxrl.nets.qnets import DiscreteQNetwork
 from jaxrl.replay import Transition
 from jaxrl.targets import bootstrap_target, periodic_update
-from jaxrl.training import Trainer
+from jaxrl.training import Metrics, Trainer
 
 
 @document_fields
@@ -148,7 +149,7 @@ def _explore(
     obs: jax.Array,
     key: jax.Array,
     env_steps: jax.Array,
-) -> tuple[jax.Array, dict[str, jax.Array]]:
+) -> tuple[jax.Array, Metrics]:
     """Epsilon-greedy actions ``[N]`` with the linearly annealed epsilon."""
     eps = linear_schedule(
         config.start_e,
@@ -166,7 +167,7 @@ def _learn(
     state: DQNState,
     batch: Transition,
     key: jax.Array,
-) -> tuple[DQNState, dict[str, jax.Array]]:
+) -> tuple[DQNState, Metrics]:
     del key
     q_next_target = qnet.apply(state.target_params, batch.next_obs)  # [B, A]
     if config.double_dqn:
@@ -232,17 +233,12 @@ def _select(
     return epsilon_greedy(key, q, config.end_e)
 
 
-def make_policy(config: DQNConfig, env: Environment, env_params: Any):
-    """``act(params_or_carry, obs, key=None)``: greedy when ``key`` is None, else
+def make_policy(config: DQNConfig, env: Environment, env_params: Any) -> Act:
+    """``act(carry_or_params, obs, key=None)``: greedy when ``key`` is None, else
     epsilon-greedy with ``end_e``. Params: ``Trainer.params(carry)`` = ``carry.learner.params``."""
     qnet = _network(config, env, env_params)
-    return make_act(
-        config,
-        env,
-        env_params,
-        _params,
-        functools.partial(_select, config, qnet),
-    )
+    select = functools.partial(_select, config, qnet)
+    return make_off_policy_policy(config, env, env_params, _params, select)
 
 
 __all__ = [

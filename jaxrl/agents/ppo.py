@@ -35,8 +35,10 @@ import jax.numpy as jnp
 
 from envs.core import Environment
 from jaxrl.agents import on_policy
+from jaxrl.algorithms import Act
 from jaxrl.config import check_divisible, check_positive_int, check_range, document_fields
 from jaxrl.losses import ppo_clip_loss
+from jaxrl.training import Metrics, Trainer
 
 # brax.training.agents.ppo.train argument names -> PPOConfig fields.
 _BRAX_ALIASES = {
@@ -148,7 +150,7 @@ def clipped_value_loss(
 
 def ppo_policy_term(
     log_prob: jax.Array, advantage: jax.Array, batch: on_policy.Batch, config: PPOConfig
-) -> tuple[jax.Array, dict[str, jax.Array]]:
+) -> tuple[jax.Array, Metrics]:
     """The clipped surrogate of the probability ratio (Schulman et al. 2017, eq. 7)."""
     return ppo_clip_loss(log_prob, batch.log_prob, advantage, config.clip_eps)
 
@@ -166,7 +168,7 @@ def ppo_loss(
     batch: on_policy.Batch,
     config: PPOConfig,
     key: jax.Array | None = None,
-) -> tuple[jax.Array, dict[str, jax.Array]]:
+) -> tuple[jax.Array, Metrics]:
     """Clipped surrogate + ``vf_coef`` * value loss - ``ent_coef`` * entropy, on a minibatch
     (``key``: the entropy estimate's sample, ``policy_distribution="tanh_normal"`` only)."""
     return on_policy.actor_critic_loss(
@@ -177,20 +179,24 @@ def ppo_loss(
 # PPO's update rule, (key, params, opt_state, batch, network, optimizer, config) ->
 # (params, opt_state, metrics): ``update_epochs`` shuffled passes of ``num_minibatches``
 # gradient steps of ppo_loss each (gradients averaged over ``pmean_axis``).
-sgd_epochs = on_policy.sgd_rule(ppo_loss)
+ppo_update = on_policy.sgd_rule(ppo_loss)
 
 
-def ppo_agent(config: PPOConfig, env: Environment, env_params: Any):
+def ppo_agent(config: PPOConfig, env: Environment, env_params: Any) -> on_policy.OnPolicyAgent:
     """PPO's :class:`~jaxrl.agents.on_policy.OnPolicyAgent`."""
-    return on_policy.actor_critic_agent(config, env, env_params, "PPO", sgd_epochs)
+    return on_policy.actor_critic_agent(config, env, env_params, "PPO", ppo_update)
 
 
-make_train, make_policy = on_policy.on_policy_learner(
-    ppo_agent,
-    "PPO",
-    "greedy when ``key`` is None, else a sample. Params: ``Trainer.params(carry)`` = "
-    "``carry.params``.",
-)
+def make_train(config: PPOConfig, env: Environment, env_params: Any = None) -> Trainer:
+    """PPO on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv):
+    :func:`~jaxrl.agents.on_policy.make_on_policy_train` of :func:`ppo_agent`."""
+    return on_policy.make_on_policy_train(ppo_agent, config, env, env_params)
+
+
+def make_policy(config: PPOConfig, env: Environment, env_params: Any = None) -> Act:
+    """``act(carry_or_params, obs, key=None) -> action`` of PPO: greedy when ``key`` is None,
+    else a sample. Params: ``Trainer.params(carry)`` = ``carry.params``."""
+    return on_policy.make_on_policy_policy(ppo_agent, config, env, env_params)
 
 
 __all__ = [
@@ -201,6 +207,6 @@ __all__ = [
     "ppo_agent",
     "ppo_loss",
     "ppo_policy_term",
+    "ppo_update",
     "ppo_value_term",
-    "sgd_epochs",
 ]

@@ -38,12 +38,12 @@ from envs.core import Environment
 from envs.spaces import Discrete, Space
 from jaxrl.agents import on_policy
 from jaxrl.agents.dqn import linear_schedule
-from jaxrl.agents.optim import make_optimizer as make_adam
+from jaxrl.agents.optim import make_optimizer
 from jaxrl.agents.spaces import check_action_space, encoded_obs_shape
+from jaxrl.algorithms import Act
 from jaxrl.config import check_choice, check_divisible, check_range, document_fields
 from jaxrl.nets import MLP, orthogonal, torso_for
-
-Metrics = dict[str, jax.Array]
+from jaxrl.training import Metrics, Trainer
 
 
 @document_fields
@@ -157,9 +157,10 @@ class QBatch(NamedTuple):
     target: jax.Array  # [B] Q(lambda) return G_t (scaled rewards)
 
 
-def make_optimizer(config: PQNConfig) -> optax.GradientTransformation:
-    """RAdam (or Adam) behind ``clip_by_global_norm(max_grad_norm)``; with ``anneal_lr`` the
-    rate falls linearly per SGD step to 0 at the end of the run."""
+def pqn_optimizer(config: PQNConfig) -> optax.GradientTransformation:
+    """RAdam (or Adam: :func:`~jaxrl.agents.optim.make_optimizer`) behind
+    ``clip_by_global_norm(max_grad_norm)``; with ``anneal_lr`` the rate falls linearly per SGD
+    step to 0 at the end of the run."""
     if config.anneal_lr:
         total = config.num_updates * config.sgd_steps_per_update
 
@@ -169,7 +170,7 @@ def make_optimizer(config: PQNConfig) -> optax.GradientTransformation:
     else:
         learning_rate = config.learning_rate
     if config.optimizer == "adam":
-        return make_adam(learning_rate, config.max_grad_norm)
+        return make_optimizer(learning_rate, config.max_grad_norm)
     radam = optax.radam(learning_rate)
     if config.max_grad_norm is None:
         return radam
@@ -205,7 +206,7 @@ def q_lambda_targets(
     return jax.lax.stop_gradient(target)
 
 
-def q_loss(params: Any, qnet: PQNQNetwork, batch: QBatch) -> tuple[jax.Array, dict[str, jax.Array]]:
+def q_loss(params: Any, qnet: PQNQNetwork, batch: QBatch) -> tuple[jax.Array, Metrics]:
     """``mean 0.5 (Q(s_t, a_t) - G_t)^2`` on a minibatch."""
     q = qnet.apply(params, batch.obs)  # [B, A]
     q_taken = jnp.take_along_axis(q, batch.action[:, None], axis=-1)[:, 0]
@@ -256,7 +257,7 @@ def _select(
 def pqn_agent(config: PQNConfig, env: Environment, env_params: Any) -> on_policy.OnPolicyAgent:
     """PQN's :class:`~jaxrl.agents.on_policy.OnPolicyAgent`."""
     qnet, _ = _network(config, env, env_params)
-    optimizer = make_optimizer(config)
+    optimizer = pqn_optimizer(config)
     update = functools.partial(  # the minibatch epochs of q_loss
         on_policy.sgd_epochs,
         loss_fn=lambda params, minibatch: q_loss(params, qnet, minibatch),
@@ -275,12 +276,17 @@ def pqn_agent(config: PQNConfig, env: Environment, env_params: Any) -> on_policy
     )
 
 
-make_train, make_policy = on_policy.on_policy_learner(
-    pqn_agent,
-    "PQN",
-    "greedy when ``key`` is None, else epsilon-greedy with ``end_e``. ``obs`` is a raw "
-    "observation, batched or not; pass the :class:`PQNState` or its ``params``.",
-)
+def make_train(config: PQNConfig, env: Environment, env_params: Any = None) -> Trainer:
+    """PQN on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/VecEnv):
+    :func:`~jaxrl.agents.on_policy.make_on_policy_train` of :func:`pqn_agent`."""
+    return on_policy.make_on_policy_train(pqn_agent, config, env, env_params)
+
+
+def make_policy(config: PQNConfig, env: Environment, env_params: Any = None) -> Act:
+    """``act(carry_or_params, obs, key=None) -> action`` of PQN: greedy when ``key`` is None,
+    else epsilon-greedy with ``end_e``. ``obs`` is a raw observation, batched or not; pass the
+    :class:`PQNState` or its ``params``."""
+    return on_policy.make_on_policy_policy(pqn_agent, config, env, env_params)
 
 
 __all__ = [
@@ -289,10 +295,10 @@ __all__ = [
     "PQNState",
     "QBatch",
     "epsilon_greedy",
-    "make_optimizer",
     "make_policy",
     "make_train",
     "pqn_agent",
+    "pqn_optimizer",
     "q_batch",
     "q_lambda_targets",
     "q_loss",

@@ -42,6 +42,7 @@ from jaxrl.agents.budget import UpdateBudget
 from jaxrl.agents.on_policy import first_episode_mask
 from jaxrl.agents.optim import make_optimizer
 from jaxrl.agents.spaces import encoded_obs_shape
+from jaxrl.algorithms import Act
 from jaxrl.config import check_positive_int, check_range, document_fields
 from jaxrl.losses import (
     entropy_loss,
@@ -50,9 +51,7 @@ from jaxrl.losses import (
     value_loss,
 )
 from jaxrl.nets import ValueNet, policy_for, torso_for
-
-Metrics = dict[str, jax.Array]
-
+from jaxrl.training import Metrics, Trainer
 
 DEFAULT_EPISODES = 3200  # the run's size when neither total_episodes nor total_timesteps is set
 
@@ -289,20 +288,23 @@ def reinforce_agent(
     )
 
 
-make_train, make_policy = on_policy.on_policy_learner(
-    reinforce_agent,
-    "REINFORCE",
-    "greedy when ``key`` is None, else a sample. ``carry_or_params``: the carry, "
-    "``Trainer.params(carry)`` (a :class:`ReinforceParams`) or the bare policy parameters "
-    "``carry.policy_params``.",
-)
+def make_train(config: ReinforceConfig, env: Environment, env_params: Any = None) -> Trainer:
+    """REINFORCE on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/
+    VecEnv): :func:`~jaxrl.agents.on_policy.make_on_policy_train` of :func:`reinforce_agent`."""
+    return on_policy.make_on_policy_train(reinforce_agent, config, env, env_params)
+
+
+def make_policy(config: ReinforceConfig, env: Environment, env_params: Any = None) -> Act:
+    """``act(carry_or_params, obs, key=None) -> action`` of REINFORCE: greedy when ``key`` is
+    None, else a sample. ``carry_or_params``: the carry, ``Trainer.params(carry)`` (a
+    :class:`ReinforceParams`) or the bare policy parameters ``carry.policy_params``."""
+    return on_policy.make_on_policy_policy(reinforce_agent, config, env, env_params)
 
 
 __all__ = [
     "ReinforceConfig",
     "ReinforceParams",
     "ReinforceState",
-    "first_episode_mask",
     "make_policy",
     "make_train",
     "monte_carlo_advantages",

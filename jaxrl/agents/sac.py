@@ -30,14 +30,15 @@ import jax.numpy as jnp
 import optax
 
 from envs.core import Environment
-from jaxrl.agents.off_policy import ActorCriticParams, OffPolicyConfig, actor_critic
+from jaxrl.agents.off_policy import ActorCriticParams, OffPolicyConfig, continuous
 from jaxrl.agents.optim import apply_gradients, make_optimizer
+from jaxrl.algorithms import Act
 from jaxrl.config import check_positive_int, check_range, document_fields
 from jaxrl.nets.distributions import TanhGaussian
 from jaxrl.nets.qnets import GaussianActor
 from jaxrl.replay import Transition
 from jaxrl.targets import bootstrap_target, periodic_update
-from jaxrl.training import Trainer
+from jaxrl.training import Metrics, Trainer
 
 
 @document_fields
@@ -73,22 +74,22 @@ class SACState:
     step: jax.Array  # [] int32 gradient updates done
 
 
-def _nets(config: SACConfig, env: Environment, env_params: Any) -> actor_critic.ActorCriticNets:
+def _nets(config: SACConfig, env: Environment, env_params: Any) -> continuous.ActorCriticNets:
     """The networks and optimizers of ``make_train`` and ``make_policy`` (built in one place)."""
-    return actor_critic.make_nets(config, env, env_params, "SAC", GaussianActor, config.num_critics)
+    return continuous.make_nets(config, env, env_params, "SAC", GaussianActor, config.num_critics)
 
 
-def _policy(nets: actor_critic.ActorCriticNets, actor_params: Any, obs: jax.Array) -> TanhGaussian:
+def _policy(nets: continuous.ActorCriticNets, actor_params: Any, obs: jax.Array) -> TanhGaussian:
     return TanhGaussian(*nets.actor.apply(actor_params, obs))
 
 
 def _init(
     config: SACConfig,
-    nets: actor_critic.ActorCriticNets,
+    nets: continuous.ActorCriticNets,
     alpha_opt: optax.GradientTransformation,
     key: jax.Array,
 ) -> SACState:
-    params = actor_critic.init_params(nets, key)
+    params = continuous.init_params(nets, key)
     log_alpha = jnp.log(jnp.asarray(config.init_alpha, jnp.float32))
     return SACState(
         actor_params=params.actor,
@@ -103,7 +104,7 @@ def _init(
 
 
 def _select(
-    nets: actor_critic.ActorCriticNets,
+    nets: continuous.ActorCriticNets,
     params: ActorCriticParams,
     obs: jax.Array,
     key: jax.Array | None,
@@ -115,7 +116,7 @@ def _select(
 
 
 def _actor_loss(
-    nets: actor_critic.ActorCriticNets,
+    nets: continuous.ActorCriticNets,
     actor_params: Any,
     critic_params: Any,
     alpha: jax.Array,
@@ -133,12 +134,12 @@ def _alpha_loss(log_alpha: jax.Array, log_prob: jax.Array, target_entropy: jax.A
 
 def _learn(
     config: SACConfig,
-    nets: actor_critic.ActorCriticNets,
+    nets: continuous.ActorCriticNets,
     alpha_opt: optax.GradientTransformation,
     state: SACState,
     batch: Transition,
     key: jax.Array,
-) -> tuple[SACState, dict[str, jax.Array]]:
+) -> tuple[SACState, Metrics]:
     key_next, key_actor = jax.random.split(key)
     alpha = jnp.exp(state.log_alpha)
 
@@ -151,7 +152,7 @@ def _learn(
     target = jax.lax.stop_gradient(
         bootstrap_target(batch.reward, batch.terminated, v_next, config.gamma)
     )
-    critic_params, critic_opt_state, critic_loss, q = actor_critic.critic_update(
+    critic_params, critic_opt_state, critic_loss, q = continuous.critic_update(
         nets, state.critic_params, state.critic_opt_state, batch, target
     )
 
@@ -200,25 +201,25 @@ def _learn(
 def make_train(config: SACConfig, env: Environment, env_params: Any) -> Trainer:
     """SAC trainer on the base env ``env`` (``Box`` actions); see :mod:`off_policy`."""
     parts = functools.partial(_parts, env=env, env_params=env_params)
-    return actor_critic.make_trainer(config, env, env_params, parts)
+    return continuous.make_continuous_train(config, env, env_params, parts)
 
 
-def _parts(config: SACConfig, env: Environment, env_params: Any) -> actor_critic.AgentParts:
+def _parts(config: SACConfig, env: Environment, env_params: Any) -> continuous.AgentParts:
     nets = _nets(config, env, env_params)
     alpha_opt = make_optimizer(config.learning_rate)
-    return actor_critic.AgentParts(
+    return continuous.AgentParts(
         init=functools.partial(_init, config, nets, alpha_opt),
         learn=functools.partial(_learn, config, nets, alpha_opt),
         select=functools.partial(_select, nets),
     )
 
 
-def make_policy(config: SACConfig, env: Environment, env_params: Any):
-    """``act(params_or_carry, obs, key=None)``: ``tanh(mean)`` when ``key`` is None, else a
+def make_policy(config: SACConfig, env: Environment, env_params: Any) -> Act:
+    """``act(carry_or_params, obs, key=None)``: ``tanh(mean)`` when ``key`` is None, else a
     sample; actions in the base env's bounds. Params: ``Trainer.params(carry)``
     (an ``ActorCriticParams``)."""
     select = functools.partial(_select, _nets(config, env, env_params))
-    return actor_critic.make_policy(config, env, env_params, select)
+    return continuous.make_continuous_policy(config, env, env_params, select)
 
 
 __all__ = ["SACConfig", "SACState", "make_policy", "make_train"]

@@ -25,13 +25,14 @@ import jax
 import jax.numpy as jnp
 
 from envs.core import Environment
-from jaxrl.agents.off_policy import ActorCriticParams, OffPolicyConfig, actor_critic
+from jaxrl.agents.off_policy import ActorCriticParams, OffPolicyConfig, continuous
 from jaxrl.agents.optim import apply_gradients
+from jaxrl.algorithms import Act
 from jaxrl.config import check_positive_int, check_range, document_fields
 from jaxrl.nets.qnets import DeterministicActor
 from jaxrl.replay import Transition
 from jaxrl.targets import bootstrap_target, polyak_update
-from jaxrl.training import Trainer
+from jaxrl.training import Metrics, Trainer
 
 
 @document_fields
@@ -100,8 +101,8 @@ def deterministic_settings(
     )
 
 
-def _init(nets: actor_critic.ActorCriticNets, key: jax.Array) -> TD3State:
-    params = actor_critic.init_params(nets, key)
+def _init(nets: continuous.ActorCriticNets, key: jax.Array) -> TD3State:
+    params = continuous.init_params(nets, key)
     return TD3State(
         actor_params=params.actor,
         critic_params=params.critic,
@@ -114,7 +115,7 @@ def _init(nets: actor_critic.ActorCriticNets, key: jax.Array) -> TD3State:
 
 
 def _select(
-    nets: actor_critic.ActorCriticNets,
+    nets: continuous.ActorCriticNets,
     exploration_noise: Any,
     params: ActorCriticParams,
     obs: jax.Array,
@@ -132,7 +133,7 @@ def _with_noise(mu: jax.Array, std: Any, key: jax.Array) -> jax.Array:
 
 
 def _actor_loss(
-    nets: actor_critic.ActorCriticNets, actor_params: Any, critic_params: Any, obs: jax.Array
+    nets: continuous.ActorCriticNets, actor_params: Any, critic_params: Any, obs: jax.Array
 ) -> jax.Array:
     q = nets.critic.apply(critic_params, obs, nets.actor.apply(actor_params, obs))
     return -jnp.mean(q[0])
@@ -140,7 +141,7 @@ def _actor_loss(
 
 def _actor_and_targets(
     settings: DeterministicSettings,
-    nets: actor_critic.ActorCriticNets,
+    nets: continuous.ActorCriticNets,
     state: TD3State,
     obs: jax.Array,
 ) -> tuple[TD3State, jax.Array]:
@@ -163,11 +164,11 @@ def _actor_and_targets(
 
 def _learn(
     settings: DeterministicSettings,
-    nets: actor_critic.ActorCriticNets,
+    nets: continuous.ActorCriticNets,
     state: TD3State,
     batch: Transition,
     key: jax.Array,
-) -> tuple[TD3State, dict[str, jax.Array]]:
+) -> tuple[TD3State, Metrics]:
     next_mu = nets.actor.apply(state.target_actor_params, batch.next_obs)
     noise = settings.policy_noise * jax.random.normal(key, next_mu.shape, next_mu.dtype)
     noise = jnp.clip(noise, -settings.noise_clip, settings.noise_clip)
@@ -178,7 +179,7 @@ def _learn(
     )
     target = jax.lax.stop_gradient(target)
 
-    critic_params, critic_opt_state, critic_loss, q = actor_critic.critic_update(
+    critic_params, critic_opt_state, critic_loss, q = continuous.critic_update(
         nets, state.critic_params, state.critic_opt_state, batch, target
     )
     state = state.replace(
@@ -210,10 +211,14 @@ def make_deterministic_train(
     """The DDPG/TD3 family: ``num_critics`` critics, smoothing and delay from
     ``settings(config)`` (applied to the config the program receives)."""
     parts = functools.partial(
-        _parts, env=env, env_params=env_params, name=name, num_critics=num_critics,
+        _parts,
+        env=env,
+        env_params=env_params,
+        name=name,
+        num_critics=num_critics,
         settings=settings,
-    )  # fmt: skip
-    return actor_critic.make_trainer(config, env, env_params, parts)
+    )
+    return continuous.make_continuous_train(config, env, env_params, parts)
 
 
 def _parts(
@@ -223,10 +228,10 @@ def _parts(
     name: str,
     num_critics: int,
     settings: Callable[[DeterministicConfig], DeterministicSettings],
-) -> actor_critic.AgentParts:
-    nets = actor_critic.make_nets(config, env, env_params, name, DeterministicActor, num_critics)
+) -> continuous.AgentParts:
+    nets = continuous.make_nets(config, env, env_params, name, DeterministicActor, num_critics)
     knobs = settings(config)
-    return actor_critic.AgentParts(
+    return continuous.AgentParts(
         init=functools.partial(_init, nets),
         learn=functools.partial(_learn, knobs, nets),
         select=functools.partial(_select, nets, knobs.exploration_noise),
@@ -235,13 +240,13 @@ def _parts(
 
 def make_deterministic_policy(
     config: DeterministicConfig, env: Environment, env_params: Any, *, name: str
-):
-    """``act(params_or_carry, obs, key=None)`` of a deterministic actor (exploration noise
+) -> Act:
+    """``act(carry_or_params, obs, key=None)`` of a deterministic actor (exploration noise
     iff key)."""
     # The actor is the same for any num_critics.
-    nets = actor_critic.make_nets(config, env, env_params, name, DeterministicActor, 1)
+    nets = continuous.make_nets(config, env, env_params, name, DeterministicActor, 1)
     select = functools.partial(_select, nets, config.exploration_noise)
-    return actor_critic.make_policy(config, env, env_params, select)
+    return continuous.make_continuous_policy(config, env, env_params, select)
 
 
 def make_train(config: TD3Config, env: Environment, env_params: Any) -> Trainer:
@@ -260,8 +265,8 @@ def _td3_settings(config: TD3Config) -> DeterministicSettings:
     return deterministic_settings(config, config.policy_noise, config.noise_clip)
 
 
-def make_policy(config: TD3Config, env: Environment, env_params: Any):
-    """``act(params_or_carry, obs, key=None)``: ``mu(obs)`` when ``key`` is None, else with
+def make_policy(config: TD3Config, env: Environment, env_params: Any) -> Act:
+    """``act(carry_or_params, obs, key=None)``: ``mu(obs)`` when ``key`` is None, else with
     exploration noise; actions in the base env's bounds. Params: ``Trainer.params(carry)``
     (an ``ActorCriticParams``)."""
     return make_deterministic_policy(config, env, env_params, name="TD3")

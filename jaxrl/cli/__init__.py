@@ -103,7 +103,7 @@ def _list() -> int:
     for name in algorithm_names():
         try:
             algo = get_algorithm(name)
-            doc = (algo.module.__doc__ or "").strip().splitlines()
+            doc = (getattr(algo.module, "__doc__", None) or "").strip().splitlines()
             print(f"  {name:10s} {algo.config_cls.__name__:16s} {doc[0] if doc else ''}")
         except Exception as exc:  # a learner that fails to import is reported, not fatal
             print(f"  {name:10s} (unavailable: {type(exc).__name__}: {exc})")
@@ -162,7 +162,7 @@ def _train(argv: Sequence[str], command: str) -> int:
 
 def _eval(argv: Sequence[str]) -> int:
     args = tyro.cli(EvalArgs, args=list(argv), prog="jaxrl eval")
-    from jaxrl.cli.eval import evaluate_run, format_eval
+    from jaxrl.workflow.policy import evaluate_run, format_eval
 
     result = evaluate_run(
         args.run_dir, args.episodes, args.checkpoint, args.seed, args.max_steps, args.out

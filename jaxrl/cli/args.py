@@ -7,8 +7,10 @@ config class (help text from their field comments/docstrings); the config's own
 ``__post_init__`` checks reject invalid values with the field's name.
 
 The pieces live in :mod:`jaxrl.cli.options` (:class:`RunOptions`, :class:`TrainRequest`),
-:mod:`jaxrl.cli.coercion` (file values against type hints) and :mod:`jaxrl.cli.grid`
-(``--grid``); their public names are importable from here too.
+:mod:`jaxrl.workflow.coercion` (file values against type hints) and :mod:`jaxrl.cli.grid`
+(``--grid``). ``--algo`` takes a registered name or a learner module's import path
+(:func:`jaxrl.algorithms.get_algorithm`), ``--env`` a registered name or a factory's
+``module:attr`` path (:func:`envs.make`).
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
-import importlib
 import re
 import typing
 from collections.abc import Mapping, Sequence
@@ -26,8 +27,10 @@ from typing import Annotated, Any
 import tyro
 import yaml
 
-from jaxrl.algorithms import Algorithm, algorithm_names, get_algorithm
-from jaxrl.cli.coercion import (
+from jaxrl.algorithms import algorithm_names, get_algorithm
+from jaxrl.cli.grid import parse_grid
+from jaxrl.cli.options import SPEC_OPTIONS, RunOptions, TrainRequest, check_options
+from jaxrl.workflow.coercion import (
     coerce,
     config_fields,
     config_from_dict,
@@ -35,9 +38,8 @@ from jaxrl.cli.coercion import (
     integral_flags,
     is_int_hint,
 )
-from jaxrl.cli.grid import parse_grid
-from jaxrl.cli.options import SPEC_OPTIONS, RunOptions, TrainRequest, check_options
-from jaxrl.workflow.runs import RunDir, RunSpec, diff_specs, load_config_file
+from jaxrl.workflow.run_dir import RunDir
+from jaxrl.workflow.spec import RunSpec, diff_specs, load_config_file
 
 # -- run-file values and names -------------------------------------------------------------
 
@@ -62,30 +64,6 @@ def default_run_dir(algo: str, env: str) -> Path:
     while path.exists():
         path, i = base.with_name(f"{base.name}-{i}"), i + 1
     return path
-
-
-def resolve_algorithm(name: str) -> Algorithm:
-    """A registered algorithm, or ``package.module``: any module with one ``*Config``
-    dataclass and ``make_train(config, env, env_params) -> Trainer`` (your own learner)."""
-    if name in algorithm_names() or "." not in name:
-        return get_algorithm(name)
-    try:
-        module = importlib.import_module(name)
-    except ImportError as exc:
-        raise ValueError(f"--algo {name!r}: cannot import it ({exc})") from None
-    configs = [
-        v
-        for k, v in vars(module).items()
-        if k.endswith("Config") and dataclasses.is_dataclass(v) and v.__module__ == name
-    ]
-    if len(configs) != 1 or not callable(getattr(module, "make_train", None)):
-        raise ValueError(
-            f"--algo {name!r}: a learner module needs exactly one *Config dataclass and "
-            "make_train(config, env, env_params)"
-        )
-    return Algorithm(
-        name, configs[0], module.make_train, module, getattr(module, "make_policy", None)
-    )
 
 
 # -- the parser --------------------------------------------------------------------------
@@ -147,7 +125,7 @@ def parse_train(
                 description=f"Add --algo NAME to --help to list the algorithm's fields ({names}).",
             )
         raise ValueError(f"--algo is required (one of {names}, or set 'algo:' in --config)")
-    algo = resolve_algorithm(algo_name)
+    algo = get_algorithm(algo_name)
     cfg_default = config_from_dict(algo.config_cls, file.get("config") or {}, source)
     run_default = RunOptions(
         **{k: file[k] for k in SPEC_OPTIONS if file.get(k) is not None},
@@ -206,17 +184,7 @@ def parse_train(
 
 
 __all__ = [
-    "SPEC_OPTIONS",
-    "RunOptions",
-    "TrainRequest",
-    "coerce",
-    "config_fields",
-    "config_from_dict",
-    "config_to_dict",
     "default_run_dir",
-    "integral_flags",
     "parse_env_kwargs",
-    "parse_grid",
     "parse_train",
-    "resolve_algorithm",
 ]

@@ -1,15 +1,17 @@
-"""Building a run from its spec: JAX set-up (multi-host, compilation cache), the environment,
-the learner's ``config -> Trainer`` (with in-program evaluation) and the segmented sweep."""
+"""JAX set-up before a run: multi-host initialisation and the persistent compilation cache.
+
+The run itself is built from its spec by :mod:`jaxrl.workflow.build`."""
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 from pathlib import Path
-from typing import Any
 
-from jaxrl.cli.args import RunOptions
+from jaxrl.cli.multihost import initialize
+from jaxrl.cli.options import RunOptions
+from jaxrl.cli.preflight import check_writable
+from jaxrl.workflow.build import build_sweep  # noqa: F401  (jaxrl.cli.bench imports it from here)
 
 
 def compile_cache_dir() -> Path:
@@ -23,8 +25,6 @@ def setup_jax(opts: RunOptions, stream=None) -> str | None:
     cannot be written is a warning: the run goes on without the persistent cache."""
     import jax
     from jax.experimental.compilation_cache import compilation_cache
-
-    from jaxrl.cli.multihost import initialize
 
     initialize(opts)
     before = [getattr(jax.config, name) for name in _CACHE_SETTINGS]
@@ -54,8 +54,6 @@ def _setup_cache(opts: RunOptions, stream) -> str | None:
     path = os.environ.get("JAXRL_CACHE_DIR") or jax.config.jax_compilation_cache_dir
     path = path or str(compile_cache_dir())
     try:
-        from jaxrl.cli.preflight import check_writable
-
         Path(path).mkdir(parents=True, exist_ok=True)
         check_writable(Path(path), "the compilation cache")
     except (OSError, ValueError) as exc:
@@ -75,96 +73,4 @@ def _setup_cache(opts: RunOptions, stream) -> str | None:
     return path
 
 
-def make_env(name: str, kwargs: dict[str, Any]):
-    import envs
-
-    try:
-        return envs.make(name, **kwargs)
-    except TypeError as exc:
-        raise ValueError(
-            f"Environment {name!r} does not take these keyword arguments: {exc}"
-        ) from None
-
-
-def make_trainer_fn(spec):
-    """``config -> Trainer`` of the spec's learner on its environment, with the greedy-policy
-    evaluation of ``spec.eval_every`` wrapped around it (:func:`jaxrl.evaluate.with_evaluation`)."""
-    from jaxrl.cli.args import resolve_algorithm
-
-    algo = resolve_algorithm(spec.algo)
-    env, env_params = make_env(spec.env, spec.env_kwargs)
-    if not spec.eval_every:
-        return lambda cfg: algo.make_train(cfg, env, env_params)
-    from jaxrl.cli.preflight import EVAL_MAX_STEPS
-    from jaxrl.evaluate import with_evaluation
-
-    make_policy = policy_maker(algo)
-
-    def make(cfg):
-        trainer = algo.make_train(cfg, env, env_params)
-        act = make_policy(cfg, env, env_params)
-        return with_evaluation(
-            trainer, act, env, env_params, spec.eval_every, spec.eval_episodes, EVAL_MAX_STEPS
-        )
-
-    return make
-
-
-def policy_maker(algo):
-    make_policy = getattr(algo, "make_policy", None) or getattr(algo.module, "make_policy", None)
-    if make_policy is None:
-        raise ValueError(
-            f"--algo {algo.name} has no make_policy(config, env, env_params), which evaluation "
-            "needs"
-        )
-    return make_policy
-
-
-def base_config(spec):
-    from jaxrl.cli.args import config_from_dict, resolve_algorithm
-
-    return config_from_dict(resolve_algorithm(spec.algo).config_cls, spec.config, "config.yaml")
-
-
-def build_sweep(spec, config, progress=None, progress_interval: int = 0):
-    from jaxrl.workflow.sweep import SegmentedSweep
-
-    return SegmentedSweep(
-        make_trainer_fn(spec),
-        config,
-        spec.grid,
-        spec.num_seeds,
-        spec.seed,
-        spec.chunk_size,
-        progress=progress,
-        progress_interval=progress_interval,
-    )
-
-
-def auto_segment_updates(num_updates: int, segments: int = 20) -> int:
-    return max(1, math.ceil(num_updates / segments))
-
-
-def config_labels(grid: dict[str, tuple]) -> list[str]:
-    import itertools
-
-    from jaxrl.workflow.summary import format_value
-
-    points = list(itertools.product(*grid.values()))
-    return [
-        ",".join(f"{n}={format_value(v)}" for n, v in zip(grid, p, strict=True)) or "all"
-        for p in points
-    ]
-
-
-__all__ = [
-    "auto_segment_updates",
-    "base_config",
-    "build_sweep",
-    "compile_cache_dir",
-    "config_labels",
-    "make_env",
-    "make_trainer_fn",
-    "policy_maker",
-    "setup_jax",
-]
+__all__ = ["compile_cache_dir", "setup_jax"]

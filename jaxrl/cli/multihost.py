@@ -21,18 +21,19 @@ import re
 import sys
 import threading
 import time
-from typing import Any
+
+from jaxrl.cli.options import RunOptions
 
 EXIT_PEER_LOST = 4
 
 
-def wanted(opts: Any) -> bool:
+def wanted(opts: RunOptions) -> bool:
     return bool(
         opts.coordinator_address or opts.num_processes or os.environ.get("JAX_COORDINATOR_ADDRESS")
     )
 
 
-def initialize(opts: Any) -> None:
+def initialize(opts: RunOptions) -> None:
     """``jax.distributed.initialize`` from the run options (nothing for one process)."""
     import jax
 

@@ -15,7 +15,7 @@ from typing import Annotated, Any
 
 import tyro
 
-from jaxrl.workflow.runs import RunSpec
+from jaxrl.workflow.spec import RunSpec
 
 Append = tyro.conf.UseAppendAction
 
@@ -28,8 +28,8 @@ class RunOptions:
     program in the persistent compilation cache (JAX never caches programs with host
     callbacks); None means 0, or 1/100 of the run with --fused."""
 
-    algo: str = ""  # learner: tabular, reinforce, a2c, ppo, dqn, ddpg, td3, sac (`jaxrl list`)
-    env: str = ""  # environment name (`jaxrl list`)
+    algo: str = ""  # learner: a name of `jaxrl list`, or a learner module (mypkg.learner)
+    env: str = ""  # environment: a name of `jaxrl list`, or a factory (mypkg.envs:make_env)
     env_kwargs: Annotated[tuple[str, ...], Append] = ()  # KEY=VALUE for envs.make (YAML values)
     config: Path | None = None  # YAML/TOML run file, e.g. RUN_DIR/config.yaml; flags override it
     num_seeds: int = 1  # seeds per configuration
@@ -62,9 +62,16 @@ class RunOptions:
 
 # RunOptions fields that are part of the RunSpec (config.yaml) rather than runtime choices.
 SPEC_OPTIONS = (
-    "algo", "env", "num_seeds", "seed", "segment_updates", "fused", "chunk_size", "eval_every",
+    "algo",
+    "env",
+    "num_seeds",
+    "seed",
+    "segment_updates",
+    "fused",
+    "chunk_size",
+    "eval_every",
     "eval_episodes",
-)  # fmt: skip
+)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,18 +11,21 @@ import math
 import os
 import shutil
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from jaxrl.cli.options import RunOptions
+from jaxrl.training import Trainer
+from jaxrl.workflow.build import EVAL_MAX_STEPS
+from jaxrl.workflow.run_dir import LOCK, RunDir
+from jaxrl.workflow.spec import RunSpec
+
 # Bytes per (run, update, column) cell of the metrics: CSV text (~12), metrics.npz (8),
 # metrics.parquet (~8), the chunk's npz and checkpoint histories (4 each).
 CELL_BYTES = 36
-
-# The step limit of one in-program evaluation episode (``make_trainer_fn``'s
-# ``with_evaluation``), on top of the env's own time limit.
-EVAL_MAX_STEPS = 1000
 
 
 def format_bytes(n: float) -> str:
@@ -55,13 +58,11 @@ def check_writable(path: Path, what: str) -> None:
         ) from None
 
 
-def check_run_dir(rd: Any, resume: bool, overwrite: bool) -> None:
+def check_run_dir(rd: RunDir, resume: bool, overwrite: bool) -> None:
     """Refuse, before anything is written, what would lose data or fail late: a missing or
     unwritable run directory on resume; an unwritable output; an existing directory without
     ``overwrite``; with it, one that is not a run directory or holds files jaxrl did not write.
     """
-    from jaxrl.workflow.run_dir import LOCK
-
     if resume:
         if not rd.path.is_dir():
             raise ValueError(f"--resume {rd.path}: no such run directory")
@@ -248,7 +249,13 @@ def _tree_bytes(tree: Any) -> int:
     return sum(math.prod(x.shape) * np.dtype(x.dtype).itemsize for x in jax.tree.leaves(tree))
 
 
-def estimate_run(make_trainer, base_config: Any, grid: dict, opts: Any, spec: Any) -> Estimate:
+def estimate_run(
+    make_trainer: Callable[[Any], Trainer],
+    base_config: Any,
+    grid: dict,
+    opts: RunOptions,
+    spec: RunSpec,
+) -> Estimate:
     """Carry and metric shapes of one run per structural group (``jax.eval_shape``), scaled
     to the sweep: ``keep_checkpoints + 1`` checkpoints of the largest chunk (orbax keeps
     the old ones until a new one is complete), every run's final carry, and the metrics.
@@ -288,9 +295,16 @@ def estimate_run(make_trainer, base_config: Any, grid: dict, opts: Any, spec: An
     final = runs * carry_bytes if opts.save_final else 0
     metrics = runs * num_updates * columns * CELL_BYTES
     return Estimate(
-        num_points, spec.num_seeds, len(groups), num_updates, carry_bytes, checkpoints,
-        final, metrics, max(costs, key=_weight, default=None),
-    )  # fmt: skip
+        num_points,
+        spec.num_seeds,
+        len(groups),
+        num_updates,
+        carry_bytes,
+        checkpoints,
+        final,
+        metrics,
+        max(costs, key=_weight, default=None),
+    )
 
 
 def _weight(cost: EvalCost) -> float:

@@ -1,18 +1,29 @@
 """Resuming a run: which checkpoint of the chunk in progress to restore, and what to do when
 checkpoints are damaged (fall back to the previous one, with a warning) or missing (an error:
-the run's progress is lost). Functions of a :class:`jaxrl.cli.train.Driver`."""
+the run's progress is lost)."""
 
 from __future__ import annotations
 
+from typing import Any
 
-def check_fingerprint(driver) -> None:
-    """A resumed run's checkpoints and chunk files must come from this configuration."""
-    from jaxrl.workflow.checkpoint import CheckpointError
+from jaxrl.cli.run_state import RunState
+from jaxrl.workflow.checkpoint import Checkpointer, CheckpointError
 
-    fp = driver.spec.fingerprint()
-    ckpt = checkpointer(driver)
+
+def open_checkpointer(state: RunState) -> Checkpointer | None:
+    """The run's checkpoint manager when ``checkpoints/`` exists (it is created with the
+    first save, so an existing but empty folder means checkpoints were lost); ``None`` for a
+    fused run or before the first save."""
+    if state.spec.fused or not state.rd.checkpoints.is_dir():
+        return None
+    return Checkpointer(state.rd.checkpoints, state.opts.keep_checkpoints, asynchronous=True)
+
+
+def check_fingerprint(state: RunState, ckpt: Checkpointer | None) -> None:
+    """A resumed run's latest readable checkpoint must come from this configuration."""
     if ckpt is None:
         return
+    fp = state.spec.fingerprint()
     for step in reversed(ckpt.steps()):
         try:
             meta = ckpt.read_meta(step)
@@ -20,65 +31,50 @@ def check_fingerprint(driver) -> None:
             continue  # damaged: the chunk's restore falls back past it
         if meta.get("fingerprint") != fp:
             raise CheckpointError(
-                f"Checkpoint {driver.rd.checkpoints / str(step)} was written by a different "
+                f"Checkpoint {state.rd.checkpoints / str(step)} was written by a different "
                 f"run configuration (fingerprint {meta.get('fingerprint')}, this run {fp}); "
                 "start a new run directory"
             )
         return
 
 
-def checkpointer(driver):
-    """The run's checkpoint manager, created with the folder at the first save (so an
-    existing but empty ``checkpoints/`` means checkpoints were lost)."""
-    from jaxrl.workflow.checkpoint import Checkpointer
-
-    if driver.spec.fused:
-        return None
-    if driver.ckpt is None and driver.rd.checkpoints.is_dir():
-        driver.ckpt = Checkpointer(
-            driver.rd.checkpoints, driver.opts.keep_checkpoints, asynchronous=True
-        )
-    return driver.ckpt
-
-
-def restore_chunk(driver, c: int, inputs):
+def restore_chunk(
+    state: RunState, ckpt: Checkpointer | None, c: int, inputs: Any
+) -> tuple[Any, dict, dict] | None:
     """``(carry, history, meta)`` of the latest readable checkpoint of chunk ``c``, or
     ``None`` to start the chunk afresh; a damaged checkpoint falls back to the one before
     (with a warning, the damaged one is moved aside)."""
-    from jaxrl.workflow.checkpoint import CheckpointError
-
-    ckpt = checkpointer(driver)
     if ckpt is None:
         return None
+    rd = state.rd
     steps = ckpt.steps()
     if not steps:
-        if any("tmp" in p.name for p in driver.rd.checkpoints.iterdir()):
+        if any("tmp" in p.name for p in rd.checkpoints.iterdir()):
             return None  # the first save was interrupted: nothing was lost
         raise CheckpointError(
-            f"{driver.rd.checkpoints} is empty, but this run wrote checkpoints there: its "
-            f"progress is lost. Start again with --overwrite (or delete "
-            f"{driver.rd.checkpoints} to restart chunk {c} from update 0)"
+            f"{rd.checkpoints} is empty, but this run wrote checkpoints there: its progress "
+            f"is lost. Start again with --overwrite (or delete {rd.checkpoints} to restart "
+            f"chunk {c} from update 0)"
         )
     for step in reversed(steps):
         try:
             meta = ckpt.read_meta(step)
             if meta.get("chunk") != c:
                 return None  # the latest is of a finished chunk: start this one
-            carry, history, meta = ckpt.restore(driver.seg.abstract_carry(inputs), step)
-            return carry, history, meta
+            return ckpt.restore(state.seg.abstract_carry(inputs), step)
         except CheckpointError as exc:
             earlier = [s for s in steps if s < step]
             print(
                 f"jaxrl: warning: {exc} Falling back to "
                 + (f"checkpoint {earlier[-1]}." if earlier else "the start of the chunk."),
-                file=driver.stream,
+                file=state.stream,
             )
-            if driver.main:  # (one process renames; the others see it after the barrier)
+            if state.main:  # (one process renames; the others see it after the barrier)
                 ckpt.set_aside(step)
-            driver._sync(f"set aside checkpoint {step}")
-    if driver.rd.finished_chunks() or c == 0:
+            state.sync(f"set aside checkpoint {step}")
+    if rd.finished_chunks() or c == 0:
         return None
-    raise CheckpointError(f"No readable checkpoint of chunk {c} in {driver.rd.checkpoints}")
+    raise CheckpointError(f"No readable checkpoint of chunk {c} in {rd.checkpoints}")
 
 
-__all__ = ["check_fingerprint", "checkpointer", "restore_chunk"]
+__all__ = ["check_fingerprint", "open_checkpointer", "restore_chunk"]

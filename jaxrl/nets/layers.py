@@ -46,8 +46,6 @@ def orthogonal(scale: float = np.sqrt(2.0)) -> nn.initializers.Initializer:
     return init
 
 
-_orthogonal = orthogonal
-
 ACTIVATIONS: dict[str, Activation] = {
     "tanh": nn.tanh,
     "relu": nn.relu,
@@ -78,7 +76,7 @@ class MLP(nn.Module):
     def __call__(self, x: jax.Array) -> jax.Array:
         x = x.reshape(x.shape[:-1] + (-1,)) if x.ndim else x[None]
         for width in self.hidden:
-            x = nn.Dense(width, kernel_init=_orthogonal())(x)
+            x = nn.Dense(width, kernel_init=orthogonal())(x)
             if self.layer_norm:
                 x = nn.LayerNorm()(x)
             x = activation_fn(self.activation)(x)
@@ -100,9 +98,9 @@ class CNN(nn.Module):
         batch_shape = x.shape[:-3]
         x = x.reshape((-1,) + x.shape[-3:]).astype(jnp.float32)
         for c, k, s in zip(self.channels, self.kernel_sizes, self.strides, strict=True):
-            x = act(nn.Conv(c, (k, k), (s, s), kernel_init=_orthogonal())(x))
+            x = act(nn.Conv(c, (k, k), (s, s), kernel_init=orthogonal())(x))
         x = x.reshape((x.shape[0], -1))
-        x = act(nn.Dense(self.dense, kernel_init=_orthogonal())(x))
+        x = act(nn.Dense(self.dense, kernel_init=orthogonal())(x))
         return x.reshape(batch_shape + (self.dense,))
 
 

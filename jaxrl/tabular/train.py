@@ -34,6 +34,7 @@ import jax
 import jax.numpy as jnp
 
 from envs.core import Environment
+from jaxrl.algorithms import Act, acting_params
 from jaxrl.returns import discounted_sum
 from jaxrl.tabular import updates
 from jaxrl.tabular.config import TabularConfig
@@ -48,7 +49,7 @@ from jaxrl.tabular.learner import (
     step_size,
 )
 from jaxrl.tabular.policies import behaviour_probs, sample_action
-from jaxrl.training import Program, Trainer
+from jaxrl.training import Metrics, Program, Trainer
 
 
 @flax.struct.dataclass
@@ -155,7 +156,7 @@ def _mc_learn(spec: Spec, ep: _Episode) -> Tables:
     return ep.tables.replace(v=v, n=None if ep.tables.n is None else n)
 
 
-def run_episode(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, dict[str, jax.Array]]:
+def run_episode(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, Metrics]:
     """One training episode (the ``update`` of episode mode)."""
     key, k_reset, k_act, k_steps = jax.random.split(carry.key, 4)
     s0, env_state = spec.env.reset(k_reset, spec.env_params)
@@ -168,9 +169,16 @@ def run_episode(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, dict[str
         trace = _Trace(jnp.zeros(T, jnp.int32), jnp.zeros(T, dtype), jnp.ones(T, dtype))
     false = jnp.zeros((), bool)
     ep = _Episode(
-        carry.tables, env_state, s0, a0, jnp.zeros((), jnp.int32), false, false,
-        jnp.zeros((), spec.gamma.dtype), trace,
-    )  # fmt: skip
+        tables=carry.tables,
+        env_state=env_state,
+        s=s0,
+        a=a0,
+        t=jnp.zeros((), jnp.int32),
+        done=false,
+        truncated=false,
+        ret=jnp.zeros((), spec.gamma.dtype),
+        trace=trace,
+    )
     ep = jax.lax.while_loop(lambda e: ~e.done, functools.partial(_episode_chunk, spec, k_steps), ep)
     tables = _mc_learn(spec, ep) if trace is not None else plan_tables(spec, ep.tables)
     env_steps = carry.env_steps + ep.t
@@ -201,9 +209,15 @@ def _stream_body(spec: Spec, key: jax.Array, state: _StreamSteps, i: jax.Array) 
     k_step = jax.random.fold_in(key, i)
     k_reset, k_step = jax.random.split(k_step)
     tables, env_state, tr, a_next = env_step(
-        spec, tables, stream.env_state, stream.obs, stream.action, stream.episode_length, k_step,
-        jnp.ones((), bool),
-    )  # fmt: skip
+        spec,
+        tables,
+        stream.env_state,
+        s=stream.obs,
+        a=stream.action,
+        t=stream.episode_length,
+        key=k_step,
+        active=jnp.ones((), bool),
+    )
     done = tr.terminated | tr.truncated
     ret = stream.episode_return + tr.reward
     length = stream.episode_length + 1
@@ -244,7 +258,7 @@ def init_stream(spec: Spec, tables: Tables, key: jax.Array) -> Stream:
     )
 
 
-def run_steps(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, dict[str, jax.Array]]:
+def run_steps(spec: Spec, carry: TabularCarry) -> tuple[TabularCarry, Metrics]:
     """``steps_per_update`` steps of the continuing stream (the ``update`` of step mode)."""
     key, k_steps = jax.random.split(carry.key)
     zero = jnp.zeros((), spec.gamma.dtype)
@@ -295,7 +309,7 @@ def tabular_params(carry: TabularCarry) -> Tables:
     return carry.tables
 
 
-def finalize(spec: Spec, carry: TabularCarry, metrics: dict[str, jax.Array]) -> TabularResult:
+def finalize(spec: Spec, carry: TabularCarry, metrics: Metrics) -> TabularResult:
     t = carry.tables
     q = action_values(spec, t)
     v = t.v if spec.config.is_prediction else jnp.max(q, axis=-1)
@@ -340,7 +354,7 @@ def _q_rows(spec: Spec, tables_or_q: Any, obs: jax.Array) -> jax.Array:
     return jnp.asarray(q)[obs]
 
 
-def make_policy(config: TabularConfig, env: Environment, env_params: Any = None):
+def make_policy(config: TabularConfig, env: Environment, env_params: Any = None) -> Act:
     """``act(carry_or_params, obs, key=None) -> action`` of a tabular learner.
 
     ``carry_or_params``: a :class:`TabularCarry`, its :class:`Tables` (``trainer.params``), a
@@ -354,11 +368,10 @@ def make_policy(config: TabularConfig, env: Environment, env_params: Any = None)
     sample = jnp.vectorize(sample_action, signature="(a),()->()")
 
     def act(carry_or_params: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
-        source = carry_or_params
-        if isinstance(source, TabularCarry):
-            source = source.tables
-        elif isinstance(source, TabularResult):
-            source = source.q
+        if isinstance(carry_or_params, TabularResult):
+            source = carry_or_params.q
+        else:
+            source = acting_params(carry_or_params, TabularCarry, tabular_params)
         obs = jnp.asarray(obs, jnp.int32)
         if spec.config.is_prediction:
             probs = spec.policy[obs]  # [..., A]

@@ -22,16 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxrl.workflow.runs import (
-    INDEX_COLUMNS,
-    RunDir,
-    atomic_write,
-    final_scores,
-    format_value,
-    iqm_ci,
-)
+from jaxrl.workflow.atomic_io import atomic_write
+from jaxrl.workflow.run_dir import RunDir
 from jaxrl.workflow.stats import aggregate, bootstrap_ci
-from jaxrl.workflow.summary import no_usable_runs
+from jaxrl.workflow.summary import INDEX_COLUMNS, final_scores, format_value, iqm_ci, no_usable_runs
 
 
 def _smooth(y: np.ndarray, window: int) -> np.ndarray:
@@ -235,12 +229,18 @@ def plot_runs(
         if ok:
             centre, lo, hi = np.asarray([_bar(bars[i][1], kind) for i in ok]).T
             err = np.stack([np.maximum(centre - lo, 0), np.maximum(hi - centre, 0)])
-            ax.barh(pos[ok], centre, xerr=np.nan_to_num(err), capsize=3, color="C0",
-                    alpha=0.8)  # fmt: skip
+            ax.barh(pos[ok], centre, xerr=np.nan_to_num(err), capsize=3, color="C0", alpha=0.8)
         for i, (_, _, why) in enumerate(bars):
             if why is not None:  # (a text where the bar would be)
-                ax.text(0.02, i, why, transform=ax.get_yaxis_transform(), va="center",
-                        fontsize=8, color="0.3")  # fmt: skip
+                ax.text(
+                    0.02,
+                    i,
+                    why,
+                    transform=ax.get_yaxis_transform(),
+                    va="center",
+                    fontsize=8,
+                    color="0.3",
+                )
         if not bars:
             _say(ax, _nothing(bars, metric))
     if bars:

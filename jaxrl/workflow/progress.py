@@ -106,9 +106,14 @@ class Progress:
             if self._use_bar and self._bar is None:
                 from tqdm.auto import tqdm
 
-                self._bar = tqdm(total=self.total, initial=self.done, unit="upd",
-                                 file=self.stream, dynamic_ncols=True,
-                                 bar_format=_BAR_FORMAT)  # fmt: skip
+                self._bar = tqdm(
+                    total=self.total,
+                    initial=self.done,
+                    unit="upd",
+                    file=self.stream,
+                    dynamic_ncols=True,
+                    bar_format=_BAR_FORMAT,
+                )
 
     def finish_chunk(self) -> None:
         with self._lock:
@@ -119,8 +124,11 @@ class Progress:
 
     def __call__(self, updates_done: Any, env_steps: Any, episode_return: Any) -> None:
         """Called from the program (arrays) or the host (numbers)."""
-        self.report(int(np.asarray(updates_done)), float(np.asarray(env_steps)),
-                    float(np.asarray(episode_return)))  # fmt: skip
+        self.report(
+            int(np.asarray(updates_done)),
+            float(np.asarray(env_steps)),
+            float(np.asarray(episode_return)),
+        )
 
     def report(self, updates_done: int, mean_env_steps: float, episode_return: float) -> None:
         """``updates_done`` in the current chunk; ``mean_env_steps`` per run of the chunk."""
@@ -161,8 +169,11 @@ class Progress:
         chunk closes (``closing``), so that its rate covers that chunk's checkpoints too."""
         self.done, self.env_steps = done, env_steps
         sps, eta = self.steps_per_second(), self.eta_seconds()
-        fields = {"steps": _si(env_steps), "steps/s": _si(sps) if sps == sps else "-",
-                  "return": f"{self.episode_return:.4g}"}  # fmt: skip
+        fields = {
+            "steps": _si(env_steps),
+            "steps/s": _si(sps) if sps == sps else "-",
+            "return": f"{self.episode_return:.4g}",
+        }
         if eta == eta and done < self.total:
             fields["eta"] = time.strftime("%H:%M:%S", time.gmtime(eta))
         if self._bar is not None:
@@ -191,8 +202,13 @@ class CompileTicker:
     """``with CompileTicker(stream, "compiling"):`` prints ``compiling... 12s`` on ``stream``
     every ``every_s`` seconds (in place on a terminal) until the block ends, then the total."""
 
-    def __init__(self, stream: TextIO | None = None, label: str = "compiling",
-                 every_s: float = 5.0, enabled: bool = True):  # fmt: skip
+    def __init__(
+        self,
+        stream: TextIO | None = None,
+        label: str = "compiling",
+        every_s: float = 5.0,
+        enabled: bool = True,
+    ):
         self.stream = stream or sys.stderr
         self.label, self.every_s, self.enabled = label, every_s, enabled
         self._stop = threading.Event()
@@ -204,8 +220,12 @@ class CompileTicker:
         interval = 1.0 if self._tty else self.every_s
         while not self._stop.wait(interval):
             text = f"[jaxrl] {self.label}... {time.perf_counter() - t0:.0f}s"
-            print(f"\r{text}" if self._tty else text, end="" if self._tty else "\n",
-                  file=self.stream, flush=True)  # fmt: skip
+            print(
+                f"\r{text}" if self._tty else text,
+                end="" if self._tty else "\n",
+                file=self.stream,
+                flush=True,
+            )
 
     def __enter__(self) -> CompileTicker:
         self._t0 = time.perf_counter()
@@ -221,8 +241,11 @@ class CompileTicker:
             self._stop.set()
             self._thread.join()
             end = "\n" if self._tty else ""
-            print(f"{end}[jaxrl] {self.label}: done in {self.seconds:.1f}s", file=self.stream,
-                  flush=True)  # fmt: skip
+            print(
+                f"{end}[jaxrl] {self.label}: done in {self.seconds:.1f}s",
+                file=self.stream,
+                flush=True,
+            )
 
 
 class TensorBoardLogger:

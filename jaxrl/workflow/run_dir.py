@@ -33,6 +33,10 @@ from typing import Any
 
 import numpy as np
 
+from jaxrl.workflow.atomic_io import atomic_write, load_npz, save_npz, write_json
+from jaxrl.workflow.metrics_csv import read_csv
+from jaxrl.workflow.spec import load_config_file
+
 MARKER = ".jaxrl-run"
 LOCK = ".jaxrl-lock"
 
@@ -57,7 +61,7 @@ ENTRIES: dict[str, bool | str] = {
 
 
 def _is_temp(name: str, pattern: str) -> bool:
-    """A temporary file of :func:`jaxrl.workflow.runs.atomic_open` for a name matching ``pattern``."""
+    """A temporary file of :func:`jaxrl.workflow.atomic_io.atomic_open` for a name matching ``pattern``."""
     m = re.fullmatch(r"\.(.+)\.[^.]+\.tmp", name)
     return bool(m and re.fullmatch(pattern, m.group(1)))
 
@@ -108,7 +112,6 @@ class RunDir:
 
     def write_marker(self) -> dict[str, Any]:
         from jaxrl import __version__
-        from jaxrl.workflow.runs import write_json
 
         data = {
             "jaxrl_run": 1,
@@ -174,23 +177,17 @@ class RunDir:
 
     # -- readers and writers ---------------------------------------------------------------
     def read_spec(self) -> dict[str, Any]:
-        from jaxrl.workflow.runs import load_config_file
-
         if not self.config.is_file():
             raise ValueError(f"{self.path} is not a jaxrl run directory (no config.yaml)")
         return load_config_file(self.config)
 
     def write_spec(self, spec: Any) -> None:
-        from jaxrl.workflow.runs import atomic_write
-
         atomic_write(self.config, spec.to_yaml())
 
     def write_metrics(self, columns: Mapping[str, np.ndarray], parquet: bool = True) -> None:
         """The finished table as ``metrics.npz`` (and ``metrics.parquet`` with pyarrow);
-        ``metrics.csv`` is written while the run goes (:class:`jaxrl.workflow.runs.MetricsLog`)."""
+        ``metrics.csv`` is written while the run goes (:class:`jaxrl.workflow.metrics_csv.MetricsLog`)."""
         import io
-
-        from jaxrl.workflow.runs import atomic_write, save_npz
 
         save_npz(self.metrics_npz, columns)
         if parquet:
@@ -205,8 +202,6 @@ class RunDir:
 
     def read_metrics(self) -> dict[str, np.ndarray]:
         """The finished table, or the rows written so far by a running or stopped run."""
-        from jaxrl.workflow.runs import load_npz, read_csv
-
         if self.metrics_npz.is_file():
             return load_npz(self.metrics_npz)
         if self.metrics_csv.is_file():

@@ -24,12 +24,20 @@ from jaxrl.workflow.stats import aggregate
 INDEX_COLUMNS = ("config", "seed", "update")
 
 
-def _plain(value: Any) -> Any:
+def plain(value: Any) -> Any:
+    """A value as plain YAML/JSON data (tuples and arrays -> lists, NumPy scalars -> Python);
+    anything else is a ``ValueError``."""
     if isinstance(value, np.ndarray):
-        return value.tolist()
+        return plain(value.tolist())
     if isinstance(value, np.generic):
         return value.item()
-    return value
+    if isinstance(value, (tuple, list)):
+        return [plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (str, int, float, bool, type(None))):
+        return value
+    raise ValueError(f"Cannot store {value!r} ({type(value).__name__}) in a run config")
 
 
 def _point_column(points: list[tuple], j: int) -> np.ndarray:
@@ -223,7 +231,7 @@ def summarize(
         first = int(np.argmax(config == c))
         row = {
             "config": int(c),
-            **{n: _plain(np.asarray(columns[n])[first]) for n in grid_names},
+            **{n: plain(np.asarray(columns[n])[first]) for n in grid_names},
             "num_seeds": int(seeds.size),
             "finished": int(np.sum(~np.isnan(scores[i]))),
             "diverged": int(diverged[i].sum()),
@@ -312,6 +320,7 @@ __all__ = [
     "iqm_ci",
     "last_values",
     "no_usable_runs",
+    "plain",
     "sort_rows",
     "summarize",
     "tidy_metrics",

@@ -43,9 +43,7 @@ from jaxrl.agents.off_policy.config import OffPolicyConfig
 from jaxrl.agents.spaces import encode_obs, obs_shape
 from jaxrl.replay import ReplayBuffer, Transition, add_batch, init_buffer, sample
 from jaxrl.running_stats import RunningStats, init_stats, normalize, update_stats
-from jaxrl.training import Program, Trainer
-
-Metrics = dict[str, jax.Array]
+from jaxrl.training import Metrics, Program, Trainer
 
 
 class OffPolicyAgent(NamedTuple):

@@ -29,6 +29,7 @@ import optax
 
 from envs.core import Environment
 from envs.spaces import Space
+from jaxrl.agents.on_policy.advantages import gae
 from jaxrl.agents.on_policy.config import (
     RolloutBudget,
     check_common_fields,
@@ -44,17 +45,12 @@ from jaxrl.agents.on_policy.loop import (
 )
 from jaxrl.agents.on_policy.rollout import Trajectory, flatten_steps
 from jaxrl.agents.on_policy.sgd import gradient_step, sgd_epochs
-from jaxrl.agents.on_policy.targets import gae
 from jaxrl.agents.optim import make_optimizer
 from jaxrl.agents.spaces import encoded_obs_shape
 from jaxrl.config import check_range, document_fields
 from jaxrl.losses import normalize_advantages, value_loss
 from jaxrl.nets import ActorCritic, actor_critic_for
-
-Metrics = dict[str, jax.Array]
-
-# The carry of A2C and PPO. Trained parameters: ``params`` (with ``obs_stats``).
-ActorCriticState = OnPolicyState
+from jaxrl.training import Metrics
 
 
 class Batch(NamedTuple):
@@ -222,7 +218,6 @@ def sgd_rule(loss: Loss, minibatches: bool = True) -> UpdateRule:
         if not minibatches:
             data = (batch, key) if keyed else batch
             return gradient_step(loss_fn, optimizer, params, opt_state, data, axis)
-        epochs, num_minibatches = config.update_epochs, config.num_minibatches
         return sgd_epochs(
             key,
             params,
@@ -230,9 +225,9 @@ def sgd_rule(loss: Loss, minibatches: bool = True) -> UpdateRule:
             batch,
             loss_fn,
             optimizer,
-            epochs,
-            num_minibatches,
-            axis,
+            epochs=config.update_epochs,
+            num_minibatches=config.num_minibatches,
+            axis_name=axis,
             minibatch_keys=keyed,
         )
 
@@ -310,7 +305,6 @@ def actor_critic_agent(
 
 __all__ = [
     "ActorCriticConfig",
-    "ActorCriticState",
     "Batch",
     "Loss",
     "PolicyTerm",

@@ -36,6 +36,7 @@ import optax
 
 from envs.core import Environment
 from envs.wrappers import VecEnv
+from jaxrl.agents.on_policy.advantages import first_episode_mask
 from jaxrl.agents.on_policy.parallel import pmean, psum, replica_key, update_obs_stats
 from jaxrl.agents.on_policy.rollout import (
     ActFn,
@@ -45,12 +46,10 @@ from jaxrl.agents.on_policy.rollout import (
     reset,
     rollout,
 )
-from jaxrl.agents.on_policy.targets import first_episode_mask
 from jaxrl.agents.spaces import encode_obs, env_action
+from jaxrl.algorithms import Act, acting_params
 from jaxrl.running_stats import RunningStats, init_stats, normalize
-from jaxrl.training import Program, Trainer
-
-Metrics = dict[str, jax.Array]
+from jaxrl.training import Metrics, Program, Trainer
 
 
 @flax.struct.dataclass
@@ -261,7 +260,7 @@ def make_on_policy_policy(
     config: Any,
     env: Environment,
     env_params: Any = None,
-) -> Callable[[Any, jax.Array, jax.Array | None], jax.Array]:
+) -> Act:
     """``act(carry_or_params, obs, key=None) -> action`` of ``build(config, env, env_params)``.
 
     ``carry_or_params`` is a training carry or ``Trainer.params(carry)`` (only when
@@ -271,50 +270,19 @@ def make_on_policy_policy(
     env_params = env.default_params if env_params is None else env_params
     agent = build(config, env, env_params)
     obs_space, act_space = env.observation_space(env_params), env.action_space(env_params)
+    carry_required = (
+        "normalize_observations=True (the carry holds obs_stats)"
+        if agent.normalize_observations
+        else None
+    )
 
     def act(carry_or_params: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
-        if isinstance(carry_or_params, agent.carry_type):
-            params, norm = agent.params(carry_or_params), _normalizer(agent, carry_or_params)
-        elif agent.normalize_observations:
-            raise ValueError(
-                "normalize_observations=True: pass the whole carry (it holds obs_stats), "
-                "not only its params"
-            )
-        else:
-            params, norm = carry_or_params, _normalizer(agent, None)
+        params = acting_params(carry_or_params, agent.carry_type, agent.params, carry_required)
+        norm = _normalizer(agent, carry_or_params)  # a carry whenever it normalises
         action = agent.select(params, norm(encode_obs(obs_space, obs)), key)
         return env_action(act_space, action)
 
     return act
-
-
-def on_policy_learner(
-    build: Callable[[Any, Environment, Any], OnPolicyAgent], name: str, policy_doc: str
-) -> tuple[Callable[..., Trainer], Callable[..., Callable[..., jax.Array]]]:
-    """A learner module's ``(make_train, make_policy)``, both ``(config, env, env_params=None)``:
-    :func:`make_on_policy_train` and :func:`make_on_policy_policy` of the agent
-    ``build(config, env, env_params)``. ``name`` and ``policy_doc`` (what ``key`` and
-    ``carry_or_params`` mean for this learner) go into their docstrings; they report the
-    module of ``build`` as theirs."""
-
-    def make_train(config: Any, env: Environment, env_params: Any = None) -> Trainer:
-        return make_on_policy_train(build, config, env, env_params)
-
-    def make_policy(
-        config: Any, env: Environment, env_params: Any = None
-    ) -> Callable[[Any, jax.Array, jax.Array | None], jax.Array]:
-        return make_on_policy_policy(build, config, env, env_params)
-
-    make_train.__doc__ = (
-        f"{name} on the base env ``env`` (wrapped here with AutoReset/EpisodeStatistics/"
-        f"VecEnv): :func:`~jaxrl.agents.on_policy.make_on_policy_train` of ``{build.__name__}``."
-    )
-    make_policy.__doc__ = (
-        f"``act(carry_or_params, obs, key=None) -> action`` of {name}: {policy_doc}"
-    )
-    for fn in (make_train, make_policy):
-        fn.__module__, fn.__qualname__ = build.__module__, fn.__name__
-    return make_train, make_policy
 
 
 __all__ = [
@@ -324,6 +292,5 @@ __all__ = [
     "learn_from_batch",
     "make_on_policy_policy",
     "make_on_policy_train",
-    "on_policy_learner",
     "state_params",
 ]

@@ -13,7 +13,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from jaxrl.running_stats import RunningStats, update_stats
+from jaxrl.running_stats import RunningStats, merge_moments, update_stats
 
 
 def pmean(x: Any, axis_name: str | None) -> Any:
@@ -40,11 +40,7 @@ def update_obs_stats(stats: RunningStats, obs: jax.Array, axis_name: str | None)
     b_mean = jax.lax.pmean(jnp.mean(batch, axis=0), axis_name)
     b_var = jax.lax.pmean(jnp.mean((batch - b_mean) ** 2, axis=0), axis_name)
     b_count = jax.lax.psum(jnp.asarray(batch.shape[0], jnp.float32), axis_name)
-    total = stats.count + b_count
-    delta = b_mean - stats.mean
-    mean = stats.mean + delta * b_count / total
-    m2 = stats.var * stats.count + b_var * b_count + delta**2 * stats.count * b_count / total
-    return RunningStats(mean=mean, var=m2 / total, count=total)
+    return merge_moments(stats, b_mean, b_var, b_count)
 
 
 __all__ = ["pmean", "psum", "replica_key", "update_obs_stats"]

@@ -18,8 +18,8 @@ import optax
 
 from jaxrl.agents.on_policy.parallel import pmean
 from jaxrl.agents.optim import apply_gradients
+from jaxrl.training import Metrics
 
-Metrics = dict[str, jax.Array]
 LossFn = Callable[[Any, Any], tuple[jax.Array, Metrics]]  # (params, batch) -> (loss, metrics)
 
 
@@ -46,6 +46,7 @@ def sgd_epochs(
     batch: Any,
     loss_fn: LossFn,
     optimizer: optax.GradientTransformation,
+    *,
     epochs: int,
     num_minibatches: int,
     axis_name: str | None = None,

@@ -181,16 +181,18 @@ def fit_plan(
             break
         needs = [_memory_need(c) for c in compiled]
         if any(n is None for n in needs):  # no memory analysis here: keep the chunk
-            log.warning("No memory analysis on this backend; keeping chunk_size %d",
-                        plan.chunk_size)  # fmt: skip
+            log.warning(
+                "No memory analysis on this backend; keeping chunk_size %d", plan.chunk_size
+            )
             break
         need, free = max(needs), memory_fraction * _device_memory(local[0])
         if need <= free or need <= 0:
             break
         per_run = need * n_dev / plan.chunk_size  # (need: bytes per device)
         fit = min(_round_up(max(1, int(free * n_dev // per_run)), n_dev), plan.chunk_size // 2)
-        log.debug("Chunk of %d runs needs %d bytes (free %d): trying %d",
-                  plan.chunk_size, need, free, fit)  # fmt: skip
+        log.debug(
+            "Chunk of %d runs needs %d bytes (free %d): trying %d", plan.chunk_size, need, free, fit
+        )
         plan = dataclasses.replace(plan, chunk_size=max(n_dev, fit))
     return plan, compiled
 
@@ -406,8 +408,10 @@ def run_sweep(
       on_chunk: called with ``(chunk_index, ChunkOutput)`` after each chunk (e.g. to save it).
     """
     if completed and chunk_size is None:
-        raise ValueError("completed chunks need the chunk_size they were run with (chunk "
-                         "indices depend on it); pass chunk_size")  # fmt: skip
+        raise ValueError(
+            "completed chunks need the chunk_size they were run with (chunk "
+            "indices depend on it); pass chunk_size"
+        )
     plan = plan_sweep(fn, grid, num_seeds, base_seed, chunk_size or 1 << 62, devices)
     sharding = batch_sharding(devices)
     programs = _programs(fn, plan)

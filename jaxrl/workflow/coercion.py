@@ -14,7 +14,7 @@ import typing
 from collections.abc import Mapping, Sequence
 from typing import Annotated, Any, Literal
 
-from jaxrl.workflow.runs import plain
+from jaxrl.workflow.summary import plain
 
 
 def _integral(token: str, default: Any) -> Any:

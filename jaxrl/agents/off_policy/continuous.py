@@ -1,5 +1,5 @@
-"""What the actor-critic agents (DDPG, TD3, SAC) share: networks, initialisation, critic step,
-and their trainer and policy.
+"""The continuous-control core of the off-policy actor-critic agents (DDPG, TD3, SAC):
+networks, initialisation, critic step, and their trainer and policy.
 
 Each trains an actor (:class:`~jaxrl.nets.qnets.DeterministicActor` or
 :class:`~jaxrl.nets.qnets.GaussianActor`, actions in ``[-1, 1]``) and ``num_critics``
@@ -7,8 +7,8 @@ Q-functions stacked in one :class:`~jaxrl.nets.qnets.CriticEnsemble`, each with 
 (:func:`~jaxrl.agents.optim.make_optimizer`). The critics regress onto a fixed TD target by
 :func:`critic_update`; the agents differ in the target, the actor loss and the schedules.
 Each acts through one ``select(params, obs, key)`` (:data:`Select`): greedy without a key,
-exploring with one, both in training (:func:`make_trainer`) and evaluation
-(:func:`make_policy`).
+exploring with one, both in training (:func:`make_continuous_train`) and evaluation
+(:func:`make_continuous_policy`).
 """
 
 from __future__ import annotations
@@ -24,14 +24,15 @@ import optax
 
 from envs.core import Environment
 from envs.spaces import Box
-from jaxrl.agents.off_policy.act import make_act
 from jaxrl.agents.off_policy.config import OffPolicyConfig
 from jaxrl.agents.off_policy.loop import OffPolicyAgent, make_off_policy_train
+from jaxrl.agents.off_policy.policy import make_off_policy_policy
 from jaxrl.agents.optim import apply_gradients, make_optimizer
 from jaxrl.agents.spaces import check_action_space, obs_shape
+from jaxrl.algorithms import Act
 from jaxrl.nets.qnets import CriticEnsemble
 from jaxrl.replay import Transition
-from jaxrl.training import Trainer
+from jaxrl.training import Metrics, Trainer
 
 
 class ActorCriticParams(NamedTuple):
@@ -122,14 +123,14 @@ def trainable_params(state: Any) -> ActorCriticParams:
 
 
 class AgentParts(NamedTuple):
-    """An actor-critic agent's functions for one config (see :func:`make_trainer`)."""
+    """An actor-critic agent's functions for one config (see :func:`make_continuous_train`)."""
 
     init: Callable[[jax.Array], Any]
-    learn: Callable[[Any, Transition, jax.Array], tuple[Any, dict[str, jax.Array]]]
+    learn: Callable[[Any, Transition, jax.Array], tuple[Any, Metrics]]
     select: Select
 
 
-def make_trainer(
+def make_continuous_train(
     config: OffPolicyConfig,
     env: Environment,
     env_params: Any,
@@ -152,16 +153,18 @@ def _agent(parts: Callable[[OffPolicyConfig], AgentParts], config: OffPolicyConf
     )
 
 
-def make_policy(config: OffPolicyConfig, env: Environment, env_params: Any, select: Select):
-    """:func:`~jaxrl.agents.off_policy.make_act` with ``select``: ``act(params_or_carry, obs,
-    key=None)`` on the base env; params: ``Trainer.params(carry)`` (an
-    :class:`ActorCriticParams`)."""
-    return make_act(config, env, env_params, trainable_params, select)
+def make_continuous_policy(
+    config: OffPolicyConfig, env: Environment, env_params: Any, select: Select
+) -> Act:
+    """:func:`~jaxrl.agents.off_policy.make_off_policy_policy` with ``select``:
+    ``act(carry_or_params, obs, key=None)`` on the base env; params: ``Trainer.params(carry)``
+    (an :class:`ActorCriticParams`)."""
+    return make_off_policy_policy(config, env, env_params, trainable_params, select)
 
 
 def explore(
     select: Select, state: Any, obs: jax.Array, key: jax.Array, env_steps: jax.Array
-) -> tuple[jax.Array, dict[str, jax.Array]]:
+) -> tuple[jax.Array, Metrics]:
     """:class:`~jaxrl.agents.off_policy.OffPolicyAgent`'s ``explore``: ``select`` with the
     state's :func:`trainable_params` and ``key`` (no schedule, no metrics)."""
     del env_steps
@@ -177,8 +180,8 @@ __all__ = [
     "critic_update",
     "explore",
     "init_params",
+    "make_continuous_policy",
+    "make_continuous_train",
     "make_nets",
-    "make_policy",
-    "make_trainer",
     "trainable_params",
 ]

@@ -1,4 +1,4 @@
-"""The evaluation policy of the off-policy agents: :func:`make_act`.
+"""The evaluation policy of the off-policy agents: :func:`make_off_policy_policy`.
 
 It encodes (and, given the training carry, normalises) raw env observations the way the
 loop did, lets the agent pick actions, and maps continuous ones from the agents' ``[-1, 1]``
@@ -18,17 +18,18 @@ from envs.spaces import Box
 from jaxrl.agents.off_policy.config import OffPolicyConfig
 from jaxrl.agents.off_policy.loop import OffPolicyCarry
 from jaxrl.agents.spaces import encode_obs
+from jaxrl.algorithms import Act, acting_params
 from jaxrl.running_stats import normalize
 
 
-def make_act(
+def make_off_policy_policy(
     config: OffPolicyConfig,
     env: Environment,
     env_params: Any,
     params: Callable[[Any], Any],
     select: Callable[[Any, jax.Array, jax.Array | None], jax.Array],
-) -> Callable[[Any, jax.Array, jax.Array | None], jax.Array]:
-    """Evaluation policy ``act(params_or_carry, obs, key=None) -> action`` on the base env.
+) -> Act:
+    """Evaluation policy ``act(carry_or_params, obs, key=None) -> action`` on the base env.
 
     ``params(learner)`` gives the agent's trainable parameters (as ``OffPolicyAgent.params``);
     ``select(params, obs, key)`` picks actions from encoded (and normalised) observations;
@@ -39,20 +40,20 @@ def make_act(
     """
     space = env.action_space(env_params)
     obs_space = env.observation_space(env_params)
+    carry_required = (
+        "normalize_observations=True (the carry holds the running observation statistics)"
+        if config.normalize_observations
+        else None
+    )
 
-    def act(params_or_carry: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
+    def carry_params(carry: OffPolicyCarry) -> Any:
+        return params(carry.learner)
+
+    def act(carry_or_params: Any, obs: jax.Array, key: jax.Array | None = None) -> jax.Array:
+        trained = acting_params(carry_or_params, OffPolicyCarry, carry_params, carry_required)
         obs = encode_obs(obs_space, obs)
-        if isinstance(params_or_carry, OffPolicyCarry):
-            trained = params(params_or_carry.learner)
-            if config.normalize_observations:
-                obs = normalize(params_or_carry.obs_stats, obs)
-        elif config.normalize_observations:
-            raise ValueError(
-                "normalize_observations=True: pass the training carry (it holds the running "
-                "observation statistics), not bare params"
-            )
-        else:
-            trained = params_or_carry
+        if config.normalize_observations:  # then carry_or_params is the carry
+            obs = normalize(carry_or_params.obs_stats, obs)
         action = select(trained, obs, key)
         if isinstance(space, Box):
             low = jnp.asarray(space.low, jnp.float32)
@@ -63,4 +64,4 @@ def make_act(
     return act
 
 
-__all__ = ["make_act"]
+__all__ = ["make_off_policy_policy"]
