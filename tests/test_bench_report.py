@@ -174,7 +174,7 @@ def test_quick_report_runs_every_light_section_on_cpu(tmp_path, sections, monkey
 
 
 def test_light_halves_and_mjx_cover_every_section():
-    covered = ",".join(LIGHT).split(",") + MJX.split(",") + ["dp_solvers"]
+    covered = ",".join(LIGHT).split(",") + MJX.split(",") + ["dp_solvers", "dp_amg"]
     assert sorted(covered) == sorted(s.name for s in gr.SECTIONS)
 
 

@@ -33,13 +33,16 @@ def test_only_subfolders_and_the_shared_cli_at_the_top():
 
 
 def test_every_script_parses_arguments_one_way():
-    """No tyro, no bare ArgumentParser outside experiments.cli (the GPU report's own parser
-    is kept as it is); every ``main`` takes ``argv``."""
+    """No tyro, no bare ArgumentParser outside experiments.cli (the GPU report's and the table
+    renderer's own parsers are kept: neither writes results under ``--out``); every ``main``
+    takes ``argv``."""
     for path in scripts():
         rel = path.relative_to(ROOT).as_posix()
         text = path.read_text()
         assert "tyro" not in text, rel
-        if rel not in ("experiments/cli.py", "experiments/bench/gpu_report.py"):
+        own = ("experiments/cli.py", "experiments/bench/gpu_report.py",
+               "experiments/bench/make_tables.py")  # fmt: skip
+        if rel not in own:
             assert "ArgumentParser(" not in text, f"{rel}: use experiments.cli.parser"
         for node in ast.walk(ast.parse(text)):
             if isinstance(node, ast.FunctionDef) and node.name == "main":

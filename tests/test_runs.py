@@ -225,3 +225,20 @@ def test_config_file_formats_and_errors(tmp_path):
             load_config_file(bad)
     with pytest.raises(ValueError, match="does not exist"):
         load_config_file(tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize(
+    "updates, expected",
+    [(100, 5), (97, 5), (60, 3), (1, 1), (21, 3), (40, 2)],
+)
+def test_auto_segment_length_divides_the_run_where_it_can(updates, expected):
+    """About 20 segments; a divisor within 2x of ceil(u / 20) leaves no shorter last
+    segment (one program fewer to compile). 97 is prime: ceil(97 / 20) = 5, remainder 2."""
+    from jaxrl.workflow.build import auto_segment_updates
+
+    k = auto_segment_updates(updates)
+    assert k == expected
+    if updates % k:
+        assert not any(
+            updates % d == 0 for d in range(-(-updates // 20), 2 * -(-updates // 20) + 1)
+        )

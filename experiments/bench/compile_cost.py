@@ -28,7 +28,6 @@ only: pending on a CPU). Writes ``compile_cost.json``.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import os
@@ -231,13 +230,8 @@ def render(js: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> dict | None:
     argv = sys.argv[1:] if argv is None else argv
-    if "--child" in argv:
-        p = argparse.ArgumentParser()
-        p.add_argument("--child")
-        p.add_argument("--out")
-        p.add_argument("--quick", action="store_true")
-        a = p.parse_args(argv)
-        _child(a.child, a.quick)
+    if "--child" in argv:  # a measuring subprocess: ``--child WORKLOAD [--quick]``, internal
+        _child(argv[argv.index("--child") + 1], "--quick" in argv)
         return None
     return section_main(NAME, run, argv)
 

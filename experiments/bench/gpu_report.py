@@ -108,6 +108,9 @@ SECTIONS: tuple[Section, ...] = (
             estimate=True, env=(("XLA_PYTHON_CLIENT_PREALLOCATE", "false"),)),
     Section("dp_solvers", "experiments.bench.dp_solvers", 90,
             "DP solvers to an eps-optimal policy; S = 2^24; sparse vs dense with unroll"),
+    Section("dp_amg", "experiments.bench.dp_amg", 420,
+            "AMG-preconditioned iPI from the uniform policy vs VI / Anderson VI / iPI: 1024^2 and "
+            "4096^2 grids, Garnet, the largest sparse MDP that fits", estimate=True),
     Section("suite", "experiments.bench.suite", 200,
             "classic-control suite, every agent, 16 seeds"),
     Section("mjx_env", "experiments.bench.mjx_env", 180,

@@ -98,6 +98,12 @@ EXPECTED_TARGETS: dict[str, list[tuple[str, str, str]]] = {
         ("workflow_checkpoints", "a checkpoint every segment, % of the fused run", "reported"),
     ],
     "vi_unroll": [("dp_large_dense_numpy", "single large dense MDP vs NumPy", ">= 50x")],
+    "dp_amg": [
+        ("amg_vs_vi_0.999", "1024^2 grid, gamma 0.999: VI time / AMG-iPI time", ">= 10x"),
+        ("amg_vs_vi_0.9999", "1024^2 grid, gamma 0.9999: VI time / AMG-iPI time", ">= 50x"),
+        ("largest_under_30s", "largest sparse MDP that fits, to eps-optimal", "< 30 s"),
+        ("vs_pymdptoolbox", "pymdptoolbox time / AMG-iPI time, S >= 4,096", ">= 100x"),
+    ],
     "dp_solvers": [
         ("sparse_vs_dense", "single sparse S=4096 b=8 sweep vs dense", ">= 10x"),
         ("best_vs_vi_0.999", "grid, gamma 0.999: VI time / best solver", ">= 10x"),
@@ -454,6 +460,7 @@ RENDERERS: dict[str, Callable[[dict], str]] = {
     "suite_robustness": render_suite_robustness,
     "vi_unroll": render_vi_unroll,
     "dp_solvers": render_dp_solvers,
+    "dp_amg": render_rows,
     "test_run": render_test_run,
     "determinism": render_determinism,
 }

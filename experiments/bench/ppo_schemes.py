@@ -49,21 +49,23 @@ def swapped(module, name: str, value) -> Iterator[None]:
 
 
 def lecun_init() -> contextlib.AbstractContextManager:
-    from jaxrl import nets
+    """LeCun normal in every layer: the torso's (``jaxrl.nets.layers``) and the heads'
+    (``jaxrl.nets.heads``), which look ``orthogonal`` up when a network is built."""
+    from jaxrl.nets import heads, layers
 
-    return swapped(nets, "_orthogonal", lambda scale=1.0: nn.initializers.lecun_normal())
+    stack = contextlib.ExitStack()
+    for module in (layers, heads):
+        stack.enter_context(
+            swapped(module, "orthogonal", lambda scale=1.0: nn.initializers.lecun_normal())
+        )
+    return stack
 
 
 def lecun_hidden() -> contextlib.AbstractContextManager:
     """LeCun normal in the hidden (torso) layers only; the heads keep their orthogonal init."""
-    from jaxrl import nets
+    from jaxrl.nets import layers
 
-    orthogonal, torso_gain = nets.orthogonal, float(np.sqrt(2.0))
-
-    def init(scale: float = torso_gain):
-        return nn.initializers.lecun_normal() if scale == torso_gain else orthogonal(scale)
-
-    return swapped(nets, "_orthogonal", init)
+    return swapped(layers, "orthogonal", lambda scale=1.0: nn.initializers.lecun_normal())
 
 
 def per_network_clip() -> contextlib.AbstractContextManager:

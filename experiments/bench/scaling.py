@@ -35,7 +35,7 @@ from experiments import cli
 from experiments.bench.common import with_meta, write_json
 from jaxrl import dp
 from jaxrl.agents import ppo
-from jaxrl.workflow.sweep import _make_batched, config_fn, plan_sweep, run_chunk
+from jaxrl.workflow.sweep import config_fn, make_batched, plan_sweep, run_chunk
 
 try:  # jax >= 0.7 exposes shard_map at the top level
     from jax import shard_map
@@ -62,7 +62,7 @@ def seed_sweep(devices, num_seeds: int, steps: int, repeats: int):
         return metrics["episode_return"]
 
     plan = plan_sweep(final_return, None, num_seeds, chunk_size=num_seeds, devices=devices)
-    batched = _make_batched(final_return, plan.base_seed)
+    batched = make_batched(final_return, plan.base_seed)
     run = lambda: run_chunk(final_return, plan, 0, devices, batched)  # noqa: E731
     run()  # compile
     seconds, out = _median_time(run, repeats)

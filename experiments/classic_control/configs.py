@@ -53,7 +53,7 @@ class SuiteEntry:
 
 def env_steps_budget(config: Any) -> int:
     if isinstance(config, ReinforceConfig):
-        return config.total_episodes * config.max_episode_steps
+        return config.episodes * config.max_episode_steps
     return int(config.total_timesteps)
 
 

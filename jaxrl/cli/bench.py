@@ -17,15 +17,15 @@ import time
 from pathlib import Path
 from typing import Any
 
-from jaxrl.cli.args import TrainRequest
+from jaxrl.cli.options import TrainRequest
 
 
 def time_fused(req: TrainRequest, repeats: int = 3) -> dict[str, Any]:
     """Compile once, then time ``repeats`` calls of ``jit(vmap(trainer))`` per chunk."""
     import jax
 
-    from jaxrl.cli.build import build_sweep
-    from jaxrl.workflow.sweep import _make_batched, config_fn
+    from jaxrl.workflow.build import build_sweep
+    from jaxrl.workflow.sweep import config_fn, make_batched
 
     seg = build_sweep(req.spec, req.config)
     fn = config_fn(seg.make_trainer, seg.base_config)
@@ -34,7 +34,8 @@ def time_fused(req: TrainRequest, repeats: int = 3) -> dict[str, Any]:
     compiled = {}  # one program per structural group
     for x in inputs:
         if x.group not in compiled:
-            batched = _make_batched(fn, req.spec.seed, seg.plan.groups[x.group])
+            point = seg.plan.group_point(x.group)
+            batched = make_batched(fn, req.spec.seed, seg.plan.groups[x.group], point)
             compiled[x.group] = batched.lower(x.seeds, x.hparams).compile()
     compile_s = time.perf_counter() - t0
     times = []

@@ -11,7 +11,6 @@ from pathlib import Path
 from jaxrl.cli.multihost import initialize
 from jaxrl.cli.options import RunOptions
 from jaxrl.cli.preflight import check_writable
-from jaxrl.workflow.build import build_sweep  # noqa: F401  (jaxrl.cli.bench imports it from here)
 
 
 def compile_cache_dir() -> Path:

@@ -215,7 +215,7 @@ def update_env_steps(config: Any, time_limit: int | None) -> tuple[int | None, b
     from jaxrl.agents.reinforce import ReinforceConfig
     from jaxrl.tabular import TabularConfig
 
-    if isinstance(config, TabularConfig) and config.num_steps is None:
+    if isinstance(config, TabularConfig) and config.budget_steps is None:
         return min(config.max_episode_steps, time_limit or config.max_episode_steps), True
     if isinstance(config, ReinforceConfig):
         return config.num_envs * config.rollout_length, False

@@ -60,6 +60,7 @@ def memory_estimate(
     memory: int = 5,
     restart: int = 20,
     evaluation: str | None = None,
+    preconditioner: str | None = None,
 ) -> MemoryEstimate:
     """Estimate the peak memory of building and solving ``batch`` MDPs.
 
@@ -72,6 +73,8 @@ def memory_estimate(
       builder: ``"garnet_sparse"`` / ``"open_grid_sparse"`` to include the builder's peak.
       memory, restart, evaluation: Anderson memory, GMRES restart, policy iteration evaluation
         (default: exact for dense, iterative for sparse) -- as the solvers take them.
+      preconditioner: ``"amg"`` adds the AMG hierarchy, its set-up's sorts and the flexible
+        GMRES basis to ``inexact_policy_iteration`` (and ``policy_evaluation_amg``).
     """
     for name, v in (("num_states", num_states), ("num_actions", num_actions), ("batch", batch)):
         check_positive_int(name, v)
@@ -79,6 +82,7 @@ def memory_estimate(
         check_positive_int("num_successors", num_successors)
     check_choice("solver", solver, SOLVERS)
     check_choice("builder", builder, BUILDERS)
+    check_choice("preconditioner", preconditioner, (None, "amg"))
     f = np.dtype(dtype).itemsize
     S, A, K = int(num_states), int(num_actions), num_successors
     sparse = K is not None
@@ -103,6 +107,8 @@ def memory_estimate(
     if solver == "policy_iteration":
         exact = (not sparse) if evaluation is None else evaluation == "exact"
         extra["policy_iteration"] = (3 * S * S * f if exact else 0) + chain + 4 * vec
+    if preconditioner == "amg":
+        extra[solver] += amg_bytes(S, A, K or S, f, restart)
     solver_bytes = batch * (base + extra[solver])
     build = 0
     if builder == "garnet_sparse":
@@ -114,6 +120,19 @@ def memory_estimate(
     desc = f"{batch} x {kind}, {solver}, {np.dtype(dtype).name}"
     total = model_bytes + max(build, solver_bytes)
     return MemoryEstimate(int(model_bytes), int(build), int(solver_bytes), int(total), desc)
+
+
+def amg_bytes(S: int, A: int, K: int, f: int, restart: int, width: int = 8) -> int:
+    """AMG-preconditioned solves (:mod:`jaxrl.dp.multigrid`): the hierarchy (the finest
+    level's map of ``S (A K + 1)`` entries, coarse levels of ``<= S / 4`` nodes each), the
+    set-up's sort of those entries (about 14 int32 and 3 float arrays of that length live at
+    once), one policy's operators and the flexible GMRES basis ``Z [restart, S]``."""
+    entries = S * (A * K + 1)
+    coarse = S // 3 + 1  # S/4 + S/16 + ... nodes
+    hierarchy = entries * 4 + S * 4 + coarse * (width + 1) * 9 * 4
+    setup = entries * (14 * 4 + 3 * f)
+    operators = entries * f + coarse * (width + 1) * f + 2 * 256**2 * f
+    return hierarchy + max(setup, operators + restart * S * f)
 
 
 def _host_available_bytes() -> int:
@@ -171,6 +190,7 @@ def check_model_memory(model: TabularMDP | SparseMDP, solver: str, **kwargs) -> 
 
 __all__ = [
     "BUILDERS",
+    "amg_bytes",
     "CHECK_ABOVE_BYTES",
     "SOLVERS",
     "MemoryEstimate",

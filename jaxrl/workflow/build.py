@@ -86,8 +86,11 @@ def build_sweep(
 
 
 def auto_segment_updates(num_updates: int, segments: int = 20) -> int:
-    """Updates per segment when none are given: ``segments`` segments per chunk."""
-    return max(1, math.ceil(num_updates / segments))
+    """Updates per segment when none are given: about ``segments`` segments per chunk, the
+    length a divisor of ``num_updates`` where one lies within 2x of ``ceil(num_updates /
+    segments)``, so that no shorter last segment needs a program of its own."""
+    k = max(1, math.ceil(num_updates / segments))
+    return next((d for d in range(k, min(2 * k, num_updates) + 1) if num_updates % d == 0), k)
 
 
 def config_labels(grid: dict[str, tuple]) -> list[str]:

@@ -20,7 +20,7 @@ import jax
 import numpy as np
 
 from jaxrl.algorithms import Act, get_algorithm
-from jaxrl.config import check_positive_int
+from jaxrl.config import check_positive_int, with_numeric
 from jaxrl.evaluate import EvalCarry, evaluate
 from jaxrl.workflow.atomic_io import write_json
 from jaxrl.workflow.build import base_config, build_sweep, make_env, policy_maker
@@ -116,7 +116,8 @@ def _evaluate_chunk(
     static, numeric = run.point_values(runs)
 
     def one(carry, hparams, run_index):
-        cfg = dataclasses.replace(run.config, **static, **hparams)
+        # traced numeric values into the concrete config, no validation under the trace
+        cfg = with_numeric(dataclasses.replace(run.config, **static), hparams)
         act = run.make_policy(cfg, run.env, run.env_params)
         train = _train_carry(carry)
         key = jax.random.fold_in(jax.random.key(seed), run_index)

@@ -209,7 +209,7 @@ def _device_memory(device: jax.Device) -> int:
         return 4 << 30
 
 
-def _make_batched(
+def make_batched(
     fn: SweepFn,
     base_seed: int,
     static: Mapping[str, Any] | None = None,
@@ -330,9 +330,9 @@ def _fit_batched(
 
 
 def _programs(fn: SweepFn, plan: SweepPlan) -> list[Callable]:
-    """:func:`_make_batched` of every group (a Trainer built on each group's first point)."""
+    """:func:`make_batched` of every group (a Trainer built on each group's first point)."""
     return [
-        _make_batched(fn, plan.base_seed, static, plan.group_point(g))
+        make_batched(fn, plan.base_seed, static, plan.group_point(g))
         for g, static in enumerate(plan.groups)
     ]
 
@@ -375,7 +375,7 @@ def run_chunk(
     """Run one chunk (padded to ``plan.chunk_size`` so a group's chunks share one compilation);
     its outputs, leaves ``[num_valid, ...]`` (the runs ``plan.chunk_runs(chunk)``)."""
     group = plan.group_of_chunk(chunk)
-    batched = _batched or _make_batched(
+    batched = _batched or make_batched(
         fn, plan.base_seed, plan.groups[group], plan.group_point(group)
     )
     return _run(fn, batched, plan, chunk, batch_sharding(devices)).values
