@@ -65,6 +65,7 @@ from experiments.mjx.configs import BraxPPO, BraxSAC, ppo_settings, sac_settings
 from experiments.mjx.train import sized
 from jaxrl.agents import ppo, sac
 from jaxrl.evaluate import evaluate
+from jaxrl.workflow.stats import iqm
 
 SEEDS, MATCHED_SEEDS, EPOCHS, SPEED_EPOCHS, EVAL_EPISODES = 5, 2, 9, 3, 128
 NOISE_SCALES = (0.0, 0.1, 0.3, 1.0)
@@ -110,9 +111,14 @@ class Plan:
         return self.settings.num_envs if self.algo == "sac" else self.settings.steps_per_update
 
     @property
+    def steps_per_epoch(self) -> int:
+        """Env steps per seed of one of jaxrl's epochs."""
+        return self.k * self.steps_per_update
+
+    @property
     def env_steps(self) -> int:
         """Env steps per seed of jaxrl's full run."""
-        return self.k * self.epochs * self.steps_per_update
+        return self.steps_per_epoch * self.epochs
 
     @property
     def brax_env_steps(self) -> int:
@@ -216,7 +222,7 @@ def run_jaxrl(plan: Plan) -> dict:
     greedy, scaled = _eval_fns(learner.make_policy(config, env, params), env, params,
                                plan.eval_episodes)  # fmt: skip
     keys, eval_keys = _seed_keys(plan.seeds), _seed_keys(plan.seeds, 1000)
-    steps_per_epoch = plan.k * plan.steps_per_update
+    steps_per_epoch = plan.steps_per_epoch
 
     t0 = time.perf_counter()
     init = jax.jit(jax.vmap(trainer.init)).lower(keys).compile()
@@ -282,7 +288,7 @@ def run_jaxrl_1seed(plan: Plan) -> dict:
         t = time.perf_counter()
         carry, _ = jax.block_until_ready(epoch(carry))
         epoch_s.append(time.perf_counter() - t)
-    steps = plan.k * plan.steps_per_update
+    steps = plan.steps_per_epoch
     return {"impl": "jaxrl_1seed", "seed": 0, "env_steps": plan.env_steps, "compile_s": compile_s,
             "epoch_s": epoch_s, "steady_env_steps_per_s": steps / epoch_s[-1]}  # fmt: skip
 
@@ -330,7 +336,6 @@ def run_brax(plan: Plan, seed: int, matched: bool) -> dict:
     wall = time.perf_counter() - t0
     trained = [m for _, step, m in events if step > 0]
     epoch_s = list(np.diff([0.0] + [m["training/walltime"] for m in trained]))
-    sps = trained[-1].get("training/sps", steps_per_epoch(plan) / epoch_s[-1])
     curve = [{"env_steps": step, "wall_s": t, "greedy_return": [m["eval/episode_reward"]],
               "episode_length": [m["eval/avg_episode_length"]]} for t, step, m in events]  # fmt: skip
 
@@ -348,17 +353,13 @@ def run_brax(plan: Plan, seed: int, matched: bool) -> dict:
         "env_steps": events[-1][1],
         "compile_s": float(sum(e - epoch_s[-1] for e in epoch_s)),  # excess over steady
         "epoch_s": [float(e) for e in epoch_s],
-        "steady_env_steps_per_s": sps,
+        "steady_env_steps_per_s": trained[-1]["training/sps"],  # brax's own, last epoch
         "train_wall_s": wall,
         "curve": curve,
         "eval_return": [trained[-1]["eval/episode_reward"]],
         "eval_episode_length": [trained[-1]["eval/avg_episode_length"]],
         "stochastic_return": [float(stochastic["eval/episode_reward"])],
     }
-
-
-def steps_per_epoch(plan: Plan) -> int:
-    return plan.k * plan.steps_per_update
 
 
 # ------------------------------------------------------------------------------ statistics
@@ -373,16 +374,6 @@ def _resample(x, rng: np.random.Generator) -> np.ndarray:
 def _interval(values: np.ndarray) -> tuple[float, float]:
     lo, hi = np.percentile(values, [2.5, 97.5])
     return float(lo), float(hi)
-
-
-def iqm(x, axis: int = -1) -> np.ndarray | float:
-    """Interquartile mean along ``axis``: the mean of the middle half, dropping
-    ``floor(n/4)`` values at each end (``scipy.stats.trim_mean(x, 0.25)``)."""
-    x = np.sort(np.asarray(x, np.float64), axis=axis)
-    n = x.shape[axis]
-    cut = int(np.floor(0.25 * n))
-    out = np.take(x, np.arange(cut, n - cut), axis=axis).mean(axis=axis)
-    return float(out) if np.ndim(out) == 0 else out
 
 
 def prob_improvement(x, y) -> np.ndarray | float:
@@ -408,8 +399,8 @@ def summarize(rows: list[dict]) -> dict:
         runs = [r for r in rows if r["impl"] == impl]
         out[impl] = {
             "seeds": int(greedy.size),
-            "greedy_iqm": iqm(greedy),
-            "greedy_iqm_ci": _interval(iqm(_resample(greedy, rng))),
+            "greedy_iqm": float(iqm(greedy)),
+            "greedy_iqm_ci": _interval(iqm(_resample(greedy, rng), axis=-1)),
             "greedy_mean": float(greedy.mean()),
             "greedy_mean_ci": _interval(_resample(greedy, rng).mean(axis=-1)),
             "greedy_per_seed": greedy.tolist(),
@@ -584,7 +575,7 @@ def render(js: dict) -> str:
     per-seed returns (the tables of docs/benchmarks.md)."""
     s = js["summary"]
     head = ("| run | seeds | greedy IQM [95% CI] | greedy mean [95% CI] | stochastic mean | "
-            "steady env steps/s | wall s, all seeds | compile s |\n|---|---|---|---|---|---|---|---|")  # fmt: skip
+            "steady env steps/s, all the run's seeds | wall s, all seeds | compile s |\n|---|---|---|---|---|---|---|---|")  # fmt: skip
     lines = [head]
     for impl in ("jaxrl", "brax", "brax_matched"):
         if impl in s:
